@@ -1,0 +1,93 @@
+"""`botlab bench ...`: benchmarks that print their figures and compare against a peer.
+
+`bench sim`: the simulator's real-time factor in a world (default drive_maze) through the whole
+HAL stack, driving the world's route, (a) lidar on, camera off, and (b) with the camera rendered
+at 10 Hz. The peer: the same lidar revolutions cast ray by ray with pymunk's
+`segment_query_first` (the obvious way), against our vectorized caster, measured in the same run.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+
+import numpy as np
+
+import hal
+
+from .scripted_drive import scripted_drive
+
+TARGET_RTF_LIDAR = 100.0
+TARGET_RTF_CAMERA = 20.0
+
+
+def _rtf(world: str, duration: float, camera_rate: float, seed: int = 1) -> dict:
+    with hal.connect("sim", world=world, seed=seed, camera_rate=camera_rate) as robot:
+        route = robot.route() or [(0.5, 0.0), (0.0, 0.0)]
+        wall0 = time.perf_counter()
+        cpu0 = time.process_time()
+        laps = 0
+        while robot.clock.now() < duration:
+            scripted_drive(robot, route, timeout=duration - robot.clock.now(), progress=False)
+            laps += 1
+        wall = time.perf_counter() - wall0
+        cpu = time.process_time() - cpu0
+        summary = robot.summary()
+        return {"sim_time_s": round(robot.clock.now(), 3), "wall_time_s": round(wall, 3), "cpu_time_s": round(cpu, 3),
+                "real_time_factor": round(robot.clock.now() / wall, 1), "camera_rate_hz": camera_rate,
+                "camera_frames": summary["camera_frames"], "distance_m": summary["distance_m"], "laps": laps}
+
+
+def _lidar_peer(world: str, revolutions: int = 50) -> dict:
+    """Time one revolution's ray cast: our vectorized kernel vs pymunk queries ray by ray."""
+    import pymunk
+    import sim2d
+    from sim2d.raycast import cast_rays
+
+    w = sim2d.load_world(world)
+    rng = np.random.default_rng(0)
+    space = pymunk.Space()
+    space.add(*[pymunk.Segment(space.static_body, (x1, y1), (x2, y2), 0.0) for x1, y1, x2, y2 in w.edges])
+    n = 294
+    origin = np.array([w.start.x, w.start.y])
+    angles = np.linspace(0, 2 * np.pi, n, endpoint=False) + rng.uniform(0, 0.01)
+    origins = np.repeat(origin[None], n, axis=0)
+    everything = pymunk.ShapeFilter()
+    t0 = time.perf_counter()
+    for _ in range(revolutions):
+        ours = cast_rays(origins, angles, w.edges, max_range=12.0)
+    t_ours = (time.perf_counter() - t0) / revolutions
+    t0 = time.perf_counter()
+    for _ in range(revolutions):
+        peer = np.full(n, np.inf)
+        for i, a in enumerate(angles):
+            end = (origin[0] + 12.0 * np.cos(a), origin[1] + 12.0 * np.sin(a))
+            hit = space.segment_query_first(tuple(origin), end, 0.0, everything)
+            if hit is not None:
+                peer[i] = hit.alpha * 12.0
+    t_peer = (time.perf_counter() - t0) / revolutions
+    both = np.isfinite(ours) & np.isfinite(peer)
+    return {"rays": n, "edges": int(len(w.edges)), "ours_ms": round(t_ours * 1e3, 3), "pymunk_ms": round(t_peer * 1e3, 3),
+            "speedup": round(t_peer / t_ours, 1), "max_disagreement_m": float(np.max(np.abs(ours[both] - peer[both])))}
+
+
+def run_bench(target: str, args) -> tuple[dict, str]:
+    if target != "sim":
+        raise ValueError(target)
+    lidar = _rtf(args.world, args.duration, camera_rate=0.0)
+    camera = _rtf(args.world, min(args.duration, 20.0), camera_rate=10.0)
+    peer = _lidar_peer(args.world)
+    payload = {
+        "bench": "sim", "world": args.world, "python": platform.python_version(), "machine": platform.machine(),
+        "lidar_on_camera_off": lidar, "camera_10hz": camera, "lidar_cast": peer,
+        "targets": {"rtf_lidar": TARGET_RTF_LIDAR, "rtf_camera": TARGET_RTF_CAMERA},
+        "meets_targets": lidar["real_time_factor"] >= TARGET_RTF_LIDAR and camera["real_time_factor"] >= TARGET_RTF_CAMERA,
+    }
+    human = (f"sim bench in {args.world} (one process, one core):\n"
+             f"  lidar on, camera off : {lidar['real_time_factor']:7.1f}x real time "
+             f"({lidar['sim_time_s']:.0f} s sim in {lidar['wall_time_s']:.2f} s)   target >= {TARGET_RTF_LIDAR:.0f}x\n"
+             f"  camera at 10 Hz      : {camera['real_time_factor']:7.1f}x real time "
+             f"({camera['camera_frames']} frames)   target >= {TARGET_RTF_CAMERA:.0f}x\n"
+             f"  lidar revolution cast: {peer['ours_ms']:.3f} ms vectorized vs {peer['pymunk_ms']:.3f} ms pymunk queries "
+             f"({peer['speedup']}x), {peer['rays']} rays x {peer['edges']} edges, agree within {peer['max_disagreement_m']:.1e} m")
+    return payload, human

@@ -1,0 +1,57 @@
+"""hal: the robot contract (messages, `Robot`, the safety wrapper) and its backends.
+
+    import hal
+    with hal.connect("sim", world="drive_maze", seed=1) as robot:
+        robot.drive(0.2, 0.0)
+        robot.step()
+
+`hal.connect(backend, **options)` builds the backend, wraps it in `SafetyWrapper` and connects
+it. `hal.make(...)` does the same without connecting. Backends load lazily, so importing
+`hal.messages` (all that plugins may use) pulls in no simulator and no serial port.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+
+from .messages import Limits
+from .robot import Clock, HalError, NotConnectedError, NotSupportedError, Robot, WallClock
+from .safety import SafetyWrapper
+
+#: Backend name -> "module:Class", imported on first use.
+BACKENDS = {
+    "sim": "hal.backends.sim:SimRobot",
+}
+
+
+def backend_names() -> list[str]:
+    return sorted(BACKENDS)
+
+
+def make(backend: str, limits: Limits | None = None, watchdog: bool | None = None, **options) -> SafetyWrapper:
+    """The backend `backend` built with `options`, inside the safety wrapper, not yet connected."""
+    if backend not in BACKENDS:
+        hint = difflib.get_close_matches(str(backend), BACKENDS, n=1)
+        suggestion = f" (did you mean '{hint[0]}'?)" if hint else ""
+        raise HalError(f"unknown robot backend '{backend}'{suggestion}; backends: {', '.join(backend_names())}")
+    module_name, class_name = BACKENDS[backend].split(":")
+    cls = getattr(importlib.import_module(module_name), class_name)
+    return SafetyWrapper(cls(**options), limits=limits, watchdog=watchdog)
+
+
+def connect(backend: str, limits: Limits | None = None, watchdog: bool | None = None, **options) -> SafetyWrapper:
+    """A connected robot: `make(...)` then `connect()`. Use it as a context manager."""
+    robot = make(backend, limits=limits, watchdog=watchdog, **options)
+    robot.connect()
+    return robot
+
+
+def check_backend(robot: Robot):
+    """Run the conformance checks on a connected robot (see `hal.checks`)."""
+    from .checks import check_backend as _check
+    return _check(robot)
+
+
+__all__ = ["BACKENDS", "Clock", "HalError", "Limits", "NotConnectedError", "NotSupportedError", "Robot",
+           "SafetyWrapper", "WallClock", "backend_names", "check_backend", "connect", "make"]

@@ -1,0 +1,1 @@
+"""Robot backends: sim (sim2d), and later mbot (serial) and replay (logs)."""

@@ -1,0 +1,295 @@
+"""The `sim` backend: the MBot in sim2d, stepped in lock-step with the caller.
+
+    hal.connect("sim", world="drive_maze", seed=1, camera_rate=10.0,
+                robot={"slip": 0.05}, lidar={"dropout": 0.0})
+
+Options:
+  world        built-in name, YAML or .map path, or a `sim2d.World` (default "drive_maze")
+  seed         int: the same seed gives the same run, bit for bit (default 0)
+  dt           control period [s] (default 0.02)
+  substeps     physics steps per period (default 2)
+  camera_rate  camera frames per second of sim time; 0 = camera off (default 0)
+  realtime     pace steps to wall time (default False: as fast as the CPU allows)
+  robot, lidar, imu, forklift
+               dicts overriding fields of sim2d's MBotParams, LidarParams, ImuParams,
+               ForkliftParams (for example robot={"slip": 0.1, "speed_noise": 0.0})
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import time
+from pathlib import Path
+
+import numpy as np
+
+import sim2d
+from sim2d.crates import ForkliftParams
+from sim2d.lidar import LidarParams
+from sim2d.mbot import MBotParams
+from sim2d.simulator import ImuParams, SimConfig
+
+from ..messages import (
+    CameraFrame, Encoders, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D, wrap_angle,
+)
+from ..robot import Clock, HalError, NotConnectedError, Robot
+
+OPTIONS = ("world", "seed", "dt", "substeps", "camera_rate", "realtime", "robot", "lidar", "imu", "forklift")
+
+
+class SimClock(Clock):
+    """Simulated seconds, read from the simulator."""
+
+    def __init__(self, robot: "SimRobot"):
+        self._robot = robot
+
+    def now(self) -> float:
+        sim = self._robot.sim
+        return 0.0 if sim is None else sim.time
+
+
+def _override(cls, base, values: dict | None, group: str):
+    if not values:
+        return base
+    fields = {f.name for f in dataclasses.fields(cls)}
+    for key in values:
+        if key not in fields:
+            hint = difflib.get_close_matches(key, fields, n=1)
+            suggestion = f" (did you mean '{hint[0]}'?)" if hint else f" (known: {', '.join(sorted(fields))})"
+            raise HalError(f"sim option {group}.{key}: unknown{suggestion}")
+    try:
+        return dataclasses.replace(base, **values)
+    except TypeError as e:
+        raise HalError(f"sim option {group}: {e}") from None
+
+
+class SimRobot(Robot):
+    """sim2d behind the Robot contract. Built unconnected; `connect()` builds the simulator."""
+
+    backend = "sim"
+
+    def __init__(self, **options):
+        unknown = [k for k in options if k not in OPTIONS]
+        if unknown:
+            hint = difflib.get_close_matches(unknown[0], OPTIONS, n=1)
+            suggestion = f" (did you mean '{hint[0]}'?)" if hint else f" (options: {', '.join(OPTIONS)})"
+            raise HalError(f"sim backend: unknown option '{unknown[0]}'{suggestion}")
+        self.options = options
+        base = SimConfig()
+        self.config = SimConfig(
+            dt=float(options.get("dt", base.dt)),
+            substeps=int(options.get("substeps", base.substeps)),
+            robot=_override(MBotParams, base.robot, options.get("robot"), "robot"),
+            lidar=_override(LidarParams, base.lidar, options.get("lidar"), "lidar"),
+            imu=_override(ImuParams, base.imu, options.get("imu"), "imu"),
+            forklift=_override(ForkliftParams, base.forklift, options.get("forklift"), "forklift"),
+        )
+        self.camera_rate = float(options.get("camera_rate", 0.0))
+        if self.camera_rate < 0:
+            raise HalError(f"sim option camera_rate must be >= 0 Hz, got {self.camera_rate}")
+        self.realtime = bool(options.get("realtime", False))
+        self.seed = options.get("seed", 0)
+        self.sim: sim2d.Simulator | None = None
+        self._clock = SimClock(self)
+        self._closed = False
+
+    # --- lifecycle ------------------------------------------------------------------------
+    def connect(self) -> None:
+        if self._closed:
+            raise NotConnectedError("this sim robot was closed; connect a new one")
+        world = self.options.get("world", "drive_maze")
+        try:
+            if not isinstance(world, sim2d.World):
+                world = sim2d.load_world(world)
+            self.sim = sim2d.Simulator(world, self.config, seed=self.seed)
+        except sim2d.WorldError as e:
+            raise HalError("\n".join(e.problems)) from None
+        except sim2d.Sim2dError as e:
+            raise HalError(f"sim: {e}") from None
+        self._scan = None
+        self._new_scans: list[LidarScan] = []
+        self._frame = None
+        self._next_frame = 0.0
+        self._wall_start = time.monotonic()
+        self.true_path: list[tuple[float, float, float]] = [self.sim.true_pose()]
+        self.odometry_path: list[tuple[float, float, float]] = [world.start.as_tuple()]
+        self.camera_frames = 0
+
+    def close(self) -> None:
+        if self.sim is not None:
+            self.sim.command_body_velocity(0.0, 0.0)
+        self._closed = True
+
+    @property
+    def connected(self) -> bool:
+        return self.sim is not None and not self._closed
+
+    @property
+    def clock(self) -> Clock:
+        return self._clock
+
+    @property
+    def info(self) -> RobotInfo:
+        p = self.config.robot
+        return RobotInfo(backend="sim", period=self.config.dt, realtime=self.realtime,
+                         wheel_radius=p.wheel_radius, base_radius=p.base_radius,
+                         body_radius=p.body_radius, ticks_per_rev=p.ticks_per_rev,
+                         extras={"world": self.sim.world.name if self.sim else None, "seed": self.seed})
+
+    # --- time -----------------------------------------------------------------------------
+    def step(self) -> None:
+        sim = self._sim()
+        sim.step()
+        self._new_scans = [self._lidar_message(s) for s in sim.pop_scans()]
+        if self._new_scans:
+            self._scan = self._new_scans[-1]
+        if self.camera_rate > 0 and sim.time + 1e-9 >= self._next_frame:
+            self._frame = CameraFrame(sim.utime, sim.render_camera(), K=sim.camera_matrix())
+            self._next_frame += 1.0 / self.camera_rate
+            self.camera_frames += 1
+        self.true_path.append(sim.true_pose())
+        o = sim.odometry_state
+        self.odometry_path.append((o.x, o.y, o.theta))
+        if self.realtime:
+            lag = sim.time - (time.monotonic() - self._wall_start)
+            if lag > 0:
+                time.sleep(lag)
+
+    def _sim(self) -> sim2d.Simulator:
+        if self.sim is None or self._closed:
+            raise NotConnectedError("sim robot is not connected")
+        return self.sim
+
+    # --- commands -------------------------------------------------------------------------
+    def drive(self, vx: float, wz: float) -> None:
+        self._sim().command_body_velocity(vx, wz)
+
+    def stop(self) -> None:
+        self._sim().command_body_velocity(0.0, 0.0)
+
+    def set_motor_pwm(self, left: float, right: float) -> None:
+        self._sim().command_pwm(left, right)
+
+    def set_wheel_velocity(self, left: float, right: float) -> None:
+        self._sim().command_wheel_velocity(left, right)
+
+    def set_forklift(self, height: float) -> None:
+        self._sim().command_fork_height(height)
+
+    def reset_odometry(self, x: float, y: float, theta: float) -> None:
+        self._sim().reset_odometry(x, y, theta)
+
+    # --- readings -------------------------------------------------------------------------
+    @staticmethod
+    def _lidar_message(raw) -> LidarScan:
+        return LidarScan(utime=raw.utime, ranges=raw.ranges, thetas=raw.thetas, times=raw.times,
+                         intensities=raw.intensities)
+
+    def scan(self) -> LidarScan | None:
+        self._sim()
+        return self._scan
+
+    def scans(self) -> list[LidarScan]:
+        self._sim()
+        return list(self._new_scans)
+
+    def odometry(self) -> Pose2D | None:
+        o = self._sim().odometry()
+        return None if o is None else Pose2D(o.utime, o.x, o.y, o.theta)
+
+    def velocity(self) -> Twist2D | None:
+        o = self._sim().odometry()
+        return None if o is None else Twist2D(o.utime, o.vx, 0.0, o.wz)
+
+    def encoders(self) -> Encoders | None:
+        e = self._sim().encoders()
+        return None if e is None else Encoders(e.utime, e.ticks, e.delta_ticks, e.delta_time)
+
+    def imu(self) -> Imu | None:
+        m = self._sim().imu()
+        return None if m is None else Imu(m.utime, m.gyro, m.accel, angles_rpy=m.angles_rpy,
+                                          angles_quat=m.angles_quat)
+
+    def camera(self) -> CameraFrame | None:
+        self._sim()
+        return self._frame
+
+    def forklift(self) -> ForkliftState | None:
+        sim = self._sim()
+        f = sim.forklift
+        return ForkliftState(sim.utime, f.height, f.target, moving=abs(f.target - f.height) > 1e-6)
+
+    def ground_truth(self) -> Pose2D:
+        sim = self._sim()
+        x, y, th = sim.true_pose()
+        return Pose2D(sim.utime, x, y, wrap_angle(th))
+
+    # --- sim-only extras ------------------------------------------------------------------
+    def summary(self) -> dict:
+        """Figures of the run so far: sim time [s], distance [m], collisions, crates."""
+        sim = self._sim()
+        wall = time.monotonic() - self._wall_start
+        return {
+            "world": sim.world.name,
+            "seed": self.seed,
+            "sim_time_s": round(sim.time, 6),
+            "wall_time_s": round(wall, 4),
+            "real_time_factor": round(sim.time / wall, 2) if wall > 0 else None,
+            "distance_m": round(sim.distance, 4),
+            "collisions": sim.collisions,
+            "camera_frames": self.camera_frames,
+            "true_pose": [round(v, 4) for v in sim.true_pose()],
+            "odometry_pose": [round(v, 4) for v in (sim.odometry_state.x, sim.odometry_state.y,
+                                                     sim.odometry_state.theta)],
+            "crates": [{"id": c.tag_id, "pose": [round(c.x, 4), round(c.y, 4), round(c.theta, 4)],
+                        "level": c.level, "carried": c.carried} for c in sim.crates()],
+        }
+
+    def render_topdown(self, path: str | Path, estimated=None, title: str = "") -> Path:
+        """Write a PNG of the world with the true path, the odometry (or `estimated`) path and
+        the last scan; returns the path written."""
+        from sim2d.render import render_run
+        sim = self._sim()
+        est = self.odometry_path if estimated is None else estimated
+        scan_points = None
+        if self._scan is not None:
+            r = np.asarray(self._scan.ranges, dtype=np.float64)
+            th = np.asarray(self._scan.thetas, dtype=np.float64)
+            ok = r > 0
+            x, y, t = sim.true_pose()
+            scan_points = np.column_stack([x + r[ok] * np.cos(t + th[ok]), y + r[ok] * np.sin(t + th[ok])])
+        return render_run(sim.world, path, true_path=np.array(self.true_path), estimated_path=np.array(est),
+                          crates=sim.crates(), scan_points=scan_points, robot_pose=sim.true_pose(),
+                          robot_radius=self.config.robot.body_radius, title=title)
+
+    def route(self) -> list[tuple[float, float]]:
+        """The world's checkpoints in order, as (x, y) [m] (sim-only: a real arena has no file)."""
+        return [(p.x, p.y) for p in self._sim().world.checkpoints]
+
+    def world_name(self) -> str:
+        return self._sim().world.name
+
+    def start_video(self, path: str | Path, fps: float = 10.0):
+        """Start a top-down video of the run (one frame per 1/fps s of sim time)."""
+        from sim2d.render import RunVideo
+        self._video = RunVideo(self._sim().world, path, fps=fps)
+        self._video_period = 1.0 / fps
+        self._video_next = self._sim().time
+        return self._video
+
+    def video_frame(self) -> None:
+        """Add a frame if one is due; call after each step."""
+        video = getattr(self, "_video", None)
+        sim = self._sim()
+        if video is None or sim.time + 1e-9 < self._video_next:
+            return
+        self._video_next += self._video_period
+        video.add(true_path=np.array(self.true_path), estimated_path=np.array(self.odometry_path),
+                  crates=sim.crates(), robot_pose=sim.true_pose(), robot_radius=self.config.robot.body_radius)
+
+    def stop_video(self) -> None:
+        video = getattr(self, "_video", None)
+        if video is not None:
+            video.close()
+            self._video = None

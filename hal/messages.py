@@ -1,0 +1,161 @@
+"""Messages between software and robot, with the field names of the MBot LCM types.
+
+Each is a frozen dataclass named after its LCM type (`pose2D_t` -> `Pose2D`, ...), so logs
+convert both ways without guesswork. Times are integer microseconds (`utime`); lengths metres;
+angles radians, counter-clockwise positive, wrapped to (-pi, pi]; frames REP-103.
+
+This module is the only part of `hal` that plugins may import: plain data, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Pose2D:
+    """pose2D_t: a planar pose. x, y [m], theta [rad]."""
+
+    utime: int
+    x: float
+    y: float
+    theta: float
+
+
+@dataclass(frozen=True)
+class Twist2D:
+    """twist2D_t: a body velocity. vx, vy [m/s] (vy = 0 on the Classic), wz [rad/s]."""
+
+    utime: int
+    vx: float
+    vy: float
+    wz: float
+
+
+@dataclass(frozen=True, eq=False)
+class LidarScan:
+    """lidar_t: one revolution of the lidar.
+
+    ranges [m] (0 = no return), thetas [rad] counter-clockwise in the robot frame and increasing,
+    times [us] of each ray, intensities (sample quality); all of length `num_ranges`.
+    `utime` is the time the scan was read (the end of the revolution).
+    """
+
+    utime: int
+    ranges: np.ndarray
+    thetas: np.ndarray
+    times: np.ndarray
+    intensities: np.ndarray
+
+    @property
+    def num_ranges(self) -> int:
+        return int(len(self.ranges))
+
+    def __post_init__(self):
+        n = len(self.ranges)
+        if not (len(self.thetas) == len(self.times) == len(self.intensities) == n):
+            raise ValueError("LidarScan arrays must all have num_ranges elements")
+
+
+@dataclass(frozen=True)
+class Encoders:
+    """mbot_encoders_t: raw ticks per slot (0 left, 1 right, 2 unused on the Classic),
+    their change since the previous reading, and the time between readings [us]."""
+
+    utime: int
+    ticks: tuple[int, int, int]
+    delta_ticks: tuple[int, int, int]
+    delta_time: int
+
+
+@dataclass(frozen=True)
+class Imu:
+    """mbot_imu_t: gyro [rad/s], accel [m/s^2], mag [uT], angles_rpy [rad],
+    angles_quat (w, x, y, z), temp (never filled in by the firmware)."""
+
+    utime: int
+    gyro: tuple[float, float, float]
+    accel: tuple[float, float, float]
+    mag: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    angles_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    angles_quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    temp: float = 0.0
+
+
+@dataclass(frozen=True)
+class MotorPwm:
+    """mbot_motor_pwm_t: duty per slot, -1..1."""
+
+    utime: int
+    pwm: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class MotorVelocity:
+    """mbot_motor_vel_t: wheel rate per slot [rad/s], in each wheel's own frame."""
+
+    utime: int
+    velocity: tuple[float, float, float]
+
+
+@dataclass(frozen=True, eq=False)
+class CameraFrame:
+    """A camera image: `image` (H, W, 3) uint8 BGR, as OpenCV gives it; the intrinsics K (3x3)
+    of the camera that took it, when known."""
+
+    utime: int
+    image: np.ndarray
+    K: np.ndarray | None = None
+
+    @property
+    def width(self) -> int:
+        return int(self.image.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.image.shape[0])
+
+
+@dataclass(frozen=True)
+class ForkliftState:
+    """The forklift now: fork `height` and commanded `target` [m], and whether it is moving."""
+
+    utime: int
+    height: float
+    target: float
+    moving: bool = False
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Command limits the safety wrapper enforces: |vx| [m/s], |wz| [rad/s], |duty|,
+    and the longest gap between ticks before the robot is stopped [s]."""
+
+    max_vx: float = 0.8
+    max_wz: float = math.pi
+    max_duty: float = 1.0
+    stall_timeout: float = 0.5
+
+
+@dataclass(frozen=True)
+class RobotInfo:
+    """What a backend tells about itself: backend name, control period [s], whether it moves in
+    wall time on its own (`realtime`: a real robot, or a paced simulator), geometry [m]."""
+
+    backend: str
+    period: float
+    realtime: bool = False
+    wheel_radius: float = 0.04185
+    base_radius: float = 0.07786
+    body_radius: float = 0.10
+    ticks_per_rev: float = 3744.0
+    extras: dict = field(default_factory=dict)
+
+
+def wrap_angle(theta: float) -> float:
+    """Wrap an angle to (-pi, pi] [rad]."""
+    wrapped = math.remainder(theta, 2.0 * math.pi)
+    return math.pi if wrapped == -math.pi else wrapped

@@ -1,0 +1,164 @@
+"""The `Robot` contract: everything a mission may ask of a robot, and nothing more.
+
+Lifecycle: a backend is built unconnected (no hardware touched in `__init__`), `connect()`
+acquires it, `close()` releases it (safe to call twice). `hal.connect(...)` returns one already
+connected and wrapped in the safety layer; use it as a context manager:
+
+    with hal.connect("sim", world="drive_maze", seed=1) as robot:
+        robot.drive(0.2, 0.0)
+        for _ in range(250):
+            robot.step()
+
+Every backend implements the abstract methods below ("set these in ALL subclasses").
+"""
+
+from __future__ import annotations
+
+import abc
+import time
+
+from .messages import CameraFrame, Encoders, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D
+
+
+class HalError(Exception):
+    """Base of the errors hal raises on purpose."""
+
+
+class NotConnectedError(HalError):
+    """A command or reading before `connect()` or after `close()`."""
+
+
+class NotSupportedError(HalError):
+    """The backend cannot do this (for example ground truth on a real robot)."""
+
+
+class Clock(abc.ABC):
+    """Where time comes from: simulated seconds in sim, monotonic wall seconds on a robot."""
+
+    @abc.abstractmethod
+    def now(self) -> float:
+        """Seconds since the robot connected."""
+
+    def utime(self) -> int:
+        """`now()` in integer microseconds."""
+        return int(round(self.now() * 1e6))
+
+
+class WallClock(Clock):
+    """Monotonic wall time since construction (the one place that reads the system clock)."""
+
+    def __init__(self):
+        self._t0 = time.monotonic()
+
+    def now(self) -> float:
+        return time.monotonic() - self._t0
+
+
+class Robot(abc.ABC):
+    """A differential-drive robot with lidar, encoders, IMU, camera and forklift.
+
+    Readings return the latest message, or None before the first one arrived. Commands latch
+    until replaced (as on the MBot firmware): send `stop()` to stop.
+    """
+
+    #: Set by every backend: its name as `hal.connect` knows it.
+    backend: str = ""
+
+    # --- lifecycle ------------------------------------------------------------------------
+    @abc.abstractmethod
+    def connect(self) -> None:
+        """Acquire the robot (open ports, build the simulator). Called once, before anything else."""
+
+    @abc.abstractmethod
+    def close(self) -> None:
+        """Stop and release the robot. Idempotent."""
+
+    @property
+    @abc.abstractmethod
+    def connected(self) -> bool:
+        """Whether connect() succeeded and close() has not been called."""
+
+    def __enter__(self) -> "Robot":
+        if not self.connected:
+            self.connect()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # --- time -----------------------------------------------------------------------------
+    @property
+    @abc.abstractmethod
+    def clock(self) -> Clock:
+        """The robot's clock (sim time in sim)."""
+
+    @abc.abstractmethod
+    def step(self) -> None:
+        """Advance one control period: the sim steps physics; a real robot waits for the period."""
+
+    @property
+    @abc.abstractmethod
+    def info(self) -> RobotInfo:
+        """Backend name, control period and geometry."""
+
+    # --- commands -------------------------------------------------------------------------
+    @abc.abstractmethod
+    def drive(self, vx: float, wz: float) -> None:
+        """Body velocity: vx [m/s] forward, wz [rad/s] counter-clockwise."""
+
+    @abc.abstractmethod
+    def stop(self) -> None:
+        """Zero every motor now."""
+
+    @abc.abstractmethod
+    def set_motor_pwm(self, left: float, right: float) -> None:
+        """Raw duty per motor, -1..1 (no calibration applied)."""
+
+    @abc.abstractmethod
+    def set_wheel_velocity(self, left: float, right: float) -> None:
+        """Wheel rates [rad/s] in each wheel's own (outward-axis) frame."""
+
+    @abc.abstractmethod
+    def set_forklift(self, height: float) -> None:
+        """Fork target height [m]."""
+
+    @abc.abstractmethod
+    def reset_odometry(self, x: float, y: float, theta: float) -> None:
+        """Replace the robot's dead-reckoned pose [m, m, rad]."""
+
+    # --- readings -------------------------------------------------------------------------
+    @abc.abstractmethod
+    def scan(self) -> LidarScan | None:
+        """The latest complete lidar revolution."""
+
+    @abc.abstractmethod
+    def scans(self) -> list[LidarScan]:
+        """Every revolution completed during the last `step()`, oldest first."""
+
+    @abc.abstractmethod
+    def odometry(self) -> Pose2D | None:
+        """The robot's dead-reckoned pose (MBOT_ODOMETRY)."""
+
+    @abc.abstractmethod
+    def velocity(self) -> Twist2D | None:
+        """The body velocity measured from the encoders (MBOT_VEL)."""
+
+    @abc.abstractmethod
+    def encoders(self) -> Encoders | None:
+        """Raw encoder ticks (MBOT_ENCODERS)."""
+
+    @abc.abstractmethod
+    def imu(self) -> Imu | None:
+        """The latest IMU sample (MBOT_IMU)."""
+
+    @abc.abstractmethod
+    def camera(self) -> CameraFrame | None:
+        """The latest camera frame."""
+
+    @abc.abstractmethod
+    def forklift(self) -> ForkliftState | None:
+        """The forklift's state."""
+
+    def ground_truth(self) -> Pose2D:
+        """The true pose; only a simulator knows it."""
+        raise NotSupportedError(f"the {self.backend or type(self).__name__} backend has no ground truth")

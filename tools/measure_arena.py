@@ -1,0 +1,959 @@
+"""Measure an arena's walls from a botlab occupancy map and write a sim2d YAML world.
+
+Developer tool, not part of the package. It turns a SLAM-built ``.map`` grid (the course's
+ground-truth arena maps) into a handful of straight walls, so that the simulator's built-in
+worlds have the course's real geometry without shipping the map itself::
+
+    .venv/bin/python tools/measure_arena.py ../shared/data/botlab/arenas/drive_maze.map \\
+        --name drive_maze --out sim2d/worlds/drive_maze.yaml --picture /tmp/drive_maze_fit.png \\
+        --route "1.65,0.05 1.65,-0.5 1.15,-1.2 -0.1,-1.25 1.15,-1.2 1.65,-0.5 1.65,0.05"
+
+    .venv/bin/python tools/measure_arena.py ../shared/data/botlab/arenas/drive_square.map \\
+        --name drive_square --out sim2d/worlds/drive_square.yaml --picture /tmp/drive_square_fit.png \\
+        --square 1.0
+
+Map format: first line ``origin_x origin_y width height meters_per_cell``, then ``height`` rows
+of ``width`` int8 log-odds, bottom row (y index 0) first; > 0 occupied, < 0 free, 0 unknown.
+Cell (c, r) covers x in [origin_x + c*res, +res), y in [origin_y + r*res, +res).
+
+Method (all distances below in cells unless stated):
+
+1. *Strong* cells are those with log-odds >= ``--threshold`` (64; weaker hits are mostly speckle).
+   Strong cells are grouped into 8-connected components after a 3x3 dilation (so 1-cell breaks
+   do not split a wall); components with fewer than ``--min-cells`` strong cells are dropped as
+   speckle.
+2. Straight walls are extracted one at a time: a Hough vote over all remaining cells (0.5 deg,
+   1 cell) gives the best line; its inliers (within ``TOL`` of the line) are split into runs at
+   gaps longer than ``MAX_GAP``; the best-supported run is refitted by total least squares
+   (three rounds), becomes a wall segment, and its cells are removed. This repeats until no
+   run of ``MIN_RUN`` cells is left. SLAM drift makes long walls slightly stepped; each step
+   becomes its own piece.
+3. Pieces are joined: ends closer than ``--join`` [m] are merged (at the lines' intersection when
+   the pieces meet at an angle, by a short connecting wall when they are parallel steps); a free
+   end close to another wall is extended onto it (T junction). Joined pieces are chained into
+   polylines. The chain that spans the arena is taken as the outer boundary and closed (the
+   arena is walled all round; lidar leaks through its gaps). Inner gaps wider than ``--join``
+   are kept: they are the maze's openings.
+4. Fit quality is printed: distance from every strong cell to the nearest wall centreline
+   (mean, 95th percentile, count farther than 2 cells), and every clearly free cell
+   (log-odds < -50) that a wall centreline crosses.
+5. The route (``--route`` points, or ``--square`` side) is checked: each straight leg must keep
+   ``--clearance`` [m] from every wall surface (centreline distance minus half the thickness).
+
+Nothing here is imported by the package; the output YAML is the deliverable.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+FREE_CLEAR = -50  # log-odds below which a cell is "clearly free" (the report)
+FREE_FIT = -20  # a fitted piece may not run through the middle of a cell freer than this
+TOL = 0.75  # inlier half-width of a wall line [cells]
+MAX_GAP = 3.0  # a run of inliers breaks at a gap longer than this [cells]
+MIN_RUN = 4  # fewest cells that make a wall piece
+PARALLEL_DEG = 25.0  # pieces closer than this in direction are "parallel"
+NEAR_HULL = 0.2  # a chain with every node this close to the hull is outer boundary [m]
+
+
+# ----------------------------------------------------------------------------- map
+
+
+@dataclass
+class GridMap:
+    cells: np.ndarray  # (H, W) int16 log-odds, row = y
+    origin: tuple[float, float]
+    res: float
+
+    def to_world(self, pts_cells: np.ndarray) -> np.ndarray:
+        """Cell coordinates (col, row as floats, cell centre = +0.5) -> metres."""
+        return np.asarray(pts_cells, float) * self.res + np.array(self.origin)
+
+    def to_cells(self, pts_world: np.ndarray) -> np.ndarray:
+        return (np.asarray(pts_world, float) - np.array(self.origin)) / self.res
+
+    def value_at(self, pts_world: np.ndarray) -> np.ndarray:
+        c = np.floor(self.to_cells(pts_world)).astype(int)
+        h, w = self.cells.shape
+        ok = (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
+        out = np.zeros(len(c), dtype=int)
+        out[ok] = self.cells[c[ok, 1], c[ok, 0]]
+        return out
+
+
+def load_map(path: Path) -> GridMap:
+    with open(path) as f:
+        header = f.readline().split()
+        ox, oy = float(header[0]), float(header[1])
+        width, height, res = int(header[2]), int(header[3]), float(header[4])
+        values = np.array(f.read().split(), dtype=np.int16)
+    if values.size != width * height:
+        raise SystemExit(f"{path}: expected {width * height} cells, got {values.size}")
+    return GridMap(values.reshape(height, width), (ox, oy), res)
+
+
+# ----------------------------------------------------------------------------- geometry
+
+
+def point_segment_distance(points: np.ndarray, segs: np.ndarray) -> np.ndarray:
+    """(N, M) distances from (N, 2) points to (M, 4) segments x1, y1, x2, y2."""
+    p = np.asarray(points, float)[:, None, :]
+    a = segs[None, :, 0:2]
+    d = segs[None, :, 2:4] - a
+    dd = np.maximum((d * d).sum(-1), 1e-12)
+    t = np.clip(((p - a) * d).sum(-1) / dd, 0.0, 1.0)
+    q = a + t[..., None] * d
+    return np.hypot(*(p - q).transpose(2, 0, 1))
+
+
+def segment_segment_distance(s: np.ndarray, segs: np.ndarray) -> np.ndarray:
+    """Distances from one segment s (4,) to (M, 4) segments (0 where they cross)."""
+    a, b = s[0:2], s[2:4]
+    d = np.minimum(point_segment_distance(np.array([a, b]), segs).min(0),
+                   point_segment_distance(segs[:, 0:2], s[None]).ravel())
+    d = np.minimum(d, point_segment_distance(segs[:, 2:4], s[None]).ravel())
+
+    def orient(p, q, r):
+        return np.sign((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
+                       - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
+
+    c, e = segs[:, 0:2], segs[:, 2:4]
+    cross = (orient(a, b, c) * orient(a, b, e) < 0) & (orient(c, e, a) * orient(c, e, b) < 0)
+    d[cross] = 0.0
+    return d
+
+
+def line_intersection(p, u, q, v):
+    """Intersection of the lines p + s u and q + t v, or None when parallel."""
+    den = u[0] * v[1] - u[1] * v[0]
+    if abs(den) < 1e-9:
+        return None
+    w = q - p
+    s = (w[0] * v[1] - w[1] * v[0]) / den
+    return p + s * u
+
+
+def unit(v):
+    v = np.asarray(v, float)
+    return v / max(float(np.hypot(*v)), 1e-12)
+
+
+# ----------------------------------------------------------------------------- extraction
+
+
+def strong_cells(grid: GridMap, threshold: int, min_cells: int):
+    """Strong cells (N, 2) as cell-centre coordinates, and the ones kept after despeckling."""
+    strong = grid.cells >= threshold
+    joined = cv2.dilate(strong.astype(np.uint8), np.ones((3, 3), np.uint8))
+    n, labels = cv2.connectedComponents(joined, connectivity=8)
+    counts = np.bincount(labels[strong], minlength=n)
+    keep_label = counts >= min_cells
+    keep_label[0] = False
+    rows, cols = np.nonzero(strong)
+    pts = np.column_stack([cols + 0.5, rows + 0.5])
+    kept = keep_label[labels[rows, cols]]
+    return pts, kept
+
+
+def line_candidates(pts: np.ndarray, count: int):
+    """The `count` strongest Hough peaks over (N, 2) points: [(normal angle, rho, votes)]."""
+    cands = []
+    for th in np.deg2rad(np.arange(0.0, 180.0, 0.5)):
+        rho = pts[:, 0] * math.cos(th) + pts[:, 1] * math.sin(th)
+        lo = math.floor(rho.min()) - 2
+        hist = np.bincount(np.floor(rho - lo).astype(int))
+        win = np.convolve(hist, np.ones(3, int), mode="same")
+        for k in np.nonzero(win >= MIN_RUN)[0]:
+            cands.append((int(win[k]), th, lo + k + 0.5))
+    cands.sort(reverse=True)
+    return [(th, rho, v) for v, th, rho in cands[:count]]
+
+
+def refine_line(pts: np.ndarray, th: float, rho: float):
+    """Best-supported run of inliers of a line, refitted by TLS: (centre, direction, run idx)."""
+    n = np.array([math.cos(th), math.sin(th)])
+    c = n * rho
+    run = np.zeros(0, int)
+    for _ in range(4):
+        d = np.array([-n[1], n[0]])
+        inl = np.nonzero(np.abs((pts - c) @ n) <= TOL)[0]
+        if len(inl) < 2:
+            return c, d, np.zeros(0, int)
+        run = inl[longest_run((pts[inl] - c) @ d, MAX_GAP)]
+        if len(run) < 2:
+            return c, d, run
+        p = pts[run]
+        c = p.mean(0)
+        _, _, vt = np.linalg.svd(p - c)
+        d = vt[0]
+        n = np.array([-d[1], d[0]])
+    return c, d, run
+
+
+def longest_run(t: np.ndarray, max_gap: float) -> np.ndarray:
+    """Indices (into t) of the most populous run of sorted t without a gap > max_gap."""
+    order = np.argsort(t)
+    ts = t[order]
+    breaks = np.nonzero(np.diff(ts) > max_gap)[0]
+    starts = np.r_[0, breaks + 1]
+    ends = np.r_[breaks + 1, len(ts)]
+    k = int(np.argmax(ends - starts))
+    return order[starts[k]:ends[k]]
+
+
+def free_cells_crossed(cells: np.ndarray, a: np.ndarray, b: np.ndarray,
+                       limit: int = FREE_CLEAR) -> np.ndarray:
+    """Positions t (cells from a, along a->b) of the free cells (log-odds < limit) whose central half
+    (within 0.25 cell of the centre, either axis) the segment a-b (cell coordinates) runs
+    through. Grazing a free cell next to a wall does not count."""
+    length = float(np.hypot(*(b - a)))
+    n = max(2, int(length / 0.05) + 1)
+    t = np.linspace(0.0, length, n)
+    p = a[None] + t[:, None] * unit(b - a)[None]
+    ij = np.floor(p).astype(int)
+    deep = (np.abs(p - ij - 0.5) <= 0.25).all(1)
+    h, w = cells.shape
+    ok = deep & (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+    free = np.zeros(n, bool)
+    free[ok] = cells[ij[ok, 1], ij[ok, 0]] < limit
+    if not free.any():
+        return np.zeros(0)
+    key = ij[:, 0] * 100003 + ij[:, 1]
+    return np.array([float(t[free & (key == k)].mean()) for k in np.unique(key[free])])
+
+
+def tls(p: np.ndarray):
+    """Centre and unit direction of the total-least-squares line through (N, 2) points."""
+    c = p.mean(0)
+    _, _, vt = np.linalg.svd(p - c)
+    return c, vt[0]
+
+
+def clean_run(cells: np.ndarray, pts: np.ndarray, run: np.ndarray, depth: int = 0):
+    """The best part of a run whose fitted segment crosses no clearly free cell: the run is
+    split at the free cells it crosses and each part refitted. Returns (c, d, run) or None."""
+    if len(run) < MIN_RUN:
+        return None
+    c, d = tls(pts[run])
+    t = (pts[run] - c) @ d
+    a, b = c + d * (t.min() - 0.5), c + d * (t.max() + 0.5)
+    crossed = free_cells_crossed(cells, a, b, FREE_FIT)
+    if len(crossed) == 0:
+        return c, d, run
+    if depth > 6:
+        return None
+    cut = t.min() - 0.5 + crossed[len(crossed) // 2]
+    best = None
+    for part in (run[t < cut], run[t > cut]):
+        got = clean_run(cells, pts, part, depth + 1)
+        if got is not None and (best is None or len(got[2]) > len(best[2])):
+            best = got
+    return best
+
+
+def extract_segments(cells: np.ndarray, pts: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, int]]:
+    """Wall pieces (a, b, support) in cell coordinates from strong cell centres."""
+    remaining = pts.copy()
+    pieces = []
+    while len(remaining) >= MIN_RUN:
+        best = None
+        for th, rho, _votes in line_candidates(remaining, 40):
+            _, _, run = refine_line(remaining, th, rho)
+            got = clean_run(cells, remaining, run)
+            if got is not None:
+                c, d, run = got
+                t = (remaining[run] - c) @ d
+                key = (len(run), t.max() - t.min())
+                if best is None or key > best[0]:
+                    best = (key, c, d, run)
+        if best is None:
+            break
+        _, c, d, run = best
+        n = np.array([-d[1], d[0]])
+        t = (remaining[run] - c) @ d
+        a = c + d * (t.min() - 0.5)
+        b = c + d * (t.max() + 0.5)
+        pieces.append((a, b, len(run)))
+        # remove the explained cells (a little wider than the inlier band)
+        tt = (remaining - c) @ d
+        off = (remaining - c) @ n
+        gone = (np.abs(off) <= TOL + 0.6) & (tt >= t.min() - 0.3) & (tt <= t.max() + 0.3)
+        gone[run] = True
+        remaining = remaining[~gone]
+    return pieces
+
+
+# ----------------------------------------------------------------------------- topology
+
+
+class Walls:
+    """Wall pieces as a graph: nodes are points [m], edges join two nodes."""
+
+    def __init__(self):
+        self.nodes: list[np.ndarray] = []
+        self.edges: list[list[int]] = []  # [i, j]
+        self.kind: list[str] = []  # "fit", "link", "close"
+
+    def add_node(self, p) -> int:
+        self.nodes.append(np.asarray(p, float))
+        return len(self.nodes) - 1
+
+    def add_edge(self, i, j, kind) -> None:
+        if i != j:
+            self.edges.append([i, j])
+            self.kind.append(kind)
+
+    def degree(self) -> np.ndarray:
+        deg = np.zeros(len(self.nodes), int)
+        for i, j in self.edges:
+            deg[i] += 1
+            deg[j] += 1
+        return deg
+
+    def merge(self, keep: int, drop: int) -> None:
+        for e in self.edges:
+            e[0] = keep if e[0] == drop else e[0]
+            e[1] = keep if e[1] == drop else e[1]
+        keep_edges = [k for k, e in enumerate(self.edges) if e[0] != e[1]]
+        self.edges = [self.edges[k] for k in keep_edges]
+        self.kind = [self.kind[k] for k in keep_edges]
+
+    def segments(self) -> np.ndarray:
+        return np.array([np.r_[self.nodes[i], self.nodes[j]] for i, j in self.edges]).reshape(-1, 4)
+
+    def direction_at(self, node: int) -> np.ndarray:
+        """Unit direction pointing out of a degree-1 node along its edge."""
+        for i, j in self.edges:
+            if i == node:
+                return unit(self.nodes[i] - self.nodes[j])
+            if j == node:
+                return unit(self.nodes[j] - self.nodes[i])
+        raise ValueError(node)
+
+    def other_end(self, node: int) -> int:
+        for i, j in self.edges:
+            if i == node:
+                return j
+            if j == node:
+                return i
+        raise ValueError(node)
+
+    def chains(self, subset=None) -> list[tuple[list[int], bool]]:
+        """Edges (all, or the indices in `subset`) as chains of node ids: (nodes, closed).
+        Chains break at nodes of degree != 2 (counted within the subset)."""
+        subset = range(len(self.edges)) if subset is None else subset
+        deg = np.zeros(len(self.nodes), int)
+        adj: dict[int, list[int]] = {}
+        for k in subset:
+            i, j = self.edges[k]
+            deg[i] += 1
+            deg[j] += 1
+            adj.setdefault(i, []).append(k)
+            adj.setdefault(j, []).append(k)
+        used = {k: False for k in subset}
+        out = []
+
+        def walk(start, k):
+            seq = [start]
+            node = start
+            while True:
+                used[k] = True
+                i, j = self.edges[k]
+                node = j if i == node else i
+                seq.append(node)
+                if deg[node] != 2:
+                    return seq, False
+                nxt = [e for e in adj[node] if not used[e]]
+                if not nxt:
+                    return seq, seq[0] == seq[-1]
+                k = nxt[0]
+
+        for n in range(len(self.nodes)):
+            if n in adj and deg[n] != 2:
+                for k in adj[n]:
+                    if not used[k]:
+                        out.append(walk(n, k))
+        for k in subset:
+            if not used[k]:
+                out.append(walk(self.edges[k][0], k))
+        return out
+
+    def chain_edges(self, nodes: list[int]) -> list[int]:
+        out = []
+        for a, b in zip(nodes[:-1], nodes[1:]):
+            out.append(next(k for k, e in enumerate(self.edges) if sorted(e) == sorted([a, b])))
+        return out
+
+    def outer_ring(self) -> list[int] | None:
+        """Node ids of the outer face of the (planar) wall graph, walked once around, or None
+        when the walk does not come back to its start edge. Walls that hang off the ring on its
+        outside are walked out and back and are left out of the ring."""
+        adj: dict[int, list[int]] = {}
+        for i, j in self.edges:
+            adj.setdefault(i, []).append(j)
+            adj.setdefault(j, []).append(i)
+        if not adj:
+            return None
+        pts = self.nodes
+        start = min(adj, key=lambda n: (pts[n][0], pts[n][1]))
+
+        def ang(a, b):
+            d = pts[b] - pts[a]
+            return math.atan2(d[1], d[0])
+
+        # arrive at the leftmost node "from the left", then always take the sharpest left turn
+        # (the first neighbour clockwise from the way back): that keeps the outside on the left
+        prev_dir = math.pi
+        walk = [start]
+        node, back = start, prev_dir
+        first_edge = None
+        for _ in range(4 * len(self.edges) + 4):
+            best, best_turn = None, None
+            for nb in adj[node]:
+                turn = (back - ang(node, nb)) % (2 * math.pi)
+                if turn < 1e-9:
+                    turn = 2 * math.pi  # going straight back is the last resort
+                if best_turn is None or turn < best_turn:
+                    best, best_turn = nb, turn
+            edge = (node, best)
+            if first_edge is None:
+                first_edge = edge
+            elif edge == first_edge:
+                walk.pop()
+                # drop out-and-back spurs (cyclic): ... a b a ... -> ... a ...
+                changed = True
+                while changed and len(walk) > 2:
+                    changed = False
+                    m = len(walk)
+                    for k in range(m):
+                        if walk[(k - 1) % m] == walk[(k + 1) % m]:
+                            for i in sorted({k, (k + 1) % m}, reverse=True):
+                                del walk[i]
+                            changed = True
+                            break
+                return walk + [walk[0]]
+            back = ang(best, node)
+            node = best
+            walk.append(node)
+        return None
+
+
+def _angle(u, v) -> float:
+    """Angle between two undirected directions [deg], 0..90."""
+    return math.degrees(math.acos(min(1.0, abs(float(u @ v)))))
+
+
+def _hops(w: Walls, a: int, b: int, limit: int) -> int:
+    """Graph distance from node a to b in edges, or limit + 1 when farther."""
+    frontier, seen = {a}, {a}
+    for hop in range(1, limit + 1):
+        nxt = set()
+        for i, j in w.edges:
+            if i in frontier and j not in seen:
+                nxt.add(j)
+            if j in frontier and i not in seen:
+                nxt.add(i)
+        if b in nxt:
+            return hop
+        seen |= nxt
+        frontier = nxt
+    return limit + 1
+
+
+def build_walls(pieces_m: list[tuple[np.ndarray, np.ndarray]], join: float) -> Walls:
+    """Join fitted pieces [m] into a connected wall graph.
+
+    1. Corners and steps: two piece ends meet at the intersection of their lines when each
+       needs to grow by at most 2 x `join` (or shrink by at most `join`) to get there; nearly
+       parallel ends closer than `join` (a step of a SLAM-drifted wall) get a short connecting
+       wall. Cheapest joins first; each end joins once.
+    2. Junctions closer than `join` to each other that are not already neighbours are linked
+       (a corner drawn twice by SLAM drift).
+    3. T junctions: a free end is grown or cut along its own line onto a wall crossing within
+       `join`, or linked to a junction within `join`.
+    """
+    w = Walls()
+    for a, b in pieces_m:
+        w.add_edge(w.add_node(a), w.add_node(b), "fit")
+    n_ends = len(w.nodes)
+    lengths = [float(np.hypot(*(b - a))) for a, b in pieces_m]
+
+    def outward(i):  # direction from the piece's other end through end i
+        a, b = pieces_m[i // 2]
+        return unit(b - a) if i % 2 else unit(a - b)
+
+    # 1. corners and steps
+    cands = []
+    for i in range(n_ends):
+        for j in range(i + 1, n_ends):
+            if i // 2 == j // 2:
+                continue
+            e, f, ue, uf = w.nodes[i], w.nodes[j], outward(i), outward(j)
+            if _angle(ue, uf) >= PARALLEL_DEG:
+                x = line_intersection(e, ue, f, uf)
+                se, sf = float((x - e) @ ue), float((x - f) @ uf)
+                if (-min(join, lengths[i // 2] / 2) <= se <= 2 * join
+                        and -min(join, lengths[j // 2] / 2) <= sf <= 2 * join):
+                    cands.append((abs(se) + abs(sf), i, j, x))
+            else:
+                dist = float(np.hypot(*(e - f)))
+                if dist > join:
+                    continue
+                # a step continues the wall; a parallel piece alongside (overlapping) does not
+                ai, bi = pieces_m[i // 2]
+                aj, bj = pieces_m[j // 2]
+                ti = sorted([float(ai @ ue), float(bi @ ue)])
+                tj = sorted([float(aj @ ue), float(bj @ ue)])
+                overlap = min(ti[1], tj[1]) - max(ti[0], tj[0])
+                if overlap <= 0.5 * min(lengths[i // 2], lengths[j // 2]):
+                    cands.append((dist, i, j, None))
+    used: set[int] = set()
+    paired: set[tuple[int, int]] = set()
+    alias = list(range(n_ends))
+    for _cost, i, j, x in sorted(cands, key=lambda c: c[0]):
+        pair = (i // 2, j // 2)
+        if i in used or j in used or pair in paired:
+            continue
+        used |= {i, j}
+        paired.add(pair)
+        if x is None:
+            w.add_edge(i, j, "link")
+        else:
+            w.nodes[i] = x
+            w.merge(i, j)
+            alias[j] = i
+
+    # 2. junctions drawn twice
+    deg = w.degree()
+    live = sorted({n for e in w.edges for n in e})
+    junctions = [n for n in live if deg[n] >= 2]
+    close_pairs = sorted((float(np.hypot(*(w.nodes[a] - w.nodes[b]))), a, b)
+                         for k, a in enumerate(junctions) for b in junctions[k + 1:])
+    for dist, a, b in close_pairs:
+        if dist <= join and _hops(w, a, b, 3) > 3:
+            w.add_edge(a, b, "link")
+
+    # 3. T junctions
+    for n in live:
+        if w.degree()[n] != 1:
+            continue
+        p, u = w.nodes[n], w.direction_at(n)
+        best = None
+        for k, (i, j) in enumerate(w.edges):
+            if n in (i, j) or w.other_end(n) in (i, j):
+                continue
+            a, b = w.nodes[i], w.nodes[j]
+            if _angle(u, unit(b - a)) < PARALLEL_DEG:
+                continue
+            x = line_intersection(p, u, a, unit(b - a))
+            s_ = float((x - p) @ u)
+            t = float((x - a) @ (b - a)) / max(float((b - a) @ (b - a)), 1e-12)
+            if 0.0 <= t <= 1.0 and -join <= s_ <= join and (best is None or abs(s_) < best[0]):
+                best = (abs(s_), k, x)
+        if best is not None:
+            _, k, x = best
+            i, j = w.edges[k]
+            kind = w.kind[k]
+            del w.edges[k]
+            del w.kind[k]
+            w.nodes[n] = x
+            w.add_edge(i, n, kind)
+            w.add_edge(n, j, kind)
+            continue
+        deg = w.degree()
+        near = [(float(np.hypot(*(w.nodes[m] - p))), m) for m in live
+                if m != n and deg[m] >= 2 and _hops(w, n, m, 2) > 2]
+        near = [c for c in near if c[0] <= join]
+        if near:
+            w.add_edge(n, min(near)[1], "link")
+    return w
+
+
+def close_outer(w: Walls, max_gap: float, near: float) -> list[str]:
+    """Close the arena's outer boundary: join free wall ends that lie on the convex hull of the
+    walls, nearest pairs first, at the corner where their lines meet (or by a straight wall)."""
+    notes = []
+    pts = np.array(w.nodes, np.float32)
+    used = sorted({n for e in w.edges for n in e})
+    hull = cv2.convexHull(pts[used])
+
+    def hull_dist(p):
+        return abs(cv2.pointPolygonTest(hull, (float(p[0]), float(p[1])), True))
+
+    while True:
+        deg = w.degree()
+        free = [n for n in range(len(w.nodes)) if deg[n] == 1 and hull_dist(w.nodes[n]) <= near]
+        best = None
+        for e in free:
+            for f in free:
+                if e < f and w.other_end(e) != f:
+                    dist = float(np.hypot(*(w.nodes[e] - w.nodes[f])))
+                    mid = (w.nodes[e] + w.nodes[f]) / 2
+                    if dist <= max_gap and hull_dist(mid) <= near and (best is None or dist < best[0]):
+                        best = (dist, e, f)
+        if best is None:
+            if free:
+                notes.append(f"{len(free)} free wall ends left on the outer boundary")
+            return notes
+        dist, e, f = best
+        ue, uf = w.direction_at(e), w.direction_at(f)
+        angle = math.degrees(math.acos(min(1.0, abs(float(ue @ uf)))))
+        x = line_intersection(w.nodes[e], ue, w.nodes[f], uf) if angle >= PARALLEL_DEG else None
+        ahead = x is not None and (x - w.nodes[e]) @ ue > -0.05 and (x - w.nodes[f]) @ uf > -0.05
+        if ahead and max(np.hypot(*(x - w.nodes[e])), np.hypot(*(x - w.nodes[f]))) <= max_gap:
+            notes.append(f"closed a {dist:.2f} m gap in the outer boundary at the corner "
+                         f"({x[0]:.2f}, {x[1]:.2f})")
+            w.nodes[e] = x
+            w.merge(e, f)
+        else:
+            notes.append(f"closed a {dist:.2f} m gap in the outer boundary between "
+                         f"({w.nodes[e][0]:.2f}, {w.nodes[e][1]:.2f}) and "
+                         f"({w.nodes[f][0]:.2f}, {w.nodes[f][1]:.2f})")
+            w.add_edge(e, f, "close")
+
+
+def simplify(w: Walls, tol: float) -> None:
+    """Drop degree-2 nodes whose removal moves the wall by less than tol [m] (collinear joins)."""
+    changed = True
+    while changed:
+        changed = False
+        deg = w.degree()
+        for n in range(len(w.nodes)):
+            if deg[n] != 2:
+                continue
+            ks = [k for k, e in enumerate(w.edges) if n in e]
+            if len(ks) != 2:
+                continue
+            a = [x for x in w.edges[ks[0]] if x != n][0]
+            b = [x for x in w.edges[ks[1]] if x != n][0]
+            if a == b:
+                continue
+            seg = np.r_[w.nodes[a], w.nodes[b]][None]
+            if point_segment_distance(w.nodes[n][None], seg)[0, 0] < tol:
+                kind = "fit" if "fit" in (w.kind[ks[0]], w.kind[ks[1]]) else w.kind[ks[0]]
+                for k in sorted(ks, reverse=True):
+                    del w.edges[k]
+                    del w.kind[k]
+                w.add_edge(a, b, kind)
+                changed = True
+                break
+
+
+def wall_entries(w: Walls) -> list[tuple[list[np.ndarray], bool]]:
+    """The walls as YAML entries (points, closed): the outer boundary first, as one closed ring,
+    then the inner walls as chains, longest first."""
+    ring = w.outer_ring()
+    entries = []
+    rest = list(range(len(w.edges)))
+    if ring is not None and len(ring) > 3:
+        ring_edges = set(w.chain_edges(ring))
+        entries.append(([w.nodes[n] for n in ring], True))
+        rest = [k for k in rest if k not in ring_edges]
+    inner = w.chains(rest)
+    inner.sort(key=lambda ch: -sum(np.hypot(*(w.nodes[a] - w.nodes[b]))
+                                   for a, b in zip(ch[0][:-1], ch[0][1:])))
+    entries += [([w.nodes[n] for n in nodes], closed) for nodes, closed in inner]
+    return entries
+
+
+# ----------------------------------------------------------------------------- checks
+
+
+def fit_report(grid: GridMap, pts_cells: np.ndarray, segs: np.ndarray) -> dict:
+    pts = grid.to_world(pts_cells)
+    dist = point_segment_distance(pts, segs).min(1)
+    return {
+        "n": len(pts),
+        "mean": float(dist.mean()),
+        "p95": float(np.percentile(dist, 95)),
+        "max": float(dist.max()),
+        "far": int((dist > 2 * grid.res).sum()),
+        "far_pts": pts[dist > 2 * grid.res],
+    }
+
+
+def free_crossings(grid: GridMap, segs: np.ndarray) -> list[tuple[int, int]]:
+    """(wall index, number of clearly free cells whose central half its centreline crosses)."""
+    out = []
+    for k, s in enumerate(segs):
+        a, b = grid.to_cells(s[0:2]), grid.to_cells(s[2:4])
+        bad = len(free_cells_crossed(grid.cells, a, b))
+        if bad:
+            out.append((k, bad))
+    return out
+
+
+def clearance(p, q, segs, half_thickness) -> float:
+    """Smallest distance from the leg p->q to any wall surface [m]."""
+    s = np.r_[p, q].astype(float)
+    if np.allclose(s[:2], s[2:]):
+        return float(point_segment_distance(s[None, :2], segs).min() - half_thickness)
+    return float(segment_segment_distance(s, segs).min() - half_thickness)
+
+
+def wall_thickness(grid: GridMap, pts_cells: np.ndarray, segs: np.ndarray) -> float:
+    """Median over long walls of (strong cells explained x cell area) / length [m]."""
+    pts = grid.to_world(pts_cells)
+    dist = point_segment_distance(pts, segs)
+    near = dist.argmin(1)
+    ok = dist.min(1) <= 2 * grid.res
+    est = []
+    for k, s in enumerate(segs):
+        length = float(np.hypot(s[2] - s[0], s[3] - s[1]))
+        if length >= 0.3:
+            est.append(((near == k) & ok).sum() * grid.res ** 2 / length)
+    return float(np.median(est)) if est else 0.03
+
+
+# ----------------------------------------------------------------------------- output
+
+
+def fmt(v: float) -> str:
+    r = round(float(v), 3)
+    return repr(0.0 if r == 0 else r)
+
+
+def pt(p) -> str:
+    return f"[{fmt(p[0])}, {fmt(p[1])}]"
+
+
+def write_yaml(path: Path, args, w: Walls, thickness: float, start, places, checkpoints,
+               report: dict, map_name: str) -> int:
+    lines = [
+        f"# {args.name}: built-in sim2d world, generated by tools/measure_arena.py (do not edit the walls",
+        "# by hand; regenerate them). The walls are straight segments fitted to the strongly occupied",
+        f"# cells (log-odds >= {args.threshold}) of the course's SLAM map {map_name}; coordinates are that",
+        "# map's world frame (SLAM origin = where the robot started), metres, rounded to 1 mm.",
+        f"# Fit: {report['n']} strong cells, mean distance to the nearest wall centreline "
+        f"{report['mean'] * 1000:.1f} mm,",
+        f"# 95th percentile {report['p95'] * 1000:.1f} mm, {report['far']} cells farther than 2 cells.",
+        "# Regenerate with:",
+    ]
+    for ln in args.command_line:
+        lines.append(f"#   {ln}")
+    lines += [
+        f"world: {args.name}",
+        f"description: {quote(args.description)}",
+        f"source: {quote(args.source)}",
+        f"wall_thickness: {fmt(thickness)}",
+        f"start: [{fmt(start[0])}, {fmt(start[1])}, {fmt(start[2])}]",
+        "walls:",
+    ]
+    n_walls = 0
+    for p, closed in wall_entries(w):
+        if len(p) == 2:
+            lines.append(f"  - segment: [{pt(p[0])}, {pt(p[1])}]")
+        else:
+            lines.append(f"  - polyline: [{', '.join(pt(q) for q in p)}]"
+                         + ("    # closed" if closed else ""))
+        n_walls += len(p) - 1
+    lines.append("places:")
+    for name, pose in places.items():
+        lines.append(f"  {name}: [{', '.join(fmt(v) for v in pose)}]")
+    lines.append(f"checkpoints: [{', '.join(checkpoints)}]")
+    path.write_text("\n".join(lines) + "\n")
+    return n_walls
+
+
+def quote(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def draw(path: Path, grid: GridMap, w: Walls, route, names, far_pts, scale: int = 8) -> None:
+    segs = w.segments()
+    lo = segs.reshape(-1, 2).min(0) - 0.15
+    hi = segs.reshape(-1, 2).max(0) + 0.15
+    c0, r0 = np.floor(grid.to_cells(lo)).astype(int)
+    c1, r1 = np.ceil(grid.to_cells(hi)).astype(int)
+    sub = grid.cells[r0:r1, c0:c1].astype(float)
+    gray = np.where(sub < 0, 255 - (-sub / 127) * 25, 150 - (sub / 127) * 150)
+    gray[sub == 0] = 185
+    img = cv2.resize(np.clip(gray, 0, 255).astype(np.uint8)[::-1], None, fx=scale, fy=scale,
+                     interpolation=cv2.INTER_NEAREST)
+    img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+    height = img.shape[0]
+
+    def px(p):
+        c = grid.to_cells(np.asarray(p, float)) - np.array([c0, r0])
+        return int(round(c[0] * scale)), int(round(height - c[1] * scale))
+
+    # 0.5 m grid
+    for gx in np.arange(math.ceil(lo[0] * 2) / 2, hi[0], 0.5):
+        cv2.line(img, px((gx, lo[1])), px((gx, hi[1])), (200, 220, 200), 1)
+        cv2.putText(img, f"{gx:g}", px((gx + 0.01, hi[1] - 0.06)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (60, 120, 60), 1)
+    for gy in np.arange(math.ceil(lo[1] * 2) / 2, hi[1], 0.5):
+        cv2.line(img, px((lo[0], gy)), px((hi[0], gy)), (200, 220, 200), 1)
+        cv2.putText(img, f"{gy:g}", px((lo[0] + 0.01, gy + 0.01)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (60, 120, 60), 1)
+    colours = [(0, 0, 230), (0, 160, 0), (200, 0, 200), (0, 140, 255), (160, 120, 0), (0, 200, 200)]
+    for ci, (nodes, _closed) in enumerate(wall_entries(w)):
+        col = colours[ci % len(colours)]
+        for a, b in zip(nodes[:-1], nodes[1:]):
+            cv2.line(img, px(a), px(b), col, 2)
+        for n in nodes:
+            cv2.circle(img, px(n), 3, col, -1)
+    for k, kind in enumerate(w.kind):  # closures dashed-looking: thin yellow over the colour
+        if kind == "close":
+            i, j = w.edges[k]
+            cv2.line(img, px(w.nodes[i]), px(w.nodes[j]), (0, 255, 255), 1)
+    for p in far_pts:
+        cv2.circle(img, px(p), 5, (0, 0, 255), 1)
+    if route is not None and len(route) > 1:
+        for a, b in zip(route[:-1], route[1:]):
+            cv2.arrowedLine(img, px(a), px(b), (255, 90, 0), 2, tipLength=0.04)
+        for p, name in zip(route, names):
+            cv2.circle(img, px(p), 5, (255, 90, 0), -1)
+            q = px(p)
+            cv2.putText(img, name, (q[0] + 6, q[1] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (180, 40, 0), 1)
+    cv2.imwrite(str(path), img)
+
+
+# ----------------------------------------------------------------------------- main
+
+
+def parse_route(text: str) -> list[tuple[float, float]]:
+    return [tuple(float(v) for v in item.split(",")) for item in text.split()]
+
+
+def square_route(side: float, segs: np.ndarray, half: float, need: float, start):
+    """The course's square (start, +x, then left turns) shifted by the smallest offset that keeps
+    every leg, and the legs from/to the start, `need` clear of the walls."""
+    base = np.array([[0, 0], [side, 0], [side, side], [0, side]], float)
+    best = None
+    for dx in np.arange(-2.0, 2.0001, 0.05):
+        for dy in np.arange(-2.0, 2.0001, 0.05):
+            corners = base + [dx, dy]
+            route = [start, *corners[1:], corners[0]]
+            if not np.allclose(corners[0], start):
+                route = [start, *corners, start]
+            gaps = [clearance(a, b, segs, half) for a, b in zip(route[:-1], route[1:])]
+            if min(gaps) >= need:
+                key = (round(math.hypot(dx, dy), 3), -min(gaps))
+                if best is None or key < best[0]:
+                    best = (key, (round(dx, 3), round(dy, 3)), corners)
+    return best
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("map", type=Path, help="botlab .map occupancy grid")
+    ap.add_argument("--name", required=True, help="world name")
+    ap.add_argument("--out", type=Path, required=True, help="YAML world to write")
+    ap.add_argument("--picture", type=Path, help="overlay PNG to write (map gray, walls colour)")
+    ap.add_argument("--threshold", type=int, default=64, help="log-odds of a strong cell (64)")
+    ap.add_argument("--min-cells", type=int, default=8, help="smallest wall component kept (8)")
+    ap.add_argument("--join", type=float, default=0.15,
+                    help="join wall ends closer than this [m] (0.15; real openings are wider)")
+    ap.add_argument("--close-gap", type=float, default=0.8,
+                    help="largest gap closed in the outer boundary [m] (0.8)")
+    ap.add_argument("--thickness", type=float, help="wall thickness [m] (default: measured)")
+    ap.add_argument("--start", default="0,0,0", help="start pose x,y,theta (0,0,0)")
+    ap.add_argument("--route", help="checkpoints after home, 'x,y x,y ...'; the route returns home")
+    ap.add_argument("--square", type=float, help="route: the course's square of this side [m]")
+    ap.add_argument("--clearance", type=float, default=0.12, help="required leg clearance [m]")
+    ap.add_argument("--description", help="world description")
+    ap.add_argument("--source", help="where the map came from")
+    args = ap.parse_args(argv)
+    args.command_line = [" ".join([".venv/bin/python tools/measure_arena.py", *map(_sh, sys.argv[1:] if argv is None else argv)])]
+    map_name = args.map.name
+    args.source = args.source or (
+        f"walls fitted by tools/measure_arena.py to the course map {map_name} "
+        "(yi-cheng-liu/mbot @ 33c4e5ba, mbot_example_logs/botlab/)")
+
+    grid = load_map(args.map)
+    pts, kept = strong_cells(grid, args.threshold, args.min_cells)
+    print(f"{map_name}: {len(pts)} strong cells (>= {args.threshold}), "
+          f"{(~kept).sum()} dropped as speckle")
+    pieces = extract_segments(grid.cells, pts[kept])
+    print(f"  {len(pieces)} straight pieces fitted")
+    pieces_m = [(grid.to_world(a), grid.to_world(b)) for a, b, _ in pieces]
+    w = build_walls(pieces_m, args.join)
+    for note in close_outer(w, args.close_gap, NEAR_HULL):
+        print("  " + note)
+    simplify(w, 0.25 * grid.res)
+    segs = w.segments()
+
+    rep_all = fit_report(grid, pts, segs)
+    rep_kept = fit_report(grid, pts[kept], segs)
+    for label, rep in (("all strong cells", rep_all), ("kept (non-speckle)", rep_kept)):
+        print(f"  fit, {label} ({rep['n']}): mean {rep['mean'] * 1000:.1f} mm, "
+              f"p95 {rep['p95'] * 1000:.1f} mm, max {rep['max'] * 1000:.1f} mm, "
+              f"{rep['far']} farther than 2 cells")
+    crossings = free_crossings(grid, segs)
+    total = sum(c for _, c in crossings)
+    print(f"  clearly free cells (< {FREE_CLEAR}) crossed by wall centrelines: {total}"
+          + (f" on walls {[(k, w.kind[k], c) for k, c in crossings]}" if total else ""))
+    measured = wall_thickness(grid, pts[kept], segs)
+    thickness = args.thickness if args.thickness else round(measured / 0.005) * 0.005
+    print(f"  wall thickness: measured {measured * 1000:.0f} mm, using {thickness:.3f} m")
+    half = thickness / 2
+
+    start = tuple(float(v) for v in args.start.split(","))
+    start_clear = float(point_segment_distance(np.array([start[:2]]), segs).min() - half)
+    print(f"  start ({start[0]}, {start[1]}): map value {grid.value_at(np.array([start[:2]]))[0]}, "
+          f"clearance {start_clear:.3f} m")
+    places = {"home": start}
+    names: list[str] = []
+    route_pts = [start[:2]]
+    if args.square:
+        best = square_route(args.square, segs, half, args.clearance, start[:2])
+        if best is None:
+            raise SystemExit("no shift of the square keeps the route clear")
+        (_, shift, corners) = best
+        print(f"  square of {args.square} m shifted by {shift} m")
+        args.shift = shift
+        pts_route = [tuple(c) for c in corners[1:]] + [tuple(corners[0])]
+        if not np.allclose(corners[0], start[:2]):
+            pts_route = [tuple(c) for c in corners] + [tuple(start[:2])]
+    elif args.route:
+        pts_route = parse_route(args.route) + [tuple(start[:2])]
+    else:
+        pts_route = []
+    for k, p in enumerate(pts_route):
+        if np.allclose(p, start[:2]):
+            names.append("home")
+            continue
+        for name, q in places.items():  # a point visited twice keeps its name
+            if np.allclose(q[:2], p):
+                names.append(name)
+                break
+        else:
+            name = f"cp{len(places)}"
+            places[name] = (round(p[0], 3), round(p[1], 3))
+            names.append(name)
+        route_pts.append(p)
+    route_pts = [start[:2]] + [places[n][:2] for n in names]
+    worst = math.inf
+    for k, (a, b) in enumerate(zip(route_pts[:-1], route_pts[1:])):
+        c = clearance(a, b, segs, half)
+        worst = min(worst, c)
+        src = "home" if k == 0 else names[k - 1]
+        print(f"  leg {k + 1}: {src} -> {names[k]} ({fmt(a[0])}, {fmt(a[1])}) -> "
+              f"({fmt(b[0])}, {fmt(b[1])}): clearance {c:.3f} m")
+    if pts_route and worst < args.clearance:
+        print(f"  WARNING: a leg is closer than {args.clearance} m to a wall")
+
+    if not args.description:
+        args.description = f"ROB 550 BotLab {args.name} arena, walls measured from the course map"
+    n_walls = write_yaml(args.out, args, w, thickness, start, places, names, rep_all, map_name)
+    print(f"  wrote {args.out}: {n_walls} straight walls in {len(wall_entries(w))} entries")
+    if args.picture:
+        draw(args.picture, grid, w, route_pts if pts_route else None,
+             ["home", *names], rep_all["far_pts"])
+        print(f"  wrote {args.picture}")
+    return 0
+
+
+def _sh(s: str) -> str:
+    return s if all(ch.isalnum() or ch in "-_./,=:" for ch in s) else "'" + s.replace("'", "'\\''") + "'"
+
+
+if __name__ == "__main__":
+    sys.exit(main())
