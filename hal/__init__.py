@@ -47,10 +47,10 @@ def connect(backend: str, limits: Limits | None = None, watchdog: bool | None = 
     return robot
 
 
-def check_backend(robot: Robot):
+def check_backend(robot: Robot, close: bool = True, raise_on_failure: bool = True):
     """Run the conformance checks on a connected robot (see `hal.checks`)."""
     from .checks import check_backend as _check
-    return _check(robot)
+    return _check(robot, close=close, raise_on_failure=raise_on_failure)
 
 
 __all__ = ["BACKENDS", "Clock", "HalError", "Limits", "NotConnectedError", "NotSupportedError", "Robot",

@@ -33,6 +33,8 @@ from .mbot import Drivetrain, FirmwareOdometry, MBotParams, NormalStream
 from .world import World, polygon_edges
 
 WALL, ROBOT, CRATE = 1, 2, 3
+#: Collision category bit of crates on the floor: a carried (raised) crate passes over them.
+CRATE_CATEGORY = 0b100
 GRAVITY = 9.80665  # [m/s^2]
 
 
@@ -188,6 +190,7 @@ class Simulator:
         body.angle = crate.theta
         shape = pymunk.Poly.create_box(body, (crate.size, crate.size))
         shape.collision_type = CRATE
+        shape.filter = pymunk.ShapeFilter(categories=CRATE_CATEGORY)
         shape.friction = 0.5
         # Floor friction: a velocity-only pivot and gear to the static body, force-bounded.
         pivot = pymunk.PivotJoint(space.static_body, body, (0.0, 0.0), (0.0, 0.0))
@@ -295,7 +298,7 @@ class Simulator:
                      for dx, dy in ((half, half), (-half, half), (-half, -half), (half, -half))]
             shape = pymunk.Poly(self.body, verts)
             shape.collision_type = ROBOT
-            shape.filter = pymunk.ShapeFilter(categories=0b10, mask=0b01)   # not against crates
+            shape.filter = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ CRATE_CATEGORY)
             self._space.add(shape)
             self._carried_shape = shape
             self._carried_offset = (local.x, local.y, rel)
