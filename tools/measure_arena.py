@@ -58,8 +58,9 @@ FREE_CLEAR = -50  # log-odds below which a cell is "clearly free" (the report)
 FREE_FIT = -20  # a fitted piece may not run through the middle of a cell freer than this
 TOL = 0.75  # inlier half-width of a wall line [cells]
 MAX_GAP = 3.0  # a run of inliers breaks at a gap longer than this [cells]
-MIN_RUN = 4  # fewest cells that make a wall piece
+MIN_RUN = 3  # fewest cells that make a wall piece
 PARALLEL_DEG = 25.0  # pieces closer than this in direction are "parallel"
+PRUNE_TOL = 2.0  # a piece whose cells are all this close to other pieces is dropped [cells]
 NEAR_HULL = 0.2  # a chain with every node this close to the hull is outer boundary [m]
 
 
@@ -163,17 +164,34 @@ def strong_cells(grid: GridMap, threshold: int, min_cells: int):
 
 
 def line_candidates(pts: np.ndarray, count: int):
-    """The `count` strongest Hough peaks over (N, 2) points: [(normal angle, rho, votes)]."""
+    """Up to `count` distinct Hough peaks over (N, 2) points, strongest first:
+    [(normal angle, rho, votes)]; peaks within 3 deg and 2 cells of a stronger one are dropped."""
     cands = []
     for th in np.deg2rad(np.arange(0.0, 180.0, 0.5)):
         rho = pts[:, 0] * math.cos(th) + pts[:, 1] * math.sin(th)
         lo = math.floor(rho.min()) - 2
         hist = np.bincount(np.floor(rho - lo).astype(int))
         win = np.convolve(hist, np.ones(3, int), mode="same")
-        for k in np.nonzero(win >= MIN_RUN)[0]:
+        padded = np.r_[0, win, 0]
+        peak = (win >= MIN_RUN) & (win >= padded[:-2]) & (win >= padded[2:])
+        for k in np.nonzero(peak)[0]:
             cands.append((int(win[k]), th, lo + k + 0.5))
-    cands.sort(reverse=True)
-    return [(th, rho, v) for v, th, rho in cands[:count]]
+    cands.sort(key=lambda c: -c[0])
+    out = []
+    for v, th, rho in cands:
+        dup = False
+        for _, th2, rho2 in out:
+            dth = abs(th - th2)
+            if min(dth, math.pi - dth) <= math.radians(3.0):
+                r2 = rho2 if dth <= math.pi / 2 else -rho2
+                if abs(rho - r2) <= 2.0:
+                    dup = True
+                    break
+        if not dup:
+            out.append((v, th, rho))
+            if len(out) >= count:
+                break
+    return [(th, rho, v) for v, th, rho in out]
 
 
 def refine_line(pts: np.ndarray, th: float, rho: float):
@@ -264,7 +282,7 @@ def extract_segments(cells: np.ndarray, pts: np.ndarray) -> list[tuple[np.ndarra
     pieces = []
     while len(remaining) >= MIN_RUN:
         best = None
-        for th, rho, _votes in line_candidates(remaining, 40):
+        for th, rho, _votes in line_candidates(remaining, 60):
             _, _, run = refine_line(remaining, th, rho)
             got = clean_run(cells, remaining, run)
             if got is not None:
@@ -287,6 +305,7 @@ def extract_segments(cells: np.ndarray, pts: np.ndarray) -> list[tuple[np.ndarra
         gone = (np.abs(off) <= TOL + 0.6) & (tt >= t.min() - 0.3) & (tt <= t.max() + 0.3)
         gone[run] = True
         remaining = remaining[~gone]
+    extract_segments.leftover = remaining
     return pieces
 
 
@@ -408,8 +427,9 @@ class Walls:
             d = pts[b] - pts[a]
             return math.atan2(d[1], d[0])
 
-        # arrive at the leftmost node "from the left", then always take the sharpest left turn
-        # (the first neighbour clockwise from the way back): that keeps the outside on the left
+        # arrive at the leftmost node "from the left", then always take the sharpest right turn
+        # (the first neighbour counter-clockwise from the way back): the walk goes round the
+        # walls counter-clockwise with the outside on its right (needs a planar graph)
         prev_dir = math.pi
         walk = [start]
         node, back = start, prev_dir
@@ -417,7 +437,7 @@ class Walls:
         for _ in range(4 * len(self.edges) + 4):
             best, best_turn = None, None
             for nb in adj[node]:
-                turn = (back - ang(node, nb)) % (2 * math.pi)
+                turn = (ang(node, nb) - back) % (2 * math.pi)
                 if turn < 1e-9:
                     turn = 2 * math.pi  # going straight back is the last resort
                 if best_turn is None or turn < best_turn:
@@ -550,9 +570,11 @@ def build_walls(pieces_m: list[tuple[np.ndarray, np.ndarray]], join: float) -> W
             if n in (i, j) or w.other_end(n) in (i, j):
                 continue
             a, b = w.nodes[i], w.nodes[j]
-            if _angle(u, unit(b - a)) < PARALLEL_DEG:
+            if np.hypot(*(b - a)) < 1e-9 or _angle(u, unit(b - a)) < PARALLEL_DEG:
                 continue
             x = line_intersection(p, u, a, unit(b - a))
+            if x is None:
+                continue
             s_ = float((x - p) @ u)
             t = float((x - a) @ (b - a)) / max(float((b - a) @ (b - a)), 1e-12)
             if 0.0 <= t <= 1.0 and -join <= s_ <= join and (best is None or abs(s_) < best[0]):
@@ -576,9 +598,65 @@ def build_walls(pieces_m: list[tuple[np.ndarray, np.ndarray]], join: float) -> W
     return w
 
 
-def close_outer(w: Walls, max_gap: float, near: float) -> list[str]:
+def route_closure(grid: GridMap, e: np.ndarray, f: np.ndarray) -> list[np.ndarray] | None:
+    """A wall from e to f [m] that avoids clearly free cells: the cheapest 8-connected cell path
+    (occupied cells cheapest, then unknown, then weakly free; clearly free cells barred),
+    simplified to a few straight pieces that still cross no clearly free cell."""
+    import heapq
+
+    ce, cf = np.floor(grid.to_cells(e)).astype(int), np.floor(grid.to_cells(f)).astype(int)
+    pad = 10
+    lo = np.minimum(ce, cf) - pad
+    hi = np.maximum(ce, cf) + pad + 1
+    sub = grid.cells[lo[1]:hi[1], lo[0]:hi[0]]
+    cost = np.where(sub > 0, 1.0, np.where(sub == 0, 2.0, 4.0))
+    cost[sub < FREE_CLEAR] = np.inf
+    start, goal = (ce[1] - lo[1], ce[0] - lo[0]), (cf[1] - lo[1], cf[0] - lo[0])
+    cost[start] = cost[goal] = 1.0
+    dist = np.full(cost.shape, np.inf)
+    prev: dict[tuple[int, int], tuple[int, int]] = {}
+    dist[start] = 0.0
+    heap = [(0.0, start)]
+    while heap:
+        d, (r, c) = heapq.heappop(heap)
+        if (r, c) == goal:
+            break
+        if d > dist[r, c]:
+            continue
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                rr, cc = r + dr, c + dc
+                if (dr or dc) and 0 <= rr < cost.shape[0] and 0 <= cc < cost.shape[1]:
+                    nd = d + cost[rr, cc] * math.hypot(dr, dc)
+                    if nd < dist[rr, cc]:
+                        dist[rr, cc] = nd
+                        prev[(rr, cc)] = (r, c)
+                        heapq.heappush(heap, (nd, (rr, cc)))
+    if not math.isfinite(dist[goal]):
+        return None
+    path = [goal]
+    while path[-1] != start:
+        path.append(prev[path[-1]])
+    path.reverse()
+    cells_xy = np.array([[c + lo[0] + 0.5, r + lo[1] + 0.5] for r, c in path], float)
+    cells_xy[0], cells_xy[-1] = grid.to_cells(e), grid.to_cells(f)
+    for eps in (2.0, 1.5, 1.0, 0.5, 0.0):
+        if eps > 0:
+            poly = cv2.approxPolyDP(cells_xy.astype(np.float32).reshape(-1, 1, 2), eps, False)
+            poly = poly.reshape(-1, 2).astype(float)
+            poly[0], poly[-1] = cells_xy[0], cells_xy[-1]
+        else:
+            poly = cells_xy
+        if all(len(free_cells_crossed(grid.cells, a, b)) == 0 for a, b in zip(poly[:-1], poly[1:])):
+            return [grid.to_world(q) for q in poly]
+    return [grid.to_world(q) for q in cells_xy]
+
+
+def close_outer(w: Walls, grid: GridMap, max_gap: float, near: float) -> list[str]:
     """Close the arena's outer boundary: join free wall ends that lie on the convex hull of the
-    walls, nearest pairs first, at the corner where their lines meet (or by a straight wall)."""
+    walls, nearest pairs first. A closure must bridge open space (not run alongside a wall);
+    it is made at the corner where the two walls' lines meet, or straight, or - when those
+    would cross clearly free cells - along the cheapest path around them."""
     notes = []
     pts = np.array(w.nodes, np.float32)
     used = sorted({n for e in w.edges for n in e})
@@ -587,36 +665,75 @@ def close_outer(w: Walls, max_gap: float, near: float) -> list[str]:
     def hull_dist(p):
         return abs(cv2.pointPolygonTest(hull, (float(p[0]), float(p[1])), True))
 
+    def crosses_free(a, b):
+        return len(free_cells_crossed(grid.cells, grid.to_cells(a), grid.to_cells(b))) > 0
+
+    rejected: set[tuple[int, int]] = set()
     while True:
         deg = w.degree()
         free = [n for n in range(len(w.nodes)) if deg[n] == 1 and hull_dist(w.nodes[n]) <= near]
         best = None
         for e in free:
             for f in free:
-                if e < f and w.other_end(e) != f:
+                if e < f and w.other_end(e) != f and (e, f) not in rejected:
                     dist = float(np.hypot(*(w.nodes[e] - w.nodes[f])))
                     mid = (w.nodes[e] + w.nodes[f]) / 2
                     if dist <= max_gap and hull_dist(mid) <= near and (best is None or dist < best[0]):
                         best = (dist, e, f)
         if best is None:
             if free:
-                notes.append(f"{len(free)} free wall ends left on the outer boundary")
+                notes.append(f"{len(free)} free wall ends left near the outer boundary "
+                             "(pieces alongside other walls)")
             return notes
         dist, e, f = best
+        pe, pf = w.nodes[e].copy(), w.nodes[f].copy()
+        others = np.array([np.r_[w.nodes[i], w.nodes[j]] for i, j in w.edges
+                           if not ({i, j} & {e, f})]).reshape(-1, 4)
+        mid = (pe + pf) / 2
+        if len(others) and point_segment_distance(mid[None], others).min() < 2 * grid.res:
+            rejected.add((e, f))  # would run alongside an existing wall
+            continue
         ue, uf = w.direction_at(e), w.direction_at(f)
-        angle = math.degrees(math.acos(min(1.0, abs(float(ue @ uf)))))
-        x = line_intersection(w.nodes[e], ue, w.nodes[f], uf) if angle >= PARALLEL_DEG else None
-        ahead = x is not None and (x - w.nodes[e]) @ ue > -0.05 and (x - w.nodes[f]) @ uf > -0.05
-        if ahead and max(np.hypot(*(x - w.nodes[e])), np.hypot(*(x - w.nodes[f]))) <= max_gap:
+        x = line_intersection(pe, ue, pf, uf) if _angle(ue, uf) >= PARALLEL_DEG else None
+        ahead = x is not None and (x - pe) @ ue > -0.05 and (x - pf) @ uf > -0.05
+        if (ahead and max(np.hypot(*(x - pe)), np.hypot(*(x - pf))) <= max_gap
+                and not crosses_free(pe, x) and not crosses_free(pf, x)):
             notes.append(f"closed a {dist:.2f} m gap in the outer boundary at the corner "
                          f"({x[0]:.2f}, {x[1]:.2f})")
             w.nodes[e] = x
             w.merge(e, f)
-        else:
+        elif not crosses_free(pe, pf):
             notes.append(f"closed a {dist:.2f} m gap in the outer boundary between "
-                         f"({w.nodes[e][0]:.2f}, {w.nodes[e][1]:.2f}) and "
-                         f"({w.nodes[f][0]:.2f}, {w.nodes[f][1]:.2f})")
+                         f"({pe[0]:.2f}, {pe[1]:.2f}) and ({pf[0]:.2f}, {pf[1]:.2f})")
             w.add_edge(e, f, "close")
+        else:
+            path = route_closure(grid, pe, pf) or [pe, pf]
+            notes.append(f"closed a {dist:.2f} m gap in the outer boundary between "
+                         f"({pe[0]:.2f}, {pe[1]:.2f}) and ({pf[0]:.2f}, {pf[1]:.2f}) around "
+                         f"free cells, in {len(path) - 1} pieces")
+            prev_node = e
+            for q in path[1:-1]:
+                n = w.add_node(q)
+                w.add_edge(prev_node, n, "close")
+                prev_node = n
+            w.add_edge(prev_node, f, "close")
+
+
+def prune_pieces(pts: np.ndarray, pieces: list[tuple[np.ndarray, np.ndarray]], tol: float):
+    """Drop pieces (shortest first) whose cells are all within tol of other pieces: a wall
+    seen twice side by side by a drifting SLAM, or a corner fragment."""
+    keep = list(range(len(pieces)))
+    segs = np.array([np.r_[a, b] for a, b in pieces]).reshape(-1, 4)
+    dist = point_segment_distance(pts, segs)
+    order = sorted(keep, key=lambda k: float(np.hypot(*(segs[k, 2:] - segs[k, :2]))))
+    for k in order:
+        rest = [m for m in keep if m != k]
+        if not rest:
+            break
+        mine = dist[:, k] <= tol
+        if mine.any() and (dist[mine][:, rest].min(1) <= tol).all():
+            keep = rest
+    return [pieces[k] for k in keep]
 
 
 def simplify(w: Walls, tol: float) -> None:
@@ -644,6 +761,44 @@ def simplify(w: Walls, tol: float) -> None:
                 w.add_edge(a, b, kind)
                 changed = True
                 break
+
+
+def planarize(w: Walls) -> int:
+    """Split edges where they cross (overlapping pieces, step links), so that the graph is
+    planar and its outer face can be walked. Returns the number of crossings split."""
+    count = 0
+    changed = True
+    while changed:
+        changed = False
+        for k in range(len(w.edges)):
+            i, j = w.edges[k]
+            a, b = w.nodes[i], w.nodes[j]
+            for m in range(k + 1, len(w.edges)):
+                p, q = w.edges[m]
+                if len({i, j, p, q}) < 4:
+                    continue
+                c, d = w.nodes[p], w.nodes[q]
+                x = line_intersection(a, b - a, c, d - c)
+                if x is None:
+                    continue
+                s_ = float((x - a) @ (b - a)) / float((b - a) @ (b - a))
+                t_ = float((x - c) @ (d - c)) / float((d - c) @ (d - c))
+                if 1e-6 < s_ < 1 - 1e-6 and 1e-6 < t_ < 1 - 1e-6:
+                    n = w.add_node(x)
+                    kinds = (w.kind[k], w.kind[m])
+                    for idx in (m, k):
+                        del w.edges[idx]
+                        del w.kind[idx]
+                    w.add_edge(i, n, kinds[0])
+                    w.add_edge(n, j, kinds[0])
+                    w.add_edge(p, n, kinds[1])
+                    w.add_edge(n, q, kinds[1])
+                    count += 1
+                    changed = True
+                    break
+            if changed:
+                break
+    return count
 
 
 def wall_entries(w: Walls) -> list[tuple[list[np.ndarray], bool]]:
@@ -874,10 +1029,15 @@ def main(argv=None) -> int:
     pieces = extract_segments(grid.cells, pts[kept])
     print(f"  {len(pieces)} straight pieces fitted")
     pieces_m = [(grid.to_world(a), grid.to_world(b)) for a, b, _ in pieces]
+    pieces_m = prune_pieces(grid.to_world(pts[kept]), pieces_m, PRUNE_TOL * grid.res)
+    print(f"  {len(pieces_m)} kept after dropping pieces that duplicate a neighbour")
     w = build_walls(pieces_m, args.join)
-    for note in close_outer(w, args.close_gap, NEAR_HULL):
+    for note in close_outer(w, grid, args.close_gap, NEAR_HULL):
         print("  " + note)
     simplify(w, 0.25 * grid.res)
+    crossings_split = planarize(w)
+    if crossings_split:
+        print(f"  {crossings_split} crossings of overlapping pieces split into junctions")
     segs = w.segments()
 
     rep_all = fit_report(grid, pts, segs)

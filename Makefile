@@ -1,0 +1,26 @@
+# Two commands for a fresh machine (see README.md):
+#   make demo   set up .venv, install botlab, drive the course's drive_maze arena in simulation
+#   make test   run the test suite
+VENV ?= .venv
+PYTHON ?= python3
+BIN := $(VENV)/bin
+
+.PHONY: demo test bench clean
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $@
+
+demo: $(VENV)/.installed
+	$(BIN)/botlab sim --world drive_maze --seed 1 --out runs/demo
+
+test: $(VENV)/.installed
+	$(BIN)/python -m pytest
+
+bench: $(VENV)/.installed
+	$(BIN)/botlab bench sim
+
+clean:
+	rm -rf runs .pytest_cache

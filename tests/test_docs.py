@@ -1,0 +1,30 @@
+"""The examples in README.md and docs/*.md run as written."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def python_blocks():
+    for doc in DOCS:
+        for i, match in enumerate(re.finditer(r"```python\n(.*?)```", doc.read_text(), re.S)):
+            yield pytest.param(match.group(1), id=f"{doc.name}#{i + 1}")
+
+
+@pytest.mark.parametrize("code", list(python_blocks()))
+def test_doc_example_runs(code, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "<doc example>", "exec"), {"__name__": "__doc_example__"})
+
+
+def test_readme_quickstart_is_the_makefile_and_ci():
+    readme = (ROOT / "README.md").read_text()
+    assert "make demo" in readme and "make test" in readme
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "make demo" in ci and "make test" in ci
