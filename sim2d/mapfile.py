@@ -70,22 +70,29 @@ def outline_edges(occupied: np.ndarray, origin: tuple[float, float], resolution:
     """The (N, 4) edges `x1, y1, x2, y2` [m] between occupied and free cells of a boolean grid.
 
     Cells outside the grid count as free, so the grid's border gets outlines too. Runs of
-    neighbouring unit edges along the same grid line merge into one segment.
+    neighbouring unit edges along the same grid line merge into one segment. Edges are oriented
+    like `world.polygon_edges`: the occupied side lies to the left of each edge.
     """
     occ = np.pad(np.asarray(occupied, dtype=bool), 1)
     ox, oy = origin
-    # Horizontal edges lie between rows r-1 and r (grid line y index r); vertical between columns.
-    h_change = occ[1:, 1:-1] != occ[:-1, 1:-1]          # (H+1, W): line r, cell column c
-    v_change = occ[1:-1, 1:] != occ[1:-1, :-1]          # (H, W+1): cell row r, line c
+    r = resolution
     out = []
-    for line, starts, ends in _runs(h_change):
-        y = oy + line * resolution
-        out.append(np.column_stack([ox + starts * resolution, np.full(starts.shape, y),
-                                    ox + ends * resolution, np.full(starts.shape, y)]))
-    for line, starts, ends in _runs(v_change.T):
-        x = ox + line * resolution
-        out.append(np.column_stack([np.full(starts.shape, x), oy + starts * resolution,
-                                    np.full(starts.shape, x), oy + ends * resolution]))
+    # Horizontal grid line y index l lies between cell rows l-1 and l (unpadded indices).
+    above, below = occ[1:, 1:-1], occ[:-1, 1:-1]                # (H+1, W)
+    for line, s, e in _runs(above & ~below):                    # occupied above: run toward +x
+        y = oy + line * r
+        out.append(np.column_stack([ox + s * r, np.full(s.shape, y), ox + e * r, np.full(s.shape, y)]))
+    for line, s, e in _runs(below & ~above):                    # occupied below: run toward -x
+        y = oy + line * r
+        out.append(np.column_stack([ox + e * r, np.full(s.shape, y), ox + s * r, np.full(s.shape, y)]))
+    # Vertical grid line x index l lies between cell columns l-1 and l.
+    right, left = occ[1:-1, 1:].T, occ[1:-1, :-1].T             # (W+1, H)
+    for line, s, e in _runs(right & ~left):                     # occupied to the right: run toward -y
+        x = ox + line * r
+        out.append(np.column_stack([np.full(s.shape, x), oy + e * r, np.full(s.shape, x), oy + s * r]))
+    for line, s, e in _runs(left & ~right):                     # occupied to the left: run toward +y
+        x = ox + line * r
+        out.append(np.column_stack([np.full(s.shape, x), oy + s * r, np.full(s.shape, x), oy + e * r]))
     if not out:
         return np.zeros((0, 4))
     return np.vstack(out)

@@ -69,7 +69,8 @@ class World:
     """Everything static about a world.
 
     `polygons` are closed outlines of obstacles ((K, 2) arrays, metres); `edges` is the (N, 4)
-    float64 array of every obstacle edge `x1, y1, x2, y2` that the lidar and physics use;
+    float64 array of every obstacle edge `x1, y1, x2, y2` that the lidar and physics use, each
+    oriented with the obstacle's inside on its left (see `polygon_edges`);
     `bounds` is (xmin, ymin, xmax, ymax) of the interesting area, used for pictures.
     `places` maps names such as `home` to poses; `checkpoints` is the ordered route of a
     scripted drive or speed run, as poses.
@@ -104,9 +105,17 @@ def wrap_angle(theta: float) -> float:
 
 
 def polygon_edges(polygon: np.ndarray) -> np.ndarray:
-    """The (K, 4) edges `x1, y1, x2, y2` of a closed polygon given as (K, 2) vertices."""
+    """The (K, 4) edges `x1, y1, x2, y2` of a closed polygon given as (K, 2) vertices,
+    oriented counter-clockwise: the polygon's inside lies to the left of each edge.
+
+    Every obstacle edge of a World follows this convention, which lets the lidar skip the
+    edges that face away from it (a ray from outside enters a solid through a facing edge).
+    """
     p = np.asarray(polygon, dtype=np.float64)
     q = np.roll(p, -1, axis=0)
+    if np.sum(p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]) < 0:      # clockwise: reverse
+        p = p[::-1]
+        q = np.roll(p, -1, axis=0)
     return np.hstack([p, q])
 
 

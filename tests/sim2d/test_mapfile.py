@@ -33,8 +33,8 @@ def test_outlines_merge_runs_and_enclose_exactly_the_occupied_cells():
     occ = np.zeros((4, 5), bool)
     occ[1, 1:4] = True                  # a 3-cell bar: one rectangle, 4 merged edges
     edges = outline_edges(occ, (0.0, 0.0), 1.0)
-    assert len(edges) == 4
-    assert sorted(map(tuple, edges.tolist())) == sorted([(1, 1, 4, 1), (1, 2, 4, 2), (1, 1, 1, 2), (4, 1, 4, 2)])
+    # Counter-clockwise around the bar: the occupied side on each edge's left.
+    assert sorted(map(tuple, edges.tolist())) == sorted([(1, 1, 4, 1), (4, 2, 1, 2), (1, 2, 1, 1), (4, 1, 4, 2)])
 
 
 def test_a_ray_hits_the_outline_where_it_enters_the_first_occupied_cell():
