@@ -2,8 +2,9 @@
 
 `bench sim`: the simulator's real-time factor in a world (default drive_maze) through the whole
 HAL stack, driving the world's route, (a) lidar on, camera off, and (b) with the camera rendered
-at 10 Hz. The peer: the same lidar revolutions cast ray by ray with pymunk's
-`segment_query_first` (the obvious way), against our vectorized caster, measured in the same run.
+at 10 Hz. The peers: the same lidar revolution cast ray by ray with pymunk's
+`segment_query_first` (the obvious way) and by the (M, N) numpy reference, against the compiled
+kernel, measured in the same run.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ def _lidar_peer(world: str, revolutions: int = 50) -> dict:
     """Time one revolution's ray cast: our vectorized kernel vs pymunk queries ray by ray."""
     import pymunk
     import sim2d
-    from sim2d.raycast import cast_rays
+    from sim2d.raycast import cast_rays, first_hits_numpy
 
     w = sim2d.load_world(world)
     rng = np.random.default_rng(0)
@@ -59,6 +60,10 @@ def _lidar_peer(world: str, revolutions: int = 50) -> dict:
     t_ours = (time.perf_counter() - t0) / revolutions
     t0 = time.perf_counter()
     for _ in range(revolutions):
+        first_hits_numpy(origins, angles, w.edges, max_range=12.0)
+    t_numpy = (time.perf_counter() - t0) / revolutions
+    t0 = time.perf_counter()
+    for _ in range(revolutions):
         peer = np.full(n, np.inf)
         for i, a in enumerate(angles):
             end = (origin[0] + 12.0 * np.cos(a), origin[1] + 12.0 * np.sin(a))
@@ -67,18 +72,29 @@ def _lidar_peer(world: str, revolutions: int = 50) -> dict:
                 peer[i] = hit.alpha * 12.0
     t_peer = (time.perf_counter() - t0) / revolutions
     both = np.isfinite(ours) & np.isfinite(peer)
-    return {"rays": n, "edges": int(len(w.edges)), "ours_ms": round(t_ours * 1e3, 3), "pymunk_ms": round(t_peer * 1e3, 3),
+    return {"rays": n, "edges": int(len(w.edges)), "ours_ms": round(t_ours * 1e3, 3),
+            "numpy_ms": round(t_numpy * 1e3, 3), "pymunk_ms": round(t_peer * 1e3, 3),
             "speedup": round(t_peer / t_ours, 1), "max_disagreement_m": float(np.max(np.abs(ours[both] - peer[both])))}
+
+
+def _warm_up() -> float:
+    """Load the compiled ray-cast kernel (numba's on-disk cache) before timing; returns seconds."""
+    from sim2d.raycast import first_hits
+    t0 = time.perf_counter()
+    first_hits(np.zeros((1, 2)), np.zeros(1), np.array([[1.0, -1.0, 1.0, 1.0]]))
+    return time.perf_counter() - t0
 
 
 def run_bench(target: str, args) -> tuple[dict, str]:
     if target != "sim":
         raise ValueError(target)
+    warm = _warm_up()
     lidar = _rtf(args.world, args.duration, camera_rate=0.0)
     camera = _rtf(args.world, min(args.duration, 20.0), camera_rate=10.0)
     peer = _lidar_peer(args.world)
     payload = {
         "bench": "sim", "world": args.world, "python": platform.python_version(), "machine": platform.machine(),
+        "kernel_load_s": round(warm, 3),
         "lidar_on_camera_off": lidar, "camera_10hz": camera, "lidar_cast": peer,
         "targets": {"rtf_lidar": TARGET_RTF_LIDAR, "rtf_camera": TARGET_RTF_CAMERA},
         "meets_targets": lidar["real_time_factor"] >= TARGET_RTF_LIDAR and camera["real_time_factor"] >= TARGET_RTF_CAMERA,
@@ -88,6 +104,7 @@ def run_bench(target: str, args) -> tuple[dict, str]:
              f"({lidar['sim_time_s']:.0f} s sim in {lidar['wall_time_s']:.2f} s)   target >= {TARGET_RTF_LIDAR:.0f}x\n"
              f"  camera at 10 Hz      : {camera['real_time_factor']:7.1f}x real time "
              f"({camera['camera_frames']} frames)   target >= {TARGET_RTF_CAMERA:.0f}x\n"
-             f"  lidar revolution cast: {peer['ours_ms']:.3f} ms vectorized vs {peer['pymunk_ms']:.3f} ms pymunk queries "
-             f"({peer['speedup']}x), {peer['rays']} rays x {peer['edges']} edges, agree within {peer['max_disagreement_m']:.1e} m")
+             f"  lidar revolution cast: {peer['ours_ms']:.3f} ms compiled, {peer['numpy_ms']:.3f} ms numpy (M x N), "
+             f"{peer['pymunk_ms']:.3f} ms pymunk queries ({peer['speedup']}x the pymunk peer), "
+             f"{peer['rays']} rays x {peer['edges']} edges, agree within {peer['max_disagreement_m']:.1e} m")
     return payload, human

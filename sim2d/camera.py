@@ -45,7 +45,8 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from sim2d.world import DEFAULT_CRATE_SIZE, DEFAULT_TAG_SIZE, World
+from .raycast import first_hits
+from .world import DEFAULT_CRATE_SIZE, DEFAULT_TAG_SIZE, World
 
 #: pupil_apriltags (and OpenCV's CORNER_REFINE_APRILTAG) report pixel coordinates this much larger
 #: than the OpenCV convention used by `project_points` (pixel centres at +0.5) [px].
@@ -304,6 +305,10 @@ def tag_corners_world(crate: CrateView, face: float = 0.0, order: str = "aprilta
     return np.array([centre + a * right + b * up for a, b in ru])
 
 
+#: Horizontal rays per image column used to find the walls that show (see _visible_walls).
+OCCLUSION_RAYS_PER_COLUMN = 1.25
+
+
 class CameraRenderer:
     """Renders camera images of `world` plus moving crates; see the module docstring.
 
@@ -383,7 +388,8 @@ class CameraRenderer:
 
         # --- plane (2D) description of candidate objects in the camera's yaw frame ----------
         # segments (a = forward, b = left) relative to the eye; walls: one segment; crates: 4.
-        e = self._edges
+        visible_walls = self._visible_walls(centre, theta)
+        e = self._edges[visible_walls]
         if len(e):
             dx1, dy1 = e[:, 0] - centre[0], e[:, 1] - centre[1]
             dx2, dy2 = e[:, 2] - centre[0], e[:, 3] - centre[1]
@@ -412,7 +418,7 @@ class CameraRenderer:
             wall_cam = self._wall_quads_cam(centre, rot) if n_walls else None
             for obj in order:
                 if obj < n_walls:
-                    self._draw_wall(img, obj, wall_cam)
+                    self._draw_wall(img, int(visible_walls[obj]), wall_cam)
                 else:
                     self._draw_crate(img, crate_list[obj - n_walls], centre, rot)
 
@@ -422,6 +428,43 @@ class CameraRenderer:
             cv2.add(img, self._noise_pos[win], dst=img)
             cv2.subtract(img, self._noise_neg[win], dst=img)
         return img
+
+    def _visible_walls(self, centre, theta: float) -> np.ndarray:
+        """Indices of the wall edges that can show in this frame.
+
+        Walls are equal-height prisms standing on the floor, so with the eye below their top a
+        wall shows exactly where it is the first wall along some horizontal ray from the eye:
+        cast `OCCLUSION_RAYS_PER_COLUMN` rays per image column across the field of view and keep
+        the edges they hit first (a sliver narrower than a column may be dropped). With the eye
+        above the walls every edge is kept.
+        """
+        n = len(self._edges)
+        if n == 0 or centre[2] >= self._wall_height:
+            return np.arange(n)
+        tmin, tmax = self._tan_range
+        count = int(self.model.width * OCCLUSION_RAYS_PER_COLUMN)
+        candidates = np.arange(n)
+        if math.isfinite(tmin) and math.isfinite(tmax):
+            angles = theta + np.arctan(np.linspace(tmin, tmax, count))
+            # Only edges that may cross the field-of-view wedge (a conservative test).
+            e = self._edges
+            c, s = math.cos(theta), math.sin(theta)
+            ends = []
+            for x, y in ((e[:, 0], e[:, 1]), (e[:, 2], e[:, 3])):
+                dx, dy = x - centre[0], y - centre[1]
+                ends.append((c * dx + s * dy, -s * dx + c * dy))      # (forward, left) [m]
+            (a1, b1), (a2, b2) = ends
+            outside = (a1 <= 0) & (a2 <= 0)
+            outside |= (b1 - tmax * a1 > 0) & (b2 - tmax * a2 > 0)
+            outside |= (b1 - tmin * a1 < 0) & (b2 - tmin * a2 < 0)
+            candidates = np.flatnonzero(~outside)
+            if len(candidates) == 0:
+                return candidates
+        else:
+            angles = theta + np.linspace(-math.pi, math.pi, 4 * count, endpoint=False)
+        origins = np.broadcast_to(np.asarray(centre[:2], dtype=np.float64), (len(angles), 2))
+        _, hit = first_hits(origins, angles, self._edges[candidates], max_range=self.model.max_distance)
+        return candidates[np.unique(hit[hit >= 0])]
 
     def _visible_order(self, segs, owner, n_obj, crate_list, n_walls, eye_z) -> list[int]:
         """Indices of visible objects, back to front."""

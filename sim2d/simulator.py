@@ -52,7 +52,7 @@ class SimConfig:
     """Everything the simulator can be told. Times in seconds."""
 
     dt: float = 0.02                 # control period: one `step()` [s]
-    substeps: int = 2                # physics steps per control period
+    substeps: int = 1                # physics steps per control period (50 Hz physics is plenty at <= 0.8 m/s)
     robot: MBotParams = field(default_factory=MBotParams)
     lidar: LidarParams = field(default_factory=LidarParams)
     imu: ImuParams = field(default_factory=ImuParams)

@@ -1,46 +1,59 @@
 """Measure an arena's walls from a botlab occupancy map and write a sim2d YAML world.
 
-Developer tool, not part of the package. It turns a SLAM-built ``.map`` grid (the course's
-ground-truth arena maps) into a handful of straight walls, so that the simulator's built-in
-worlds have the course's real geometry without shipping the map itself::
+Developer tool, not part of the package (nothing imports it). It turns one of the course's
+SLAM-built ``.map`` grids into a few tens of straight walls, so that the simulator's built-in
+worlds have the course's real geometry without shipping the map. Run from the repository root::
 
-    .venv/bin/python tools/measure_arena.py ../shared/data/botlab/arenas/drive_maze.map \\
-        --name drive_maze --out sim2d/worlds/drive_maze.yaml --picture /tmp/drive_maze_fit.png \\
-        --route "1.65,0.05 1.65,-0.5 1.15,-1.2 -0.1,-1.25 1.15,-1.2 1.65,-0.5 1.65,0.05"
+    .venv/bin/python tools/measure_arena.py ../shared/data/botlab/arenas/drive_maze.map \
+        --name drive_maze --out sim2d/worlds/drive_maze.yaml --picture /tmp/drive_maze_fit.png \
+        --route "1.75,0.05 1.25,-0.55 1.2,-1.2 -0.1,-1.35 1.2,-1.2 1.25,-0.55 1.75,0.05" \
+        --description "..."
 
-    .venv/bin/python tools/measure_arena.py ../shared/data/botlab/arenas/drive_square.map \\
-        --name drive_square --out sim2d/worlds/drive_square.yaml --picture /tmp/drive_square_fit.png \\
-        --square 1.0
+    .venv/bin/python tools/measure_arena.py ../shared/data/botlab/arenas/drive_square.map \
+        --name drive_square --out sim2d/worlds/drive_square.yaml \
+        --picture /tmp/drive_square_fit.png --weak 25 --square 1.0 --description "..."
+
+(the exact command that made a world file is in that file's header). Look at the picture: the
+map in gray (free light, unknown mid, occupied dark), the walls in colour (the outer boundary
+red, closures over-drawn yellow), strong cells the walls do not explain circled red, the route
+in blue.
 
 Map format: first line ``origin_x origin_y width height meters_per_cell``, then ``height`` rows
 of ``width`` int8 log-odds, bottom row (y index 0) first; > 0 occupied, < 0 free, 0 unknown.
 Cell (c, r) covers x in [origin_x + c*res, +res), y in [origin_y + r*res, +res).
 
-Method (all distances below in cells unless stated):
+Method (distances in cells unless stated):
 
-1. *Strong* cells are those with log-odds >= ``--threshold`` (64; weaker hits are mostly speckle).
-   Strong cells are grouped into 8-connected components after a 3x3 dilation (so 1-cell breaks
-   do not split a wall); components with fewer than ``--min-cells`` strong cells are dropped as
-   speckle.
-2. Straight walls are extracted one at a time: a Hough vote over all remaining cells (0.5 deg,
-   1 cell) gives the best line; its inliers (within ``TOL`` of the line) are split into runs at
-   gaps longer than ``MAX_GAP``; the best-supported run is refitted by total least squares
-   (three rounds), becomes a wall segment, and its cells are removed. This repeats until no
-   run of ``MIN_RUN`` cells is left. SLAM drift makes long walls slightly stepped; each step
-   becomes its own piece.
-3. Pieces are joined: ends closer than ``--join`` [m] are merged (at the lines' intersection when
-   the pieces meet at an angle, by a short connecting wall when they are parallel steps); a free
-   end close to another wall is extended onto it (T junction). Joined pieces are chained into
-   polylines. The chain that spans the arena is taken as the outer boundary and closed (the
-   arena is walled all round; lidar leaks through its gaps). Inner gaps wider than ``--join``
-   are kept: they are the maze's openings.
-4. Fit quality is printed: distance from every strong cell to the nearest wall centreline
-   (mean, 95th percentile, count farther than 2 cells), and every clearly free cell
-   (log-odds < -50) that a wall centreline crosses.
-5. The route (``--route`` points, or ``--square`` side) is checked: each straight leg must keep
-   ``--clearance`` [m] from every wall surface (centreline distance minus half the thickness).
+1. Cells with log-odds >= ``--threshold`` (64) are *strong*; weaker hits are mostly speckle.
+   Strong cells are grouped into 8-connected components after a 3x3 dilation, and components
+   with fewer than ``--min-cells`` strong cells are dropped as speckle. With ``--weak T``, cells
+   >= T that continue a strong component (more than 2 cells from any strong cell, so not the
+   fringe along a wall) are fitted too: walls the lidar saw only weakly.
+2. Straight pieces are extracted one at a time: the 60 strongest distinct Hough peaks (0.5 deg,
+   1 cell) of the remaining cells are each refined (inliers within ``TOL`` of the line, split
+   into runs at gaps over ``MAX_GAP``, total-least-squares refit); a run whose piece would run
+   through the middle of a free cell (log-odds < ``FREE_FIT``) is split there and refitted.
+   The best-supported run becomes a piece and its cells are removed, until no run of
+   ``MIN_RUN`` cells is left; pieces then grow over cells left just beyond their ends. SLAM
+   drift makes long walls slightly stepped: each step is its own piece. Pieces whose cells all
+   lie within ``PRUNE_TOL`` of other pieces (a wall drawn twice side by side) are dropped.
+3. Pieces are joined into a wall graph (see `build_walls`): ends meet at the intersection of
+   their lines (corners), parallel steps get a short jog, junctions drawn twice are linked, a
+   free end near another wall is grown onto it (T junction); all within ``--join`` [m]. Larger
+   gaps between inner walls are kept: they are the maze's openings. The outer boundary is
+   closed: free ends on the walls' convex hull are joined pairwise (at a corner, straight, or
+   along the cheapest path round clearly free cells); the arena is walled all round, the lidar
+   leaks through its gaps. The graph is made planar and its outer face, walked once round,
+   is written as one closed polyline; the other walls as polylines and segments.
+4. Checks printed (and summarised in the YAML header): distance from every strong cell to the
+   nearest wall centreline (mean, 95th percentile, count farther than 2 cells); clearly free
+   cells (log-odds < -50) that wall centrelines cross; the start's clearance; and for every
+   straight leg of the route (``--route`` points, or the course's square with ``--square``,
+   shifted when it does not fit) its clearance from the wall surfaces (centreline distance
+   minus half the wall thickness), which must be at least ``--clearance`` [m].
 
-Nothing here is imported by the package; the output YAML is the deliverable.
+The wall thickness is measured (strong cells explained per metre of wall x cell area, median
+over walls of 0.3 m or more) unless ``--thickness`` is given.
 """
 
 from __future__ import annotations
@@ -61,7 +74,7 @@ MAX_GAP = 3.0  # a run of inliers breaks at a gap longer than this [cells]
 MIN_RUN = 3  # fewest cells that make a wall piece
 PARALLEL_DEG = 25.0  # pieces closer than this in direction are "parallel"
 PRUNE_TOL = 2.0  # a piece whose cells are all this close to other pieces is dropped [cells]
-NEAR_HULL = 0.2  # a chain with every node this close to the hull is outer boundary [m]
+NEAR_HULL = 0.2  # free wall ends this close to the walls' convex hull are on the boundary [m]
 
 
 # ----------------------------------------------------------------------------- map
@@ -161,6 +174,23 @@ def strong_cells(grid: GridMap, threshold: int, min_cells: int):
     pts = np.column_stack([cols + 0.5, rows + 0.5])
     kept = keep_label[labels[rows, cols]]
     return pts, kept
+
+
+def weak_cells(grid: GridMap, threshold: int, weak: int, min_cells: int) -> np.ndarray:
+    """Cells (N, 2) with weak <= log-odds < threshold that continue a wall where it was seen
+    only weakly: connected (after a 3x3 dilation) to a component with >= min_cells strong cells,
+    and more than 2 cells from any strong cell (the fringe along strong walls is left out)."""
+    strong = grid.cells >= threshold
+    some = grid.cells >= weak
+    joined = cv2.dilate(some.astype(np.uint8), np.ones((3, 3), np.uint8))
+    n, labels = cv2.connectedComponents(joined, connectivity=8)
+    counts = np.bincount(labels[strong], minlength=n)
+    keep_label = counts >= min_cells
+    keep_label[0] = False
+    far = cv2.distanceTransform((~strong).astype(np.uint8), cv2.DIST_L2, 5) > 2.0
+    sel = some & ~strong & far & keep_label[labels]
+    rows, cols = np.nonzero(sel)
+    return np.column_stack([cols + 0.5, rows + 0.5])
 
 
 def line_candidates(pts: np.ndarray, count: int):
@@ -282,7 +312,7 @@ def extract_segments(cells: np.ndarray, pts: np.ndarray) -> list[tuple[np.ndarra
     pieces = []
     while len(remaining) >= MIN_RUN:
         best = None
-        for th, rho, _votes in line_candidates(remaining, 60):
+        for th, rho, _ in line_candidates(remaining, 60):
             _, _, run = refine_line(remaining, th, rho)
             got = clean_run(cells, remaining, run)
             if got is not None:
@@ -305,7 +335,28 @@ def extract_segments(cells: np.ndarray, pts: np.ndarray) -> list[tuple[np.ndarra
         gone = (np.abs(off) <= TOL + 0.6) & (tt >= t.min() - 0.3) & (tt <= t.max() + 0.3)
         gone[run] = True
         remaining = remaining[~gone]
-    extract_segments.leftover = remaining
+    # grow pieces over the cells left just beyond their ends (a wall end seen weakly)
+    grown = True
+    while grown and len(remaining):
+        grown = False
+        for k, (a, b, support) in enumerate(pieces):
+            d = unit(b - a)
+            n = np.array([-d[1], d[0]])
+            t = (remaining - a) @ d
+            off = (remaining - a) @ n
+            length = float(np.hypot(*(b - a)))
+            near = np.abs(off) <= TOL + 0.75
+            before = near & (t < 0) & (t >= -3.0)
+            after = near & (t > length) & (t <= length + 3.0)
+            if before.any() or after.any():
+                a0 = a
+                if before.any():
+                    a = a0 + d * (float(t[before].min()) - 0.5)
+                if after.any():
+                    b = a0 + d * (float(t[after].max()) + 0.5)
+                pieces[k] = (a, b, support + int(before.sum() + after.sum()))
+                remaining = remaining[~(before | after)]
+                grown = True
     return pieces
 
 
@@ -364,9 +415,10 @@ class Walls:
                 return i
         raise ValueError(node)
 
-    def chains(self, subset=None) -> list[tuple[list[int], bool]]:
+    def chains(self, subset=None, through=False) -> list[tuple[list[int], bool]]:
         """Edges (all, or the indices in `subset`) as chains of node ids: (nodes, closed).
-        Chains break at nodes of degree != 2 (counted within the subset)."""
+        Chains break at nodes of degree != 2 (counted within the subset); with `through`,
+        a chain goes on through a junction along its straightest unused edge."""
         subset = range(len(self.edges)) if subset is None else subset
         deg = np.zeros(len(self.nodes), int)
         adj: dict[int, list[int]] = {}
@@ -385,20 +437,27 @@ class Walls:
             while True:
                 used[k] = True
                 i, j = self.edges[k]
-                node = j if i == node else i
+                prev, node = node, (j if i == node else i)
                 seq.append(node)
-                if deg[node] != 2:
+                if deg[node] != 2 and not through:
                     return seq, False
                 nxt = [e for e in adj[node] if not used[e]]
                 if not nxt:
                     return seq, seq[0] == seq[-1]
-                k = nxt[0]
+                here = unit(self.nodes[node] - self.nodes[prev])
 
-        for n in range(len(self.nodes)):
-            if n in adj and deg[n] != 2:
-                for k in adj[n]:
-                    if not used[k]:
-                        out.append(walk(n, k))
+                def turn(e):
+                    a, b = self.edges[e]
+                    other = b if a == node else a
+                    return -float(here @ unit(self.nodes[other] - self.nodes[node]))
+
+                k = min(nxt, key=turn)
+
+        starts = sorted((n for n in adj if deg[n] != 2), key=lambda n: deg[n])
+        for n in starts:
+            for k in adj[n]:
+                if not used[k]:
+                    out.append(walk(n, k))
         for k in subset:
             if not used[k]:
                 out.append(walk(self.edges[k][0], k))
@@ -524,8 +583,8 @@ def build_walls(pieces_m: list[tuple[np.ndarray, np.ndarray]], join: float) -> W
                     cands.append((abs(se) + abs(sf), i, j, x))
             else:
                 dist = float(np.hypot(*(e - f)))
-                if dist > join:
-                    continue
+                if dist > join or float(ue @ uf) > 0:
+                    continue  # too far, or not facing each other (both ends point the same way)
                 # a step continues the wall; a parallel piece alongside (overlapping) does not
                 ai, bi = pieces_m[i // 2]
                 aj, bj = pieces_m[j // 2]
@@ -533,7 +592,10 @@ def build_walls(pieces_m: list[tuple[np.ndarray, np.ndarray]], join: float) -> W
                 tj = sorted([float(aj @ ue), float(bj @ ue)])
                 overlap = min(ti[1], tj[1]) - max(ti[0], tj[0])
                 if overlap <= 0.5 * min(lengths[i // 2], lengths[j // 2]):
-                    cands.append((dist, i, j, None))
+                    # overlapping steps are cut back to the middle of the overlap, so the
+                    # connecting wall is a short jog instead of a Z
+                    t_mid = (min(ti[1], tj[1]) + max(ti[0], tj[0])) / 2 if overlap > 0 else None
+                    cands.append((dist, i, j, t_mid))
     used: set[int] = set()
     paired: set[tuple[int, int]] = set()
     alias = list(range(n_ends))
@@ -543,7 +605,11 @@ def build_walls(pieces_m: list[tuple[np.ndarray, np.ndarray]], join: float) -> W
             continue
         used |= {i, j}
         paired.add(pair)
-        if x is None:
+        if x is None or np.ndim(x) == 0:
+            if x is not None:  # cut overlapping steps back to the middle of the overlap
+                ue, uf = outward(i), outward(j)
+                w.nodes[i] = w.nodes[i] + ue * (x - float(w.nodes[i] @ ue))
+                w.nodes[j] = w.nodes[j] + uf * (x - float(w.nodes[j] @ ue)) / float(uf @ ue)
             w.add_edge(i, j, "link")
         else:
             w.nodes[i] = x
@@ -640,16 +706,17 @@ def route_closure(grid: GridMap, e: np.ndarray, f: np.ndarray) -> list[np.ndarra
     path.reverse()
     cells_xy = np.array([[c + lo[0] + 0.5, r + lo[1] + 0.5] for r, c in path], float)
     cells_xy[0], cells_xy[-1] = grid.to_cells(e), grid.to_cells(f)
-    for eps in (2.0, 1.5, 1.0, 0.5, 0.0):
-        if eps > 0:
-            poly = cv2.approxPolyDP(cells_xy.astype(np.float32).reshape(-1, 1, 2), eps, False)
-            poly = poly.reshape(-1, 2).astype(float)
-            poly[0], poly[-1] = cells_xy[0], cells_xy[-1]
-        else:
-            poly = cells_xy
-        if all(len(free_cells_crossed(grid.cells, a, b)) == 0 for a, b in zip(poly[:-1], poly[1:])):
-            return [grid.to_world(q) for q in poly]
-    return [grid.to_world(q) for q in cells_xy]
+    # pull the path taut: from each vertex jump to the farthest path point in clear view
+    out = [0]
+    while out[-1] < len(cells_xy) - 1:
+        k = out[-1]
+        nxt = k + 1
+        for m in range(len(cells_xy) - 1, k + 1, -1):
+            if len(free_cells_crossed(grid.cells, cells_xy[k], cells_xy[m])) == 0:
+                nxt = m
+                break
+        out.append(nxt)
+    return [grid.to_world(cells_xy[k]) for k in out]
 
 
 def close_outer(w: Walls, grid: GridMap, max_gap: float, near: float) -> list[str]:
@@ -707,10 +774,12 @@ def close_outer(w: Walls, grid: GridMap, max_gap: float, near: float) -> list[st
                          f"({pe[0]:.2f}, {pe[1]:.2f}) and ({pf[0]:.2f}, {pf[1]:.2f})")
             w.add_edge(e, f, "close")
         else:
-            path = route_closure(grid, pe, pf) or [pe, pf]
+            path = route_closure(grid, pe, pf)
+            how = f"around free cells, in {len(path) - 1} pieces" if path else \
+                "straight, across clearly free cells (the map shows no wall there: check it)"
+            path = path or [pe, pf]
             notes.append(f"closed a {dist:.2f} m gap in the outer boundary between "
-                         f"({pe[0]:.2f}, {pe[1]:.2f}) and ({pf[0]:.2f}, {pf[1]:.2f}) around "
-                         f"free cells, in {len(path) - 1} pieces")
+                         f"({pe[0]:.2f}, {pe[1]:.2f}) and ({pf[0]:.2f}, {pf[1]:.2f}) {how}")
             prev_node = e
             for q in path[1:-1]:
                 n = w.add_node(q)
@@ -736,8 +805,13 @@ def prune_pieces(pts: np.ndarray, pieces: list[tuple[np.ndarray, np.ndarray]], t
     return [pieces[k] for k in keep]
 
 
-def simplify(w: Walls, tol: float) -> None:
-    """Drop degree-2 nodes whose removal moves the wall by less than tol [m] (collinear joins)."""
+def simplify(w: Walls, grid: GridMap, tol: float) -> None:
+    """Drop degree-2 nodes whose removal moves the wall by less than tol [m] (collinear joins)
+    and does not make the wall cross more clearly free cells."""
+
+    def crossed(p, q):
+        return len(free_cells_crossed(grid.cells, grid.to_cells(p), grid.to_cells(q)))
+
     changed = True
     while changed:
         changed = False
@@ -753,8 +827,11 @@ def simplify(w: Walls, tol: float) -> None:
             if a == b:
                 continue
             seg = np.r_[w.nodes[a], w.nodes[b]][None]
-            if point_segment_distance(w.nodes[n][None], seg)[0, 0] < tol:
-                kind = "fit" if "fit" in (w.kind[ks[0]], w.kind[ks[1]]) else w.kind[ks[0]]
+            if (w.kind[ks[0]] == w.kind[ks[1]]
+                    and point_segment_distance(w.nodes[n][None], seg)[0, 0] < tol
+                    and crossed(w.nodes[a], w.nodes[b])
+                    <= crossed(w.nodes[a], w.nodes[n]) + crossed(w.nodes[n], w.nodes[b])):
+                kind = w.kind[ks[0]]
                 for k in sorted(ks, reverse=True):
                     del w.edges[k]
                     del w.kind[k]
@@ -811,7 +888,7 @@ def wall_entries(w: Walls) -> list[tuple[list[np.ndarray], bool]]:
         ring_edges = set(w.chain_edges(ring))
         entries.append(([w.nodes[n] for n in ring], True))
         rest = [k for k in rest if k not in ring_edges]
-    inner = w.chains(rest)
+    inner = w.chains(rest, through=True)
     inner.sort(key=lambda ch: -sum(np.hypot(*(w.nodes[a] - w.nodes[b]))
                                    for a, b in zip(ch[0][:-1], ch[0][1:])))
     entries += [([w.nodes[n] for n in nodes], closed) for nodes, closed in inner]
@@ -834,14 +911,26 @@ def fit_report(grid: GridMap, pts_cells: np.ndarray, segs: np.ndarray) -> dict:
     }
 
 
-def free_crossings(grid: GridMap, segs: np.ndarray) -> list[tuple[int, int]]:
-    """(wall index, number of clearly free cells whose central half its centreline crosses)."""
+def free_length(grid: GridMap, seg: np.ndarray) -> float:
+    """Length [m] of a wall centreline that lies inside clearly free cells."""
+    a, b = grid.to_cells(seg[0:2]), grid.to_cells(seg[2:4])
+    length = float(np.hypot(*(b - a)))
+    n = max(2, int(length / 0.05) + 1)
+    p = a[None] + np.linspace(0.0, 1.0, n)[:, None] * (b - a)[None]
+    ij = np.floor(p).astype(int)
+    return float((grid.cells[ij[:, 1], ij[:, 0]] < FREE_CLEAR).mean() * length * grid.res)
+
+
+def free_crossings(grid: GridMap, segs: np.ndarray) -> list[tuple[int, int, float]]:
+    """(wall index, clearly free cells whose middle its centreline crosses, length of the
+    centreline inside clearly free cells [m]) for the walls with either."""
     out = []
     for k, s in enumerate(segs):
         a, b = grid.to_cells(s[0:2]), grid.to_cells(s[2:4])
-        bad = len(free_cells_crossed(grid.cells, a, b))
-        if bad:
-            out.append((k, bad))
+        deep = len(free_cells_crossed(grid.cells, a, b))
+        length = free_length(grid, s)
+        if deep or length >= 0.5 * grid.res:
+            out.append((k, deep, length))
     return out
 
 
@@ -880,17 +969,16 @@ def pt(p) -> str:
 
 
 def write_yaml(path: Path, args, w: Walls, thickness: float, start, places, checkpoints,
-               report: dict, map_name: str) -> int:
+               notes: list[str], map_name: str) -> int:
     lines = [
-        f"# {args.name}: built-in sim2d world, generated by tools/measure_arena.py (do not edit the walls",
-        "# by hand; regenerate them). The walls are straight segments fitted to the strongly occupied",
-        f"# cells (log-odds >= {args.threshold}) of the course's SLAM map {map_name}; coordinates are that",
-        "# map's world frame (SLAM origin = where the robot started), metres, rounded to 1 mm.",
-        f"# Fit: {report['n']} strong cells, mean distance to the nearest wall centreline "
-        f"{report['mean'] * 1000:.1f} mm,",
-        f"# 95th percentile {report['p95'] * 1000:.1f} mm, {report['far']} cells farther than 2 cells.",
-        "# Regenerate with:",
+        f"# {args.name}: a built-in sim2d world generated by tools/measure_arena.py; regenerate it",
+        "# rather than editing the walls by hand (the start pose and the route may be edited).",
+        f"# The walls are straight pieces fitted to the strongly occupied cells (log-odds >= {args.threshold})",
+        f"# of the course's SLAM map {map_name}, in that map's world frame (the SLAM origin is where",
+        "# the robot started), metres, rounded to 1 mm. SLAM drift shows as small steps in long walls.",
     ]
+    lines += [f"# {n}" for n in notes]
+    lines.append("# Regenerate with (from the repository root):")
     for ln in args.command_line:
         lines.append(f"#   {ln}")
     lines += [
@@ -977,22 +1065,30 @@ def parse_route(text: str) -> list[tuple[float, float]]:
 
 
 def square_route(side: float, segs: np.ndarray, half: float, need: float, start):
-    """The course's square (start, +x, then left turns) shifted by the smallest offset that keeps
-    every leg, and the legs from/to the start, `need` clear of the walls."""
+    """The course's square (first corner, +x, then left turns) shifted to fit the arena.
+
+    Without a shift the square starts at `start`. Otherwise the shift (0.05 m steps) with the
+    most clearance (in 0.05 m bands) is chosen, the smallest such shift; the route then drives
+    from the start to the first corner, round the square and back to the start. Returns
+    (shift, corners, route points after the start) or None."""
     base = np.array([[0, 0], [side, 0], [side, side], [0, side]], float)
     best = None
     for dx in np.arange(-2.0, 2.0001, 0.05):
         for dy in np.arange(-2.0, 2.0001, 0.05):
-            corners = base + [dx, dy]
-            route = [start, *corners[1:], corners[0]]
-            if not np.allclose(corners[0], start):
-                route = [start, *corners, start]
-            gaps = [clearance(a, b, segs, half) for a, b in zip(route[:-1], route[1:])]
-            if min(gaps) >= need:
-                key = (round(math.hypot(dx, dy), 3), -min(gaps))
+            corners = base + [round(dx, 3), round(dy, 3)] + np.asarray(start, float)
+            if np.allclose(corners[0], start):
+                after = [*corners[1:], corners[0]]
+            else:
+                after = [*corners, corners[0], np.asarray(start, float)]
+            legs = zip([np.asarray(start, float), *after[:-1]], after)
+            gap = min(clearance(a, b, segs, half) for a, b in legs)
+            if gap >= need:
+                key = (-math.floor(min(gap, 0.3) / 0.05 + 1e-9), round(math.hypot(dx, dy), 3))
+                if np.allclose(corners[0], start):
+                    key = (-1e9, 0.0)  # the unshifted square, when it fits, wins
                 if best is None or key < best[0]:
-                    best = (key, (round(dx, 3), round(dy, 3)), corners)
-    return best
+                    best = (key, (round(float(dx), 3), round(float(dy), 3)), corners, after)
+    return None if best is None else best[1:]
 
 
 def main(argv=None) -> int:
@@ -1003,6 +1099,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, required=True, help="YAML world to write")
     ap.add_argument("--picture", type=Path, help="overlay PNG to write (map gray, walls colour)")
     ap.add_argument("--threshold", type=int, default=64, help="log-odds of a strong cell (64)")
+    ap.add_argument("--weak", type=int,
+                    help="also fit weaker cells (>= this) that continue a strong wall (off)")
     ap.add_argument("--min-cells", type=int, default=8, help="smallest wall component kept (8)")
     ap.add_argument("--join", type=float, default=0.15,
                     help="join wall ends closer than this [m] (0.15; real openings are wider)")
@@ -1026,30 +1124,49 @@ def main(argv=None) -> int:
     pts, kept = strong_cells(grid, args.threshold, args.min_cells)
     print(f"{map_name}: {len(pts)} strong cells (>= {args.threshold}), "
           f"{(~kept).sum()} dropped as speckle")
-    pieces = extract_segments(grid.cells, pts[kept])
+    support = pts[kept]
+    if args.weak is not None:
+        extra = weak_cells(grid, args.threshold, args.weak, args.min_cells)
+        print(f"  {len(extra)} weak cells (>= {args.weak}) continue walls beyond their strong cells")
+        support = np.vstack([support, extra])
+    pieces = extract_segments(grid.cells, support)
     print(f"  {len(pieces)} straight pieces fitted")
     pieces_m = [(grid.to_world(a), grid.to_world(b)) for a, b, _ in pieces]
-    pieces_m = prune_pieces(grid.to_world(pts[kept]), pieces_m, PRUNE_TOL * grid.res)
+    pieces_m = prune_pieces(grid.to_world(support), pieces_m, PRUNE_TOL * grid.res)
     print(f"  {len(pieces_m)} kept after dropping pieces that duplicate a neighbour")
     w = build_walls(pieces_m, args.join)
-    for note in close_outer(w, grid, args.close_gap, NEAR_HULL):
+    closures = [n for n in close_outer(w, grid, args.close_gap, NEAR_HULL) if n.startswith("closed")]
+    for note in closures:
         print("  " + note)
-    simplify(w, 0.25 * grid.res)
+    simplify(w, grid, 0.25 * grid.res)
     crossings_split = planarize(w)
     if crossings_split:
         print(f"  {crossings_split} crossings of overlapping pieces split into junctions")
     segs = w.segments()
 
+    notes = [f"Closures: {n}" for n in closures]
     rep_all = fit_report(grid, pts, segs)
     rep_kept = fit_report(grid, pts[kept], segs)
     for label, rep in (("all strong cells", rep_all), ("kept (non-speckle)", rep_kept)):
         print(f"  fit, {label} ({rep['n']}): mean {rep['mean'] * 1000:.1f} mm, "
               f"p95 {rep['p95'] * 1000:.1f} mm, max {rep['max'] * 1000:.1f} mm, "
               f"{rep['far']} farther than 2 cells")
+    notes.insert(0, f"Fit: {rep_all['n']} strong cells; distance to the nearest wall centreline: mean "
+                    f"{rep_all['mean'] * 1000:.1f} mm, 95th percentile {rep_all['p95'] * 1000:.1f} mm; "
+                    f"{rep_all['far']} cells farther than 2 cells.")
     crossings = free_crossings(grid, segs)
-    total = sum(c for _, c in crossings)
-    print(f"  clearly free cells (< {FREE_CLEAR}) crossed by wall centrelines: {total}"
-          + (f" on walls {[(k, w.kind[k], c) for k, c in crossings]}" if total else ""))
+    by_kind = {kind: sum(c[2] for c in crossings if w.kind[c[0]] == kind)
+               for kind in ("fit", "link", "close")}
+    print(f"  walls through clearly free cells (< {FREE_CLEAR}): "
+          f"{sum(c[1] for c in crossings)} cells crossed through their middle; centreline inside "
+          f"them: {', '.join(f'{kind} {v:.3f} m' for kind, v in by_kind.items())}")
+    for k, deep, length in crossings:
+        s_ = segs[k]
+        print(f"    {w.kind[k]} wall ({s_[0]:.3f}, {s_[1]:.3f})-({s_[2]:.3f}, {s_[3]:.3f}): "
+              f"{deep} cells, {length:.3f} m")
+    notes.insert(1, f"Walls in clearly free cells (log-odds < {FREE_CLEAR}): {sum(c[1] for c in crossings)} "
+                    f"crossed through the middle; centreline length inside them: fitted "
+                    f"{by_kind['fit']:.3f} m, joints {by_kind['link']:.3f} m, closures {by_kind['close']:.3f} m.")
     measured = wall_thickness(grid, pts[kept], segs)
     thickness = args.thickness if args.thickness else round(measured / 0.005) * 0.005
     print(f"  wall thickness: measured {measured * 1000:.0f} mm, using {thickness:.3f} m")
@@ -1057,21 +1174,29 @@ def main(argv=None) -> int:
 
     start = tuple(float(v) for v in args.start.split(","))
     start_clear = float(point_segment_distance(np.array([start[:2]]), segs).min() - half)
-    print(f"  start ({start[0]}, {start[1]}): map value {grid.value_at(np.array([start[:2]]))[0]}, "
-          f"clearance {start_clear:.3f} m")
+    start_value = int(grid.value_at(np.array([start[:2]]))[0])
+    print(f"  start ({start[0]}, {start[1]}): map value {start_value}, clearance {start_clear:.3f} m")
+    if start_value >= 0 or start_clear < args.clearance:
+        print(f"  WARNING: the start is not in free space {args.clearance} m clear of the walls")
+    notes.append(f"Start ({fmt(start[0])}, {fmt(start[1])}): map log-odds {start_value}, "
+                 f"{start_clear:.3f} m from the nearest wall surface.")
     places = {"home": start}
     names: list[str] = []
-    route_pts = [start[:2]]
     if args.square:
-        best = square_route(args.square, segs, half, args.clearance, start[:2])
-        if best is None:
+        got = square_route(args.square, segs, half, args.clearance, start[:2])
+        if got is None:
             raise SystemExit("no shift of the square keeps the route clear")
-        (_, shift, corners) = best
-        print(f"  square of {args.square} m shifted by {shift} m")
-        args.shift = shift
-        pts_route = [tuple(c) for c in corners[1:]] + [tuple(corners[0])]
-        if not np.allclose(corners[0], start[:2]):
-            pts_route = [tuple(c) for c in corners] + [tuple(start[:2])]
+        shift, _corners, after = got
+        print(f"  square of {args.square} m shifted by ({shift[0]}, {shift[1]}) m")
+        if shift != (0.0, 0.0):
+            extra = (f" The course drives a {args.square:g} m square four times from the origin "
+                     f"heading +x; its corners ({args.square:g}, 0), ({args.square:g}, "
+                     f"{args.square:g}), (0, {args.square:g}) do not fit this arena "
+                     f"{args.clearance} m clear of the walls, so the checkpoint square is shifted "
+                     f"by ({fmt(shift[0])}, {fmt(shift[1])}) m: from home to cp1, round cp1-cp2-cp3-"
+                     "cp4-cp1 (one lap; repeat it for four) and back home.")
+            args.description = (args.description or "") + extra
+        pts_route = [tuple(float(v) for v in p) for p in after]
     elif args.route:
         pts_route = parse_route(args.route) + [tuple(start[:2])]
     else:
@@ -1088,7 +1213,6 @@ def main(argv=None) -> int:
             name = f"cp{len(places)}"
             places[name] = (round(p[0], 3), round(p[1], 3))
             names.append(name)
-        route_pts.append(p)
     route_pts = [start[:2]] + [places[n][:2] for n in names]
     worst = math.inf
     for k, (a, b) in enumerate(zip(route_pts[:-1], route_pts[1:])):
@@ -1099,10 +1223,13 @@ def main(argv=None) -> int:
               f"({fmt(b[0])}, {fmt(b[1])}): clearance {c:.3f} m")
     if pts_route and worst < args.clearance:
         print(f"  WARNING: a leg is closer than {args.clearance} m to a wall")
+    if pts_route:
+        notes.append(f"Route: every straight leg keeps >= {worst:.3f} m from the wall surfaces "
+                     f"(required {args.clearance} m; robot radius ~0.1 m).")
 
     if not args.description:
         args.description = f"ROB 550 BotLab {args.name} arena, walls measured from the course map"
-    n_walls = write_yaml(args.out, args, w, thickness, start, places, names, rep_all, map_name)
+    n_walls = write_yaml(args.out, args, w, thickness, start, places, names, notes, map_name)
     print(f"  wrote {args.out}: {n_walls} straight walls in {len(wall_entries(w))} entries")
     if args.picture:
         draw(args.picture, grid, w, route_pts if pts_route else None,

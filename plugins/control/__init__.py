@@ -1,5 +1,28 @@
-"""Motion control: controllers that turn a pose and a goal into a body velocity command."""
+"""Motion control: odometry, wheel speed control, calibration and the motion controllers.
 
+Pure algorithms (arrays and `hal.messages` in, results out), robot-agnostic:
+
+* `WheelOdometry`, `Gyrodometry` (odometry.py): dead reckoning from encoders (+ gyro z).
+* `WheelSpeedController` (wheel_speed.py): calibrated feed-forward + per-wheel PID -> duties.
+* `CalibrationProcedure`, `Calibration`, `fit_line` (calibration.py): the duty <-> speed lines.
+* `MotionController`, `GoToPoseController` (motion.py): waypoints / a pose -> (vx, wz).
+* `WaypointController` (waypoint.py): the minimal go-to-point controller.
+"""
+
+from .calibration import (
+    Calibration, CalibrationProcedure, CalibrationSample, LineFit, MotorLine, fit_calibration, fit_line,
+)
+from .motion import (
+    GoToPoseController, GoToPoseParams, MotionController, MotionLimits, MotionParams, RateLimiter, Reached,
+    Waypoint,
+)
+from .odometry import Gyrodometry, WheelOdometry, integrate_pose, wheel_rotations, wheel_speeds
 from .waypoint import WaypointController, WaypointParams
+from .wheel_speed import LowPass, PidGains, WheelSpeedController
 
-__all__ = ["WaypointController", "WaypointParams"]
+__all__ = [
+    "Calibration", "CalibrationProcedure", "CalibrationSample", "GoToPoseController", "GoToPoseParams",
+    "Gyrodometry", "LineFit", "LowPass", "MotionController", "MotionLimits", "MotionParams", "MotorLine",
+    "PidGains", "RateLimiter", "Reached", "WaypointController", "WaypointParams", "Waypoint", "WheelOdometry",
+    "WheelSpeedController", "fit_calibration", "fit_line", "integrate_pose", "wheel_rotations", "wheel_speeds",
+]

@@ -197,7 +197,9 @@ def test_wall_order_matches_ray_casting(monkeypatch):
             ang = rng.uniform(0.0, math.pi)
             b = a + rng.uniform(0.2, 2.0) * np.array([math.cos(ang), math.sin(ang)])
             polys.append(thick_segment(a, b, rng.uniform(0.02, 0.2)))
-        world = World(name="random", edges=np.vstack([polygon_edges(p) for p in polys]),
+        # The outer square is a room (free inside): its edges run clockwise, solid on their left.
+        room = polygon_edges(polys[0])[:, [2, 3, 0, 1]]
+        world = World(name="random", edges=np.vstack([room] + [polygon_edges(p) for p in polys[1:]]),
                       polygons=tuple(polys))
         while True:  # a pose in free space
             pose = (rng.uniform(-2.5, 2.5), rng.uniform(-2.5, 2.5), rng.uniform(-math.pi, math.pi))

@@ -60,7 +60,9 @@ def test_bad_map_files_name_the_problem(tmp_path):
 def test_a_world_from_the_drive_maze_map_has_outlines_not_cells():
     world = sim2d.load_world(shared_file("botlab/arenas/drive_maze.map"))
     occupied = int((world.grid.cells > 0).sum())
-    assert 0 < len(world.edges) < occupied          # merged outlines: fewer edges than cells
+    lengths = np.hypot(world.edges[:, 2] - world.edges[:, 0], world.edges[:, 3] - world.edges[:, 1])
+    assert 0 < len(world.edges) < 0.3 * 4 * occupied    # a box per cell would have 4 edges each
+    assert lengths.max() >= 20 * world.grid.resolution   # runs along a wall merge into one edge
     assert world.start.as_tuple() == (0.0, 0.0, 0.0)
     sim = sim2d.Simulator(world, seed=0)
     sim.step()
