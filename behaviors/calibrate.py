@@ -9,7 +9,7 @@ frame both wheels turn the same way) through duty steps 0 -> 1 and 0 -> -1, as t
         print(result["left"], result["right"])
         print(compare_with_sim(result, robot)["max_rel_error"])
 
-The CLI (`botlab calibrate`) is wired in behaviors/cli.py.
+The command line (`botlab calibrate`) belongs in behaviors/cli.py, not here.
 """
 
 from __future__ import annotations

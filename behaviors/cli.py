@@ -103,6 +103,147 @@ def cmd_sim(args) -> int:
     return EXIT_OK if result.status == "SUCCESS" else EXIT_FAILED
 
 
+# --- botlab run / validate / tree / nodes / schema ------------------------------------------------
+def _load(path, sets):
+    from .mission import MissionError, load_mission
+    try:
+        return load_mission(path, overrides=parse_sets(sets) and _flat(parse_sets(sets)))
+    except MissionError as e:
+        raise UsageError("\n".join(e.problems)) from None
+
+
+def _flat(nested: dict, prefix: str = "") -> dict:
+    """{"robot": {"seed": 3}} -> {"robot.seed": 3}: --set keys as the loader takes them."""
+    out = {}
+    for k, v in nested.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def cmd_run(args) -> int:
+    from .runner import RunError, run_mission
+    mission = _load(args.mission, args.set)
+    options = {}
+    if args.world:
+        options["world"] = args.world
+    if args.seed is not None:
+        options["seed"] = args.seed
+    out = Path(args.out or f"runs/{mission.name}")
+    try:
+        summary = run_mission(mission, out, backend=args.backend, robot_options=options, realtime=args.realtime,
+                              video=args.video, timeout=args.timeout, view=False if args.json else None)
+    except RunError as e:
+        raise UsageError(str(e)) from None
+    exp = summary.get("expectations")
+    lines = [f"{mission.name}: {summary['status']} in {summary['sim_time_s']:.1f} s sim "
+             f"({summary['real_time_factor']}x real time), {summary['ticks']} ticks"
+             + (f" - {summary['reason']}" if summary.get("reason") else "")]
+    if summary.get("pose_error_m") is not None:
+        lines.append(f"  pose error {summary['pose_error_m']:.4f} m, heading {summary['heading_error_rad']:.4f} rad"
+                     + (f", {summary.get('collisions')} collisions" if "collisions" in summary else ""))
+    for label, p in summary["poses"].items():
+        if "error" in p:
+            lines.append(f"  {label:12s} final error {p['error']:.4f} m, heading {p['heading_error']:.4f} rad")
+    if exp is not None:
+        lines.append("  expectations: " + ("all met" if exp["passed"] else "BROKEN\n    " + "\n    ".join(exp["failures"])))
+    lines.append(f"  wrote {out / 'summary.json'}" + (f" and {summary['picture']}" if summary.get("picture") else ""))
+    emit(args, summary, "\n".join(lines))
+    ok = summary["status"] == "SUCCESS" and (exp is None or exp["passed"])
+    if exp is not None and exp["passed"] and mission.expect.get("status") == "FAILURE":
+        ok = True
+    return EXIT_OK if ok else EXIT_FAILED
+
+
+def cmd_validate(args) -> int:
+    from .mission import MissionError, load_mission
+    failed = 0
+    results = {}
+    for path in args.files:
+        try:
+            m = load_mission(path, overrides=_flat(parse_sets(args.set)) if args.set else None)
+            results[path] = []
+            print(f"{path}: ok ({sum(1 for _ in m.nodes())} nodes)", file=sys.stderr)
+        except MissionError as e:
+            failed += 1
+            results[path] = e.problems
+            for problem in e.problems:
+                print(problem, file=sys.stderr)
+    if args.json:
+        print(json.dumps({"files": results, "failed": failed}))
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def cmd_tree(args) -> int:
+    import py_trees
+    from .mission import build_tree
+    mission = _load(args.mission, args.set)
+    root, _ = build_tree(mission)
+    if args.output:
+        out = Path(args.output)
+        fmt = out.suffix.lstrip(".") or "dot"
+        graph = py_trees.display.dot_tree(root)
+        if fmt == "dot":
+            out.write_text(graph.to_string())
+        else:
+            try:
+                data = graph.create(format=fmt)
+            except Exception as e:  # pydot needs Graphviz's `dot` for images
+                raise UsageError(f"cannot render {fmt}: {e} (write .dot, or install Graphviz)") from None
+            out.write_bytes(data)
+        print(f"wrote {out}", file=sys.stderr)
+    else:
+        print(py_trees.display.unicode_tree(root))
+    return EXIT_OK
+
+
+def cmd_nodes(args) -> int:
+    from .registry import Registry
+    registry = Registry.default()
+    if args.json:
+        payload = {"nodes": {n: {"kind": s.kind, "doc": s.doc, "reads": s.reads, "writes": s.writes,
+                                 "plugin_kind": s.plugin_kind,
+                                 "params": [{"name": p.name, "type": p.type, "unit": p.unit, "doc": p.doc,
+                                             "required": p.required, "default": None if p.required else p.default}
+                                            for p in s.params]} for n, s in sorted(registry.nodes.items())},
+                   "plugins": {n: {"kind": s.kind, "doc": s.doc, "params": [p.name for p in s.params]}
+                               for n, s in sorted(registry.plugins.items())}}
+        print(json.dumps(payload, default=str))
+        return EXIT_OK
+    for kind in ("composite", "decorator", "leaf"):
+        print(f"{kind}s:")
+        for name, spec in sorted(registry.nodes.items()):
+            if spec.kind != kind:
+                continue
+            print(f"  {name}: {spec.doc}")
+            for p in spec.params:
+                print(f"      {p.describe()}")
+            if spec.reads or spec.writes:
+                print(f"      blackboard: reads {spec.reads or '-'}, writes {spec.writes or '-'}")
+            if spec.plugin_kind:
+                print(f"      plugin: a {spec.plugin_kind} plugin")
+    print("plugins:")
+    for name, spec in sorted(registry.plugins.items()):
+        print(f"  {name} ({spec.kind}): {spec.doc}")
+        for p in spec.params:
+            print(f"      {p.describe()}")
+    return EXIT_OK
+
+
+def cmd_schema(args) -> int:
+    from .schema import mission_schema
+    text = json.dumps(mission_schema(), indent=2)
+    if args.output:
+        Path(args.output).write_text(text + "\n")
+        print(f"wrote {args.output}", file=sys.stderr)
+    else:
+        print(text)
+    return EXIT_OK
+
+
 # --- botlab check-backend ------------------------------------------------------------------------
 def cmd_check_backend(args) -> int:
     options = parse_sets(args.set)
@@ -138,6 +279,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=cmd_sim)
 
+    p = sub.add_parser("run", help="run a mission (sim by default); write summary.json, trace and picture")
+    p.add_argument("mission", help="mission YAML file")
+    p.add_argument("--backend", default=None, help="robot backend (default: the mission's, else sim)")
+    p.add_argument("--world", default=None, help="sim world (overrides the mission's)")
+    p.add_argument("--seed", type=int, default=None, help="sim seed (overrides the mission's)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="mission parameter or robot.option (repeatable)")
+    p.add_argument("--out", default=None, help="run folder (default runs/MISSION)")
+    p.add_argument("--timeout", type=float, default=None, help="stop after this many seconds of robot time")
+    p.add_argument("--realtime", action="store_true", help="pace the simulator to the wall clock")
+    p.add_argument("--video", action="store_true", help="also write a top-down video (sim)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("validate", help="check mission files; print every problem (exit 1 on any)")
+    p.add_argument("files", nargs="+")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("tree", help="show a mission's tree (unicode), or write it as .dot/.svg/.png")
+    p.add_argument("mission")
+    p.add_argument("-o", "--output", default=None, help="file to write (.dot, .svg, .png)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.set_defaults(func=cmd_tree)
+
+    p = sub.add_parser("nodes", help="list node types and plugins with their parameters")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_nodes)
+
+    p = sub.add_parser("schema", help="print (or write) the JSON Schema of mission files")
+    p.add_argument("-o", "--output", default=None)
+    p.set_defaults(func=cmd_schema)
+
     p = sub.add_parser("check-backend", help="run the HAL conformance checks on a backend")
     p.add_argument("--backend", default="sim", choices=hal.backend_names())
     p.add_argument("--world", default="empty")
@@ -165,6 +339,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"botlab {args.command}: interrupted (robot stopped)", file=sys.stderr)
         return 130
+    except BrokenPipeError:          # `botlab nodes | head`: the reader left; nothing to report
+        sys.stderr.close()
+        return EXIT_OK
 
 
 if __name__ == "__main__":

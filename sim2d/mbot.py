@@ -80,7 +80,8 @@ class MBotParams:
     calibration_error: float = 0.0         # relative error of the stored slopes vs the true ones
     motor_time_constant: float = 0.05      # first-order lag of wheel speed [s]
     speed_noise: float = 0.01              # relative wheel speed noise (std of a fraction)
-    slip: float = 0.0                      # fraction of wheel rim speed lost to the floor, 0..<1
+    slip: float = 0.01                     # fraction of the wheels' forward speed lost to the floor, 0..<1
+    turn_slip: float = 0.03                # fraction of the wheels' turn rate lost (skid in turns), 0..<1
     encoder_polarity: tuple[int, int] = (1, 1)   # raw count sign per wheel frame turn
     max_duty: float = 1.0                  # |duty| clamp, as a host must (firmware does not)
 
@@ -93,8 +94,9 @@ class MBotParams:
         for name in ("wheel_radius", "base_radius", "gear_ratio", "body_radius", "mass", "motor_time_constant"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"robot.{name} must be > 0, got {getattr(self, name)}")
-        if not 0.0 <= self.slip < 1.0:
-            raise ConfigError(f"robot.slip must be in [0, 1), got {self.slip}")
+        for name in ("slip", "turn_slip"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ConfigError(f"robot.{name} must be in [0, 1), got {getattr(self, name)}")
         if self.speed_noise < 0:
             raise ConfigError(f"robot.speed_noise must be >= 0, got {self.speed_noise}")
         if self.encoder_res <= 0:
@@ -185,10 +187,10 @@ class Drivetrain:
         self.last_omega = (out[0], out[1])
 
     def ground_velocity(self) -> tuple[float, float]:
-        """Body velocity (vx, wz) the wheels push the chassis to, after slip."""
+        """Body velocity (vx, wz) the wheels push the chassis to, after slip: the encoders see
+        the wheels turn, the floor takes a little less forward speed and more turn rate."""
         vx, wz = self.params.body_velocity(*self.last_omega)
-        k = 1.0 - self.params.slip
-        return vx * k, wz * k
+        return vx * (1.0 - self.params.slip), wz * (1.0 - self.params.turn_slip)
 
     def ticks(self) -> tuple[int, int]:
         """Raw encoder counts (int32 counters, wrapping like the RP2040 PIO decoder)."""

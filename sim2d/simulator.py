@@ -237,7 +237,9 @@ class Simulator:
         for _ in range(cfg.substeps):
             drivetrain.step(h)
             vx, wz = drivetrain.ground_velocity()
-            th = body.angle
+            # Drive along the heading at mid-step: the chassis turns during the step, and the
+            # heading at its start would make it skid sideways by vx * wz * h / 2 every step.
+            th = body.angle + 0.5 * body.angular_velocity * h
             control.velocity = (vx * math.cos(th), vx * math.sin(th))
             control.angular_velocity = wz
             self._space.step(h)

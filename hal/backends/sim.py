@@ -293,3 +293,11 @@ class SimRobot(Robot):
         if video is not None:
             video.close()
             self._video = None
+
+    def places(self) -> dict[str, tuple[float, float, float]]:
+        """The world's named places (x [m], y [m], theta [rad]); `home` is the start by default."""
+        world = self._sim().world
+        out = {name: p.as_tuple() for name, p in world.places.items()}
+        out.setdefault("home", world.start.as_tuple())
+        out.setdefault("start", world.start.as_tuple())
+        return out

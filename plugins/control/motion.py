@@ -17,7 +17,8 @@ Description
     Both are stateful: `command(pose, dt)` once per control period returns (vx [m/s], wz [rad/s]);
     the commands respect the velocity limits and, from one call to the next, the acceleration
     limits (|dvx| <= max_ax dt, |dwz| <= max_aw dt); each axis also slows down early enough to
-    stop at its target at that acceleration (v <= sqrt(2 a d)). `done` says the job is over and
+    stop at its target at that acceleration after the robot's response lag
+    (v <= sqrt(2 a (d - v lag))). `done` says the job is over and
     the last command was zero; `status` says what it is doing; `reset()` starts over.
 
 Inputs
@@ -56,12 +57,15 @@ class MotionLimits:
     max_wz: float = 2.0 * math.pi / 3.0    # [rad/s]
     max_ax: float = 0.5                    # [m/s^2]
     max_aw: float = 3.0                    # [rad/s^2]
+    stop_lag: float = 0.1                  # robot response delay allowed for when braking [s]
 
     def __post_init__(self):
         for name in ("max_vx", "max_wz", "max_ax", "max_aw"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"MotionLimits.{name} must be finite and > 0, got {v}")
+        if not (math.isfinite(self.stop_lag) and self.stop_lag >= 0):
+            raise ValueError(f"MotionLimits.stop_lag must be finite and >= 0 s, got {self.stop_lag}")
 
     @classmethod
     def low_speed(cls, max_ax: float = 0.5, max_aw: float = 3.0) -> "MotionLimits":
@@ -72,6 +76,14 @@ class MotionLimits:
     def high_speed(cls, max_ax: float = 1.0, max_aw: float = 6.0) -> "MotionLimits":
         """The course's high-speed limits: 0.8 m/s, pi rad/s."""
         return cls(0.8, math.pi, max_ax, max_aw)
+
+    def stoppable(self, speed: float, remaining: float, current: float, angular: bool) -> float:
+        """`speed` capped so that braking at max_ax (or max_aw when `angular`) from it stops
+        within `remaining` [m or rad], after the robot's `stop_lag` at the `current` command:
+        |v| <= sqrt(2 a (d - |current| lag))."""
+        accel = self.max_aw if angular else self.max_ax
+        d = max(remaining - abs(current) * self.stop_lag, 0.0)
+        return math.copysign(min(abs(speed), math.sqrt(2.0 * accel * d)), speed)
 
 
 class RateLimiter:
@@ -93,12 +105,6 @@ class RateLimiter:
         self.vx = min(max(vx, self.vx - dv), self.vx + dv)
         self.wz = min(max(wz, self.wz - dw), self.wz + dw)
         return self.vx, self.wz
-
-
-def _stoppable(speed: float, remaining: float, accel: float) -> float:
-    """The largest |speed| from which `accel` stops within `remaining` (v <= sqrt(2 a d))."""
-    cap = math.sqrt(2.0 * accel * max(remaining, 0.0))
-    return math.copysign(min(abs(speed), cap), speed)
 
 
 def _as_xyt(pose) -> tuple[float, float, float]:
@@ -138,7 +144,7 @@ class MotionParams:
     fwd_kp: float = 1.0            # forward speed per metre of distance to go [1/s]
     heading_kp: float = 3.0        # steering while driving, per rad of bearing error [1/s]
     turn_kp: float = 3.0           # turn rate per rad of heading error in the turns [1/s]
-    d_end_crit: float = 0.02       # a waypoint is reached within this distance [m]
+    d_end_crit: float = 0.01       # a waypoint is reached within this distance [m]
     turn_tolerance: float = 0.02   # a turn is finished within this heading error [rad]
     steer_radius: float = 0.05     # no steering closer than this to the waypoint [m]
     realign_error: float = math.pi / 4   # bearing error that sends DRIVE back to INITIAL_TURN [rad]
@@ -210,7 +216,7 @@ class MotionController:
 
     def _turn(self, error: float) -> float:
         p = self.params
-        return _stoppable(p.turn_kp * error, abs(error), p.limits.max_aw)
+        return p.limits.stoppable(p.turn_kp * error, abs(error), self._last[1], angular=True)
 
     def _finish_waypoint(self, x: float, y: float, th: float) -> None:
         w = self.waypoints[self.index]
@@ -249,7 +255,7 @@ class MotionController:
                     continue
                 vx = min(p.fwd_kp * along, p.limits.max_vx)
                 vx = max(vx, p.min_vx) * max(math.cos(err), 0.0)
-                vx = _stoppable(vx, along, p.limits.max_ax)
+                vx = p.limits.stoppable(vx, along, self._last[0], angular=False)
                 wz = p.heading_kp * err if dist > p.steer_radius else 0.0
                 return vx, wz
             if self.state == "FINAL_TURN":
@@ -343,13 +349,13 @@ class GoToPoseController:
                 wz = p.ka * alpha + p.kb * beta
                 lim = p.limits
                 scale = max(abs(vx) / lim.max_vx, abs(wz) / lim.max_wz, 1.0)   # keep the curvature
-                return _stoppable(vx / scale, rho, lim.max_ax), wz / scale
+                return lim.stoppable(vx / scale, rho, self._last[0], angular=False), wz / scale
         if self.state == "FINAL_TURN":
             err = 0.0 if g.theta is None else wrap_angle(g.theta - th)
             if abs(err) < p.angle_end_crit:
                 self.state = "DONE"
             else:
-                return 0.0, _stoppable(p.turn_kp * err, abs(err), p.limits.max_aw)
+                return 0.0, p.limits.stoppable(p.turn_kp * err, abs(err), self._last[1], angular=True)
         return 0.0, 0.0
 
     def command(self, pose, dt: float) -> tuple[float, float]:

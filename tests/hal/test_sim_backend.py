@@ -57,8 +57,11 @@ def test_connect_drive_maze_with_seed_works():
         assert robot.odometry() is not None and robot.encoders() is not None and robot.imu() is not None
 
 
+NO_SLIP = {"slip": 0.0, "turn_slip": 0.0}
+
+
 def test_driving_0_2_m_s_for_5_s_moves_1_m_within_5_percent():
-    with hal.connect("sim", world="empty", seed=1) as robot:
+    with hal.connect("sim", world="empty", seed=1, robot=NO_SLIP) as robot:
         start = robot.ground_truth()
         drive_for(robot, 0.2, 0.0, 5.0)
         end = robot.ground_truth()
@@ -67,7 +70,7 @@ def test_driving_0_2_m_s_for_5_s_moves_1_m_within_5_percent():
 
 
 def test_encoder_ticks_match_the_distance_through_the_wheel_geometry():
-    with hal.connect("sim", world="empty", seed=3) as robot:
+    with hal.connect("sim", world="empty", seed=3, robot=NO_SLIP) as robot:
         start = robot.ground_truth()
         first = robot.encoders()
         robot.step()
@@ -86,7 +89,7 @@ def test_encoder_ticks_match_the_distance_through_the_wheel_geometry():
 
 
 def test_slip_makes_the_wheels_turn_more_than_the_robot_moves():
-    with hal.connect("sim", world="empty", seed=1, robot={"slip": 0.2}) as robot:
+    with hal.connect("sim", world="empty", seed=1, robot={"slip": 0.2, "turn_slip": 0.0}) as robot:
         drive_for(robot, 0.2, 0.0, 5.0)
         truth, odo = robot.ground_truth(), robot.odometry()
     assert truth.x == pytest.approx(0.8 * odo.x, rel=0.02)

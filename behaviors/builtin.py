@@ -1,0 +1,134 @@
+"""botlab's own node types and plugins, registered through the `botlab.plugins` entry point
+exactly as a user's package would register its own (see behaviors/registry.py)."""
+
+from __future__ import annotations
+
+import math
+
+from plugins.control import Gyrodometry, WheelOdometry
+
+from .nodes import basic, control_flow, motion
+from .registry import REQUIRED, NodeSpec, Param, PluginSpec, Registry
+
+POSE_IN = {"pose": "/pose"}
+
+MOTION_LIMITS = (
+    Param("max_speed", "float", 0.3, "m/s", "forward speed limit", minimum=0.01, maximum=0.8),
+    Param("max_turn_rate", "float", 2.0 * math.pi / 3.0, "rad/s", "turn rate limit", minimum=0.05, maximum=math.pi),
+    Param("max_accel", "float", 0.5, "m/s^2", "forward acceleration limit", minimum=0.01, maximum=5.0),
+    Param("max_turn_accel", "float", 3.0, "rad/s^2", "angular acceleration limit", minimum=0.05, maximum=30.0),
+    Param("tolerance", "float", 0.02, "m", "a waypoint counts as reached within this distance", minimum=0.001,
+          maximum=1.0),
+    Param("approach_gain", "float", 1.0, "1/s", "forward speed per metre still to go (course fwd_pid kp)",
+          minimum=0.1, maximum=20.0),
+    Param("min_speed", "float", 0.0, "m/s", "forward speed floor while driving (0: pure P law)", minimum=0.0,
+          maximum=0.3),
+)
+
+MEMORY = Param("memory", "bool", REQUIRED, "",
+               "true: resume at the running child; false: start from the first child every tick")
+
+
+def register(registry: Registry) -> None:
+    add = registry.add_node
+
+    # --- composites -----------------------------------------------------------------------
+    add(NodeSpec("sequence", "composite", control_flow.sequence, (MEMORY,),
+                 doc="Tick children in order; fail at the first failure, succeed when all succeed."))
+    add(NodeSpec("selector", "composite", control_flow.selector, (MEMORY,),
+                 doc="Tick children in order; succeed at the first success, fail when all fail."))
+    add(NodeSpec("parallel", "composite", control_flow.parallel, (
+        Param("policy", "str", REQUIRED, "", "when the parallel succeeds", choices=control_flow.PARALLEL_POLICIES),
+        Param("synchronise", "bool", False, "", "do not re-tick children that already succeeded"),
+        Param("selected", "list", [], "", "names of the children that must succeed (success_on_selected)"),
+    ), doc="Tick every child each tick; any failure fails it; success by its policy."))
+
+    # --- decorators ------------------------------------------------------------------------
+    add(NodeSpec("retry", "decorator", control_flow.retry, (
+        Param("attempts", "int", REQUIRED, "", "failures allowed before failing", minimum=1),),
+        doc="Re-run the child after a failure, up to `attempts` failures."))
+    add(NodeSpec("repeat", "decorator", control_flow.repeat, (
+        Param("times", "int", REQUIRED, "", "successes needed; -1 repeats for ever", minimum=-1),),
+        doc="Re-run the child after each success until it has succeeded `times` times."))
+    add(NodeSpec("timeout", "decorator", control_flow.timeout, (
+        Param("duration", "float", REQUIRED, "s", "robot time the child may run", minimum=0.0),),
+        doc="FAILURE when the child runs longer than `duration` seconds of robot time (sim time in sim)."))
+    add(NodeSpec("rate_limit", "decorator", control_flow.rate_limit, (
+        Param("period", "float", REQUIRED, "s", "least robot time between two ticks of the child", minimum=0.0),),
+        doc="Tick a running child at most once per `period` seconds of robot time."))
+    add(NodeSpec("inverter", "decorator", control_flow.inverter, doc="Swap SUCCESS and FAILURE."))
+    add(NodeSpec("force_success", "decorator", control_flow.force_success, doc="SUCCESS whatever the child ends with."))
+    add(NodeSpec("force_failure", "decorator", control_flow.force_failure, doc="FAILURE whatever the child ends with."))
+    add(NodeSpec("one_shot", "decorator", control_flow.one_shot, (
+        Param("on", "str", "success", "", "latch after the child's first success, or first completion",
+              choices=("success", "completion")),),
+        doc="Run the child to completion once, then return that result for ever."))
+    add(NodeSpec("wait_for", "decorator", control_flow.wait_for, (
+        Param("status", "str", "success", "", "the child result to wait for", choices=("success", "failure")),),
+        doc="RUNNING until the child returns `status` (a condition that blocks)."))
+    add(NodeSpec("guard", "composite", control_flow.guard, child_count=(2, 2),
+                 doc="Eternal guard: children [condition, task]; the condition is checked every tick and the "
+                     "task is stopped (FAILURE) as soon as it fails."))
+
+    # --- leaves ------------------------------------------------------------------------------
+    add(NodeSpec("wait", "leaf", basic.Wait, (Param("duration", "float", REQUIRED, "s", "robot time to wait",
+                                                     minimum=0.0),),
+                 doc="RUNNING for `duration` seconds of robot time, then SUCCESS."))
+    add(NodeSpec("stop", "leaf", basic.Stop, (Param("wait_still", "bool", True, "", "wait until the robot is still"),),
+                 doc="Command zero velocity (and wait until the wheels are still)."))
+    add(NodeSpec("log", "leaf", basic.Log, (Param("message", "str", REQUIRED, "", "text for the run's log"),),
+                 doc="Record a message in the run's log."))
+    add(NodeSpec("set_blackboard", "leaf", basic.SetBlackboard, (
+        Param("key", "key", REQUIRED, "", "blackboard key"), Param("value", "any", REQUIRED, "", "value to write")),
+        doc="Write a value to the blackboard."))
+    add(NodeSpec("check_blackboard", "leaf", basic.CheckBlackboard, (
+        Param("key", "key", REQUIRED, "", "blackboard key"),
+        Param("op", "str", "==", "", "comparison", choices=tuple(basic.CheckBlackboard.OPS)),
+        Param("value", "any", None, "", "value to compare with")),
+        doc="Condition on a blackboard value: SUCCESS when `key op value` holds."))
+    add(NodeSpec("result", "leaf", basic.Result, (
+        Param("status", "str", REQUIRED, "", "the status to return", choices=("success", "failure", "running")),),
+        doc="Always return `status` (tests, placeholders)."))
+    add(NodeSpec("at_pose", "leaf", basic.AtPose, (
+        Param("goal", "pose", REQUIRED, "m, rad", "the pose to be at"),
+        Param("tolerance", "float", 0.05, "m", "distance tolerance", minimum=0.0),
+        Param("angle_tolerance", "float", 0.1, "rad", "heading tolerance (when the goal has a heading)", minimum=0.0)),
+        reads=POSE_IN, doc="Condition: SUCCESS when the pose estimate is within tolerance of `goal`."))
+    add(NodeSpec("odometry", "leaf", motion.Odometry, (),
+                 reads={"encoders": "/encoders", "imu": "/imu", "odometry": "/odometry"}, writes={"pose": "/pose"},
+                 plugin_kind="odometry",
+                 doc="Service: integrate the encoders (and gyro) with an odometry plugin, publish the pose. "
+                     "RUNNING for ever; run it in a parallel beside the task."))
+    add(NodeSpec("drive_to", "leaf", motion.DriveTo, (
+        Param("goal", "pose", REQUIRED, "m, rad", "[x, y] or [x, y, theta], or a place name"),
+        Param("controller", "str", "turn_drive", "", "turn-drive-turn, or the smooth polar law",
+              choices=("turn_drive", "smooth")),
+        *MOTION_LIMITS), reads=POSE_IN, doc="Drive to a pose on the pose estimate."))
+    add(NodeSpec("follow_path", "leaf", motion.FollowPath, (
+        Param("waypoints", "poses", REQUIRED, "m, rad", "points in order: [x, y], [x, y, theta] or place names"),
+        *MOTION_LIMITS), reads=POSE_IN, doc="Drive through waypoints in order (turn, drive, final turn at each)."))
+    add(NodeSpec("turn", "leaf", motion.Turn, (
+        Param("angle", "float", REQUIRED, "rad", "turn by this much, counter-clockwise positive",
+              minimum=-4 * math.pi, maximum=4 * math.pi),
+        *MOTION_LIMITS), reads=POSE_IN, doc="Turn on the spot by an angle."))
+    add(NodeSpec("drive_square", "leaf", motion.DriveSquare, (
+        Param("side", "float", 1.0, "m", "side of the square", minimum=0.05, maximum=20.0),
+        Param("loops", "int", 1, "", "times round", minimum=1),
+        Param("direction", "str", "ccw", "", "turn left (ccw) or right (cw) at the corners", choices=("ccw", "cw")),
+        *MOTION_LIMITS), reads=POSE_IN, doc="Drive a square from the current pose (report Fig. 4-5)."))
+
+    # --- plugins --------------------------------------------------------------------------------
+    registry.add_plugin(PluginSpec("wheel_odometry", "odometry", WheelOdometry, (
+        Param("wheel_radius", "float", 0.04185, "m", minimum=0.001),
+        Param("base_radius", "float", 0.07786, "m", "centre to wheel mid-plane", minimum=0.001),
+        Param("ticks_per_rev", "float", 3744.0, "ticks", "encoder ticks per wheel turn", minimum=1.0)),
+        doc="Dead reckoning from the wheel encoders alone."))
+    registry.add_plugin(PluginSpec("gyrodometry", "odometry", Gyrodometry, (
+        Param("wheel_radius", "float", 0.04185, "m", minimum=0.001),
+        Param("base_radius", "float", 0.07786, "m", minimum=0.001),
+        Param("ticks_per_rev", "float", 3744.0, "ticks", minimum=1.0),
+        Param("still_time", "float", 0.25, "s", "wheels still this long before the gyro bias is learnt", minimum=0.0),
+        Param("bias_window", "float", 10.0, "s", "averaging window of the bias estimate", minimum=0.01),
+        Param("threshold", "float", None, "rad/s", "Borenstein-Feng rule: use the gyro only when it disagrees "
+                                                   "with the encoders by more than this (null: always)")),
+        doc="Encoder translation with the gyro's heading (bias learnt at rest)."))

@@ -1,0 +1,122 @@
+"""Expectations: a mission's `expect:` block checked against its run summary.
+
+    expect:
+      status: SUCCESS            # the root's final status
+      within: 120                # sim seconds
+      final_pose_error: 0.05     # metres between the pose estimate (pose_key, default /pose) and the truth
+      max_collisions: 0
+      checks:                    # expressions over the summary (names are its keys)
+        - "poses.gyrodometry.error < 0.5 * poses.encoders.error"
+
+A check is a small expression — comparisons, arithmetic, `and`/`or`/`not`, attribute access into
+the summary, and abs/min/max/len — parsed with `ast` and evaluated without Python's builtins.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import operator
+from types import SimpleNamespace
+
+_BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
+           ast.Pow: operator.pow, ast.Mod: operator.mod}
+_CMPOPS = {ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge,
+           ast.Eq: operator.eq, ast.NotEq: operator.ne}
+_FUNCS = {"abs": abs, "min": min, "max": max, "len": len, "sqrt": math.sqrt}
+
+
+def parse_check(text) -> str | None:
+    """None if `text` is a valid check expression, else what is wrong with it."""
+    if not isinstance(text, str):
+        return "a check is an expression in quotes, e.g. \"collisions == 0\""
+    try:
+        tree = ast.parse(text, mode="eval")
+    except SyntaxError as e:
+        return f"not an expression: {e.msg}"
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Expression, ast.Compare, ast.BinOp, ast.UnaryOp, ast.BoolOp, ast.Name,
+                             ast.Load, ast.Constant, ast.Attribute, ast.Subscript, ast.And, ast.Or, ast.Not,
+                             ast.USub, ast.Call)) or type(node) in _BINOPS or type(node) in _CMPOPS:
+            if isinstance(node, ast.Call) and not (isinstance(node.func, ast.Name) and node.func.id in _FUNCS):
+                return f"only {', '.join(_FUNCS)} may be called"
+            continue
+        return f"'{type(node).__name__}' is not allowed in a check"
+    return None
+
+
+def _namespace(value):
+    if isinstance(value, dict):
+        return SimpleNamespace(**{str(k): _namespace(v) for k, v in value.items()})
+    if isinstance(value, list):
+        return [_namespace(v) for v in value]
+    return value
+
+
+def _eval(node, env):
+    if isinstance(node, ast.Expression):
+        return _eval(node.body, env)
+    if isinstance(node, ast.Constant):
+        return node.value
+    if isinstance(node, ast.Name):
+        if node.id in _FUNCS:
+            return _FUNCS[node.id]
+        if not hasattr(env, node.id):
+            raise NameError(f"the summary has no '{node.id}'")
+        return getattr(env, node.id)
+    if isinstance(node, ast.Attribute):
+        base = _eval(node.value, env)
+        if not hasattr(base, node.attr):
+            raise NameError(f"no '{node.attr}' in {ast.unparse(node.value)}")
+        return getattr(base, node.attr)
+    if isinstance(node, ast.Subscript):
+        return _eval(node.value, env)[_eval(node.slice, env)]
+    if isinstance(node, ast.UnaryOp):
+        v = _eval(node.operand, env)
+        return -v if isinstance(node.op, ast.USub) else (not v)
+    if isinstance(node, ast.BinOp):
+        return _BINOPS[type(node.op)](_eval(node.left, env), _eval(node.right, env))
+    if isinstance(node, ast.BoolOp):
+        values = [_eval(v, env) for v in node.values]
+        return all(values) if isinstance(node.op, ast.And) else any(values)
+    if isinstance(node, ast.Compare):
+        left = _eval(node.left, env)
+        for op, comp in zip(node.ops, node.comparators):
+            right = _eval(comp, env)
+            if not _CMPOPS[type(op)](left, right):
+                return False
+            left = right
+        return True
+    if isinstance(node, ast.Call):
+        return _eval(node.func, env)(*[_eval(a, env) for a in node.args])
+    raise ValueError(f"cannot evaluate {type(node).__name__}")
+
+
+def evaluate(expect: dict | None, summary: dict) -> list[str]:
+    """Every broken expectation, as a sentence naming the expected and the actual value."""
+    if not expect:
+        return []
+    failures = []
+    if "status" in expect and summary.get("status") != expect["status"]:
+        failures.append(f"status: expected {expect['status']}, got {summary.get('status')}"
+                        + (f" ({summary.get('reason')})" if summary.get("reason") else ""))
+    if "within" in expect and summary.get("sim_time_s", math.inf) > expect["within"]:
+        failures.append(f"within: expected at most {expect['within']:g} s, took {summary.get('sim_time_s'):.2f} s")
+    if "final_pose_error" in expect:
+        err = summary.get("pose_error_m")
+        if err is None:
+            failures.append("final_pose_error: no pose error (no ground truth or no pose estimate)")
+        elif err > expect["final_pose_error"]:
+            failures.append(f"final_pose_error: expected at most {expect['final_pose_error']:g} m, got {err:.4f} m")
+    if "max_collisions" in expect and summary.get("collisions", 0) > expect["max_collisions"]:
+        failures.append(f"max_collisions: expected at most {expect['max_collisions']}, got {summary.get('collisions')}")
+    env = _namespace(summary)
+    for check in expect.get("checks", []):
+        try:
+            ok = _eval(ast.parse(check, mode="eval"), env)
+        except (NameError, TypeError, KeyError, IndexError, ZeroDivisionError, ValueError) as e:
+            failures.append(f"check {check!r}: cannot evaluate: {e}")
+            continue
+        if not ok:
+            failures.append(f"check {check!r} is false")
+    return failures

@@ -1,0 +1,625 @@
+"""Missions: YAML behaviour trees, validated before anything moves, built into py_trees.
+
+The format (docs/missions.md has the full reference)::
+
+    mission: square                          # name, required
+    description: "..."
+    robot: {backend: sim, world: empty, seed: 1}   # defaults; the command line may override
+    parameters:                              # named parameters: $name in node parameters
+      side: {default: 1.0, unit: m, doc: "side of the square"}
+      loops: 4                               # shorthand: just a default
+    plugins:                                 # algorithm instances nodes refer to by name
+      fused: {use: gyrodometry}
+    include: [common/moves.yaml]             # other files' subtrees and parameters
+    subtrees:
+      approach: {sequence: {memory: true, children: [...]}}
+    tree:                                    # the root node, required
+      sequence:
+        name: Square
+        memory: true                         # required on sequence and selector
+        children:
+          - drive_square: {side: $side, loops: $loops}
+    record: {poses: {fused: /pose}}          # what the summary reports
+    expect: {status: SUCCESS, within: 120, final_pose_error: 0.05}
+
+A node is a mapping with one key, its type; its value holds the parameters (`name:` and
+`remap: {role: /key}` work on every node; `children:` on composites, `child:` on decorators).
+
+Every problem is collected, then reported together, one per line:
+`file:line:col: node path: message`, with a "did you mean" for unknown names.
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .nodes.base import NodeBuild
+from .registry import PARAM_TYPES, Param, Registry
+from .yamlsource import LocatedDict, LocatedList, Pos, YamlSourceError, load_located
+
+TOP_KEYS = ("mission", "description", "robot", "parameters", "plugins", "include", "subtrees", "tree",
+            "expect", "record")
+COMMON_NODE_KEYS = ("name", "remap")
+EXPECT_KEYS = ("status", "within", "final_pose_error", "pose_key", "max_collisions", "checks")
+RECORD_KEYS = ("poses", "keys")
+#: Keys the runner writes every tick (so reading them is never "read but never written").
+RUNNER_KEYS = ("/time", "/odometry", "/velocity", "/encoders", "/imu", "/scan", "/camera", "/forklift",
+               "/true_pose", "/pose")
+
+
+class MissionError(Exception):
+    """A mission that does not validate; `problems` holds every problem, one line each."""
+
+    def __init__(self, problems: list[str]):
+        self.problems = problems
+        super().__init__("\n".join(problems))
+
+
+@dataclass
+class NodeDesc:
+    """A node as written: type, parameters (resolved), children, position and tree path."""
+
+    type: str
+    name: str
+    params: dict
+    keys: dict
+    children: list
+    pos: Pos
+    path: str
+
+
+@dataclass
+class Mission:
+    """A validated mission, ready to build and run."""
+
+    name: str
+    path: Path
+    description: str
+    robot: dict
+    parameters: dict            # name -> value (after overrides)
+    parameter_units: dict
+    plugins: dict               # instance name -> (PluginSpec, params)
+    tree: NodeDesc
+    expect: dict | None
+    record: dict
+    overrides: dict = field(default_factory=dict)
+
+    def nodes(self):
+        """Every node description, depth first."""
+        stack = [self.tree]
+        while stack:
+            node = stack.pop()
+            yield node
+            stack.extend(reversed(node.children))
+
+
+class _Problems:
+    def __init__(self):
+        self.items: list[str] = []
+
+    def add(self, pos: Pos | None, where: str, message: str) -> None:
+        prefix = f"{pos}: " if pos is not None else ""
+        self.items.append(f"{prefix}{where}: {message}" if where else f"{prefix}{message}")
+
+
+def _suggest(name, names) -> str:
+    hint = difflib.get_close_matches(str(name), list(names), n=1)
+    return f" (did you mean '{hint[0]}'?)" if hint else ""
+
+
+def _type_name(value) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        return f"the text {value!r}"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "a mapping"
+    return "nothing" if value is None else type(value).__name__
+
+
+def check_value(param: Param, value) -> tuple[Any, str | None]:
+    """The value converted to the parameter's type, or an error message."""
+    t = param.type
+    want = PARAM_TYPES[t]
+    if t == "any":
+        return value, None
+    if t == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return None, f"expected {want}, got {_type_name(value)}"
+        value = float(value)
+    elif t == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            return None, f"expected {want}, got {_type_name(value)}"
+    elif t == "bool":
+        if not isinstance(value, bool):
+            return None, f"expected {want}, got {_type_name(value)}"
+    elif t == "str":
+        if not isinstance(value, str):
+            return None, f"expected {want}, got {_type_name(value)}"
+    elif t == "key":
+        if not isinstance(value, str) or not value.startswith("/"):
+            return None, f"expected {want}, got {_type_name(value)}"
+    elif t == "dict":
+        if not isinstance(value, dict):
+            return None, f"expected {want}, got {_type_name(value)}"
+        value = dict(value)
+    elif t == "list":
+        if not isinstance(value, list):
+            return None, f"expected {want}, got {_type_name(value)}"
+        value = list(value)
+    elif t == "pose":
+        value, err = _pose_value(value)
+        if err:
+            return None, f"expected {want}, {err}"
+    elif t == "poses":
+        if not isinstance(value, list) or not value:
+            return None, f"expected {want}, got {_type_name(value)}"
+        out = []
+        for i, item in enumerate(value):
+            v, err = _pose_value(item)
+            if err:
+                return None, f"item {i}: expected [x, y], [x, y, theta] or a place name, {err}"
+            out.append(v)
+        value = out
+    if param.choices is not None and value not in param.choices:
+        return None, f"must be one of {', '.join(map(str, param.choices))}, got {value!r}{_suggest(value, param.choices)}"
+    if t in ("float", "int"):
+        if param.minimum is not None and value < param.minimum:
+            return None, f"must be >= {param.minimum:g}{' ' + param.unit if param.unit else ''}, got {value:g}"
+        if param.maximum is not None and value > param.maximum:
+            return None, f"must be <= {param.maximum:g}{' ' + param.unit if param.unit else ''}, got {value:g}"
+    return value, None
+
+
+def _pose_value(value):
+    if isinstance(value, str):
+        return value, None                       # a place name, resolved against the world at run time
+    if isinstance(value, list) and len(value) in (2, 3) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        return tuple(float(v) for v in value), None
+    return None, f"got {_type_name(value)}"
+
+
+class Loader:
+    """Reads a mission file (and its includes), checks everything, returns a `Mission`."""
+
+    def __init__(self, registry: Registry | None = None):
+        self.registry = registry or Registry.default()
+
+    def load(self, path: str | Path, overrides: dict | None = None) -> Mission:
+        path = Path(path)
+        problems = _Problems()
+        try:
+            doc = load_located(path)
+        except YamlSourceError as e:
+            raise MissionError([str(e)]) from None
+        if not isinstance(doc, LocatedDict):
+            raise MissionError([f"{path}:1:1: a mission is a mapping with at least 'mission:' and 'tree:'"])
+        for key in doc:
+            if key not in TOP_KEYS:
+                problems.add(doc.where(key), "", f"unknown key '{key}'{_suggest(key, TOP_KEYS)}")
+        for key in ("mission", "tree"):
+            if key not in doc:
+                problems.add(doc.pos, "", f"missing required key '{key}'")
+        overrides = dict(overrides or {})
+        parameters, units = self._parameters(doc, path, problems, overrides)
+        robot = self._robot(doc, problems, overrides)
+        for key in overrides:
+            problems.add(None, f"--set {key}", f"no mission parameter or robot option '{key}'"
+                                               f"{_suggest(key, list(parameters) + ['robot.' + k for k in robot])}")
+        plugins = self._plugins(doc, problems, parameters)
+        subtrees = self._subtrees(doc, path, problems, parameters)
+        tree = None
+        if "tree" in doc:
+            tree = self._node(doc["tree"], doc.where_value("tree"), "", problems, parameters, subtrees, plugins,
+                              stack=())
+        expect = self._expect(doc, problems)
+        record = self._record(doc, problems)
+        if tree is not None:
+            self._check_blackboard(tree, record, problems)
+        if problems.items:
+            raise MissionError(problems.items)
+        name = doc.get("mission")
+        if not isinstance(name, str):
+            raise MissionError([f"{doc.where_value('mission')}: mission: expected a name (text)"])
+        return Mission(name=name, path=path, description=str(doc.get("description", "")), robot=robot,
+                       parameters=parameters, parameter_units=units, plugins=plugins, tree=tree,
+                       expect=expect, record=record, overrides=dict(self._applied))
+
+    # --- sections ---------------------------------------------------------------------------
+    def _parameters(self, doc, path, problems, overrides):
+        self._applied = {}
+        params: dict[str, Any] = {}
+        units: dict[str, str] = {}
+        sources = []
+        for inc_path, inc in self._includes(doc, path, problems):
+            if "parameters" in inc:
+                sources.append(inc["parameters"])
+        if "parameters" in doc:
+            sources.append(doc["parameters"])
+        for section in sources:
+            if not isinstance(section, LocatedDict):
+                problems.add(getattr(section, "pos", None), "parameters", "expected a mapping of name: default")
+                continue
+            for name, decl in section.items():
+                if isinstance(decl, LocatedDict):
+                    for key in decl:
+                        if key not in ("default", "unit", "doc", "type"):
+                            problems.add(decl.where(key), f"parameters.{name}",
+                                         f"unknown key '{key}'{_suggest(key, ('default', 'unit', 'doc', 'type'))}")
+                    if "default" not in decl:
+                        problems.add(decl.pos, f"parameters.{name}", "missing 'default'")
+                    params[name] = decl.get("default")
+                    units[name] = str(decl.get("unit", ""))
+                else:
+                    params[name] = decl
+                    units[name] = ""
+        for key in list(overrides):
+            if key in params:
+                old = params[key]
+                new = overrides.pop(key)
+                if isinstance(old, float) and isinstance(new, int) and not isinstance(new, bool):
+                    new = float(new)
+                if old is not None and not isinstance(new, type(old)):
+                    problems.add(None, f"--set {key}", f"expected {_type_name(old).split(' ')[1] if ' ' in _type_name(old) else 'a value'} "
+                                                       f"like {old!r}, got {new!r}")
+                params[key] = new
+                self._applied[key] = new
+        return params, units
+
+    def _robot(self, doc, problems, overrides):
+        robot = dict(doc.get("robot") or {})
+        if "robot" in doc and not isinstance(doc["robot"], dict):
+            problems.add(doc.where_value("robot"), "robot", "expected a mapping such as {backend: sim, world: empty, seed: 1}")
+            robot = {}
+        robot = _plain(robot)
+        for key in list(overrides):
+            if key.startswith("robot."):
+                parts = key.split(".")[1:]
+                node = robot
+                for part in parts[:-1]:
+                    node = node.setdefault(part, {})
+                node[parts[-1]] = overrides.pop(key)
+                self._applied[key] = node[parts[-1]]
+        return robot
+
+    def _plugins(self, doc, problems, parameters):
+        out = {}
+        section = doc.get("plugins")
+        if section is None:
+            return out
+        if not isinstance(section, LocatedDict):
+            problems.add(doc.where_value("plugins"), "plugins", "expected a mapping of name: {use: plugin, ...}")
+            return out
+        for inst, decl in section.items():
+            where = f"plugins.{inst}"
+            if not isinstance(decl, LocatedDict) or "use" not in decl:
+                problems.add(section.where_value(inst), where, "expected {use: PLUGIN, parameters...}")
+                continue
+            use = decl["use"]
+            spec = self.registry.plugins.get(use)
+            if spec is None:
+                problems.add(decl.where_value("use"), where,
+                             f"unknown plugin '{use}'{_suggest(use, self.registry.plugins)}; "
+                             f"plugins: {', '.join(sorted(self.registry.plugins)) or 'none'}")
+                continue
+            params = self._params(spec.params, decl, ("use",), where, problems, parameters)
+            out[inst] = (spec, params)
+        return out
+
+    def _includes(self, doc, path, problems):
+        inc = doc.get("include")
+        if inc is None:
+            return []
+        items = inc if isinstance(inc, list) else [inc]
+        out = []
+        for i, item in enumerate(items):
+            pos = inc.where(i) if isinstance(inc, LocatedList) else doc.where_value("include")
+            if not isinstance(item, str):
+                problems.add(pos, "include", f"expected a file path, got {_type_name(item)}")
+                continue
+            target = (path.parent / item).resolve()
+            try:
+                loaded = load_located(target)
+            except YamlSourceError as e:
+                problems.add(pos, "include", str(e))
+                continue
+            if not isinstance(loaded, LocatedDict):
+                problems.add(pos, "include", f"{item}: expected a mapping with subtrees: and/or parameters:")
+                continue
+            for key in loaded:
+                if key not in ("subtrees", "parameters", "description"):
+                    problems.add(loaded.where(key), "include", f"unknown key '{key}' in an included file "
+                                                               f"(it may hold subtrees:, parameters:, description:)")
+            out.append((target, loaded))
+        return out
+
+    def _subtrees(self, doc, path, problems, parameters):
+        out: dict[str, tuple[Any, Pos]] = {}
+        sections = [inc.get("subtrees") for _, inc in self._includes(doc, path, problems) if "subtrees" in inc]
+        if "subtrees" in doc:
+            sections.append(doc["subtrees"])
+        for section in sections:
+            if not isinstance(section, LocatedDict):
+                problems.add(getattr(section, "pos", None), "subtrees", "expected a mapping of name: node")
+                continue
+            for name, node in section.items():
+                if name in out:
+                    problems.add(section.where(name), "subtrees", f"subtree '{name}' is defined twice")
+                out[name] = (node, section.where_value(name))
+        return out
+
+    def _expect(self, doc, problems):
+        expect = doc.get("expect")
+        if expect is None:
+            return None
+        if not isinstance(expect, LocatedDict):
+            problems.add(doc.where_value("expect"), "expect", "expected a mapping")
+            return None
+        for key in expect:
+            if key not in EXPECT_KEYS:
+                problems.add(expect.where(key), "expect", f"unknown key '{key}'{_suggest(key, EXPECT_KEYS)}")
+        if "status" in expect and expect["status"] not in ("SUCCESS", "FAILURE"):
+            problems.add(expect.where_value("status"), "expect.status", "must be SUCCESS or FAILURE")
+        for key in ("within", "final_pose_error"):
+            if key in expect and (isinstance(expect[key], bool) or not isinstance(expect[key], (int, float))
+                                  or expect[key] <= 0):
+                problems.add(expect.where_value(key), f"expect.{key}", "must be a positive number")
+        if "checks" in expect:
+            from .expect import parse_check
+            checks = expect["checks"]
+            if not isinstance(checks, list):
+                problems.add(expect.where_value("checks"), "expect.checks", "expected a list of expressions")
+            else:
+                for i, check in enumerate(checks):
+                    err = parse_check(check)
+                    if err:
+                        problems.add(checks.where(i), f"expect.checks[{i}]", err)
+        return _plain(expect)
+
+    def _record(self, doc, problems):
+        record = doc.get("record") or {}
+        if not isinstance(record, dict):
+            problems.add(doc.where_value("record"), "record", "expected {poses: {label: /key}, keys: [/key]}")
+            return {"poses": {}, "keys": []}
+        for key in record:
+            if key not in RECORD_KEYS:
+                problems.add(record.where(key), "record", f"unknown key '{key}'{_suggest(key, RECORD_KEYS)}")
+        return {"poses": dict(_plain(record.get("poses") or {})), "keys": list(_plain(record.get("keys") or []))}
+
+    # --- nodes -----------------------------------------------------------------------------
+    def _node(self, raw, pos, parent_path, problems, parameters, subtrees, plugins, stack) -> NodeDesc | None:
+        if not isinstance(raw, LocatedDict) or len(raw) != 1:
+            problems.add(getattr(raw, "pos", pos), parent_path or "tree",
+                         "a node is a mapping with exactly one key, its type (for example `sequence: {...}`)")
+            return None
+        (type_name, body), = raw.items()
+        type_pos = raw.where(type_name)
+        if type_name == "subtree":
+            return self._subtree(body, raw.where_value(type_name), type_pos, parent_path, problems, parameters,
+                                 subtrees, plugins, stack)
+        spec = self.registry.nodes.get(type_name)
+        if body is None:
+            body = LocatedDict()
+            body.pos, body.key_pos, body.value_pos = type_pos, {}, {}
+        name = body.get("name", type_name) if isinstance(body, dict) else type_name
+        path = f"{parent_path}/{name}" if parent_path else str(name)
+        if spec is None:
+            names = list(self.registry.nodes) + ["subtree"] + list(subtrees)
+            problems.add(type_pos, path, f"unknown node type '{type_name}'{_suggest(type_name, names)}")
+            return None
+        if not isinstance(body, LocatedDict):
+            problems.add(raw.where_value(type_name), path, f"the parameters of '{type_name}' are a mapping, "
+                                                           f"got {_type_name(body)}")
+            return None
+        structural = {"composite": ("children",), "decorator": ("child",), "leaf": ()}[spec.kind]
+        extra = structural + (("plugin",) if spec.plugin_kind else ())
+        params = self._params(spec.params, body, COMMON_NODE_KEYS + extra, path, problems, parameters)
+        keys = self._keys(spec, body, path, problems)
+        if spec.plugin_kind:
+            self._plugin_ref(spec, body, path, problems, plugins, params)
+        children: list[NodeDesc] = []
+        if spec.kind == "composite":
+            kids = body.get("children")
+            if "children" not in body:
+                problems.add(body.pos if body else type_pos, path, f"'{type_name}' needs children: [...]")
+            elif not isinstance(kids, LocatedList) or not kids:
+                problems.add(body.where_value("children"), path, f"'{type_name}' needs at least one child")
+            else:
+                for i, kid in enumerate(kids):
+                    child = self._node(kid, kids.where(i), path, problems, parameters, subtrees, plugins, stack)
+                    if child is not None:
+                        children.append(child)
+            lo, hi = spec.children
+            if isinstance(kids, list) and kids and len(kids) < lo:
+                problems.add(type_pos, path, f"'{type_name}' needs at least {lo} children, got {len(kids)}")
+            if isinstance(kids, list) and hi is not None and len(kids) > hi:
+                problems.add(type_pos, path, f"'{type_name}' takes at most {hi} children, got {len(kids)}")
+        elif spec.kind == "decorator":
+            if "child" not in body:
+                problems.add(type_pos, path, f"'{type_name}' needs exactly one child: child: {{...}}")
+            else:
+                child = self._node(body["child"], body.where_value("child"), path, problems, parameters, subtrees,
+                                   plugins, stack)
+                if child is not None:
+                    children.append(child)
+        self._dedupe_paths(children)
+        return NodeDesc(type=type_name, name=str(name), params=params, keys=keys, children=children, pos=type_pos,
+                        path=path)
+
+    @staticmethod
+    def _dedupe_paths(children: list[NodeDesc]) -> None:
+        seen: dict[str, int] = {}
+        for child in children:
+            seen[child.path] = seen.get(child.path, 0) + 1
+        counters: dict[str, int] = {}
+        for child in children:
+            if seen[child.path] > 1:
+                k = counters.get(child.path, 0)
+                counters[child.path] = k + 1
+                _rename(child, child.path, f"{child.path}[{k}]")
+
+    def _subtree(self, body, pos, type_pos, parent_path, problems, parameters, subtrees, plugins, stack):
+        ref = body.get("ref") if isinstance(body, dict) else body
+        where = f"{parent_path}/subtree" if parent_path else "subtree"
+        if not isinstance(ref, str):
+            problems.add(pos, where, "expected {ref: NAME} naming an entry of subtrees:")
+            return None
+        if ref not in subtrees:
+            problems.add(pos, where, f"no subtree '{ref}'{_suggest(ref, subtrees)}")
+            return None
+        if ref in stack:
+            problems.add(pos, where, f"subtree '{ref}' includes itself ({' -> '.join(stack + (ref,))})")
+            return None
+        raw, raw_pos = subtrees[ref]
+        return self._node(raw, raw_pos, parent_path, problems, parameters, subtrees,
+                          plugins, stack + (ref,))
+
+    def _params(self, specs, body, allowed_extra, path, problems, parameters) -> dict:
+        out = {}
+        names = [p.name for p in specs]
+        for key in body:
+            if key not in names and key not in allowed_extra:
+                problems.add(body.where(key), path, f"unknown parameter '{key}'{_suggest(key, names + list(allowed_extra))}"
+                                                    + (f"; parameters: {', '.join(names)}" if not _suggest(key, names) and names else ""))
+        for spec in specs:
+            if spec.name not in body:
+                if spec.required:
+                    problems.add(body.pos, path, f"missing required parameter '{spec.name}' ({spec.describe()})")
+                else:
+                    out[spec.name] = spec.default
+                continue
+            value = _plain(body[spec.name])
+            value, err = self._resolve(value, parameters)
+            if err:
+                problems.add(body.where_value(spec.name), f"{path}.{spec.name}", err)
+                continue
+            value, err = check_value(spec, value)
+            if err:
+                problems.add(body.where_value(spec.name), f"{path}.{spec.name}", err)
+                continue
+            out[spec.name] = value
+        return out
+
+    def _resolve(self, value, parameters):
+        """Replace $name references (also inside lists) by mission parameter values."""
+        if isinstance(value, str) and value.startswith("$"):
+            name = value[1:]
+            if name not in parameters:
+                return None, f"no mission parameter '{name}'{_suggest(name, parameters)}"
+            return parameters[name], None
+        if isinstance(value, list):
+            out = []
+            for item in value:
+                v, err = self._resolve(item, parameters)
+                if err:
+                    return None, err
+                out.append(v)
+            return out, None
+        return value, None
+
+    def _keys(self, spec, body, path, problems) -> dict:
+        keys = dict(spec.reads)
+        keys.update(spec.writes)
+        remap = body.get("remap")
+        if remap is None:
+            return keys
+        if not isinstance(remap, LocatedDict):
+            problems.add(body.where_value("remap"), f"{path}.remap", "expected a mapping role: /key")
+            return keys
+        for role, key in remap.items():
+            if role not in keys:
+                problems.add(remap.where(role), f"{path}.remap",
+                             f"'{spec.name}' has no blackboard role '{role}'{_suggest(role, keys)}"
+                             + (f"; roles: {', '.join(keys)}" if keys else "; it uses no blackboard keys"))
+            elif not isinstance(key, str) or not key.startswith("/"):
+                problems.add(remap.where_value(role), f"{path}.remap.{role}", "expected a key such as /pose")
+            else:
+                keys[role] = key
+        return keys
+
+    def _plugin_ref(self, spec, body, path, problems, plugins, params) -> None:
+        ref = body.get("plugin")
+        candidates = [name for name, (ps, _) in plugins.items() if ps.kind == spec.plugin_kind]
+        if ref is None:
+            if len(candidates) == 1:
+                params["plugin"] = candidates[0]
+                return
+            problems.add(body.pos, path, f"'{spec.name}' needs plugin: NAME of a {spec.plugin_kind} plugin declared "
+                                         f"under plugins: ({', '.join(candidates) or 'none declared'})")
+            return
+        if ref not in plugins:
+            problems.add(body.where_value("plugin"), path, f"no plugin instance '{ref}'{_suggest(ref, plugins)}")
+        elif plugins[ref][0].kind != spec.plugin_kind:
+            problems.add(body.where_value("plugin"), path, f"plugin '{ref}' is a {plugins[ref][0].kind} plugin, "
+                                                           f"'{spec.name}' needs a {spec.plugin_kind} plugin")
+        params["plugin"] = ref
+
+    def _check_blackboard(self, tree: NodeDesc, record: dict, problems: _Problems) -> None:
+        written = set(RUNNER_KEYS)
+        reads = []
+        stack = [tree]
+        while stack:
+            node = stack.pop()
+            spec = self.registry.nodes[node.type]
+            for role in spec.writes:
+                written.add(node.keys[role])
+            if node.type == "set_blackboard":
+                written.add(node.params["key"])
+            for role in spec.reads:
+                reads.append((node, node.keys[role]))
+            if node.type == "check_blackboard":
+                reads.append((node, node.params["key"]))
+            stack.extend(node.children)
+        for node, key in reads:
+            if key not in written:
+                problems.add(node.pos, node.path, f"reads blackboard key {key} that nothing writes"
+                                                  f"{_suggest(key, written)}")
+        for label, key in record["poses"].items():
+            if key not in written:
+                problems.add(None, f"record.poses.{label}", f"blackboard key {key} is never written{_suggest(key, written)}")
+
+
+def _rename(node: NodeDesc, old: str, new: str) -> None:
+    node.path = new + node.path[len(old):]
+    for child in node.children:
+        _rename(child, old, new)
+
+
+def _plain(value):
+    """Located containers -> plain dict/list (positions dropped)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value
+
+
+def load_mission(path: str | Path, overrides: dict | None = None, registry: Registry | None = None) -> Mission:
+    """Load and validate a mission; raise `MissionError` listing every problem."""
+    return Loader(registry).load(path, overrides)
+
+
+def build_tree(mission: Mission, registry: Registry | None = None):
+    """The py_trees root of a validated mission, and every behaviour by tree path."""
+    registry = registry or Registry.default()
+    by_path = {}
+
+    def build(desc: NodeDesc):
+        children = [build(c) for c in desc.children]
+        spec = registry.nodes[desc.type]
+        behaviour = spec.factory(NodeBuild(name=desc.name, type=desc.type, params=dict(desc.params),
+                                           keys=dict(desc.keys), children=children, path=desc.path))
+        behaviour.botlab_path = desc.path
+        behaviour.botlab_type = desc.type
+        by_path[desc.path] = behaviour
+        return behaviour
+
+    return build(mission.tree), by_path

@@ -1,0 +1,1 @@
+"""botlab's behaviour nodes: composites and decorators (on py_trees), and leaves that call plugins."""

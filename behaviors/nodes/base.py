@@ -1,0 +1,122 @@
+"""What every botlab node shares: the run context, the per-run blackboard, the leaf base class.
+
+Lifecycle of a botlab leaf (the py_trees one, with what belongs where):
+
+* `__init__(build)`: when the mission is loaded. Store parameters; touch no hardware, no robot
+  (a tree must build, render and validate with no robot attached).
+* `setup(context=...)`: once, when the runner calls `tree.setup(context=...)`. Take the
+  robot, the clock, the blackboard and plugin instances from the context here.
+* `initialise()`: each time the node starts (first tick after being idle or interrupted).
+* `update()`: every tick while running; return SUCCESS, FAILURE or RUNNING and set
+  `self.feedback_message`. Raise only for programming or configuration errors.
+* `terminate(new_status)`: when the node finishes or is interrupted; stop what it started
+  (for example the wheels) here.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import py_trees
+from py_trees.common import Status
+
+
+class Blackboard:
+    """The per-run blackboard: a plain mapping of key -> value, created for each run and
+    dropped with it (py_trees' own blackboard is process-global and leaks between runs).
+
+    Keys are absolute paths such as `/pose`. Writes are counted so the trace can record only
+    what changed.
+    """
+
+    def __init__(self):
+        self._data: dict[str, Any] = {}
+        self.version: dict[str, int] = {}
+
+    def get(self, key: str, default: Any = None) -> Any:
+        return self._data.get(key, default)
+
+    def __contains__(self, key: str) -> bool:
+        return key in self._data
+
+    def set(self, key: str, value: Any) -> None:
+        self._data[key] = value
+        self.version[key] = self.version.get(key, 0) + 1
+
+    def keys(self):
+        return self._data.keys()
+
+
+@dataclass
+class RunContext:
+    """What the runner hands every node at setup: robot (the safety-wrapped HAL robot, or None
+    when only building), clock, blackboard, plugin instances by name, the world's named places
+    (sim) and the mission's parameters."""
+
+    robot: Any = None
+    clock: Any = None
+    blackboard: Blackboard = field(default_factory=Blackboard)
+    plugins: dict = field(default_factory=dict)
+    places: dict = field(default_factory=dict)
+    parameters: dict = field(default_factory=dict)
+    log: list = field(default_factory=list)
+    events: list = field(default_factory=list)
+
+    def event(self, node: str, kind: str, **data) -> None:
+        """Record something that happened (a waypoint reached, a path started). The runner
+        stamps each event with the robot time and, in sim, the true pose at that tick."""
+        self.events.append({"t": round(self.now(), 4), "node": node, "kind": kind, **data})
+
+    def now(self) -> float:
+        """Robot time [s] (sim time in sim)."""
+        return self.clock.now() if self.clock is not None else 0.0
+
+
+@dataclass
+class NodeBuild:
+    """Everything a node factory needs: name, resolved parameters, blackboard keys by role,
+    built children, and its path in the tree (for messages)."""
+
+    name: str
+    type: str
+    params: dict
+    keys: dict
+    children: list
+    path: str
+
+
+class Leaf(py_trees.behaviour.Behaviour):
+    """Base of botlab leaves: parameters from the build, context at setup, time accounting."""
+
+    def __init__(self, build: NodeBuild):
+        super().__init__(name=build.name)
+        self.params = build.params
+        self.keys = build.keys
+        self.path = build.path
+        self.ctx: RunContext | None = None
+        self.time_spent = 0.0       # wall seconds spent in update() [s]
+
+    def setup(self, **kwargs) -> None:
+        self.ctx = kwargs.get("context")
+
+    def tick(self):
+        t0 = time.perf_counter()
+        yield from super().tick()
+        self.time_spent += time.perf_counter() - t0
+
+    # --- helpers for subclasses -----------------------------------------------------------
+    def read(self, role: str, default: Any = None) -> Any:
+        return self.ctx.blackboard.get(self.keys[role], default)
+
+    def write(self, role: str, value: Any) -> None:
+        self.ctx.blackboard.set(self.keys[role], value)
+
+    @property
+    def robot(self):
+        return self.ctx.robot
+
+    def fail(self, message: str) -> Status:
+        self.feedback_message = message
+        return Status.FAILURE

@@ -1,0 +1,150 @@
+"""Composites and decorators: py_trees' own where they are right, clock-aware ones where
+py_trees reads the wall clock (its Timeout and Timer do; a mission must run on robot time)."""
+
+from __future__ import annotations
+
+import py_trees
+from py_trees.common import ParallelPolicy, Status
+
+from .base import NodeBuild
+
+PARALLEL_POLICIES = ("success_on_all", "success_on_one", "success_on_selected")
+
+
+def sequence(b: NodeBuild):
+    return py_trees.composites.Sequence(b.name, memory=b.params["memory"], children=b.children)
+
+
+def selector(b: NodeBuild):
+    return py_trees.composites.Selector(b.name, memory=b.params["memory"], children=b.children)
+
+
+def parallel(b: NodeBuild):
+    policy = b.params["policy"]
+    synchronise = b.params["synchronise"]
+    if policy == "success_on_all":
+        p = ParallelPolicy.SuccessOnAll(synchronise=synchronise)
+    elif policy == "success_on_one":
+        p = ParallelPolicy.SuccessOnOne()
+    else:
+        names = set(b.params["selected"])
+        chosen = [c for c in b.children if c.name in names]
+        p = ParallelPolicy.SuccessOnSelected(children=chosen, synchronise=synchronise)
+    return py_trees.composites.Parallel(b.name, policy=p, children=b.children)
+
+
+def retry(b: NodeBuild):
+    return py_trees.decorators.Retry(b.name, b.children[0], num_failures=b.params["attempts"])
+
+
+def repeat(b: NodeBuild):
+    return py_trees.decorators.Repeat(b.name, b.children[0], num_success=b.params["times"])
+
+
+def inverter(b: NodeBuild):
+    return py_trees.decorators.Inverter(b.name, b.children[0])
+
+
+def force_success(b: NodeBuild):
+    return _ForceStatus(b.name, b.children[0], Status.SUCCESS)
+
+
+def force_failure(b: NodeBuild):
+    return _ForceStatus(b.name, b.children[0], Status.FAILURE)
+
+
+def one_shot(b: NodeBuild):
+    policy = (py_trees.common.OneShotPolicy.ON_COMPLETION if b.params["on"] == "completion"
+              else py_trees.common.OneShotPolicy.ON_SUCCESSFUL_COMPLETION)
+    return py_trees.decorators.OneShot(b.name, b.children[0], policy=policy)
+
+
+def wait_for(b: NodeBuild):
+    status = {"success": Status.SUCCESS, "failure": Status.FAILURE}[b.params["status"]]
+    return py_trees.decorators.Condition(b.name, b.children[0], status=status)
+
+
+def guard(b: NodeBuild):
+    """Eternal guard: the first child is the condition, checked every tick; the second the task."""
+    condition, task = b.children
+    return py_trees.decorators.EternalGuard(b.name, task, condition=condition)
+
+
+def timeout(b: NodeBuild):
+    return ClockTimeout(b.name, b.children[0], b.params["duration"])
+
+
+def rate_limit(b: NodeBuild):
+    return RateLimit(b.name, b.children[0], b.params["period"])
+
+
+class _ForceStatus(py_trees.decorators.Decorator):
+    """Report `status` when the child finishes, whatever it returned (RUNNING passes through)."""
+
+    def __init__(self, name, child, status: Status):
+        super().__init__(name=name, child=child)
+        self._status = status
+
+    def update(self) -> Status:
+        if self.decorated.status == Status.RUNNING:
+            return Status.RUNNING
+        self.feedback_message = f"{self.decorated.status.value} forced to {self._status.value}"
+        return self._status
+
+
+class _ClockDecorator(py_trees.decorators.Decorator):
+    """A decorator that reads the run's clock (robot time), taken from the context at setup."""
+
+    def __init__(self, name, child):
+        super().__init__(name=name, child=child)
+        self.ctx = None
+
+    def setup(self, **kwargs) -> None:
+        self.ctx = kwargs.get("context")
+
+    def now(self) -> float:
+        return self.ctx.now() if self.ctx is not None else 0.0
+
+
+class ClockTimeout(_ClockDecorator):
+    """FAILURE when the child is still RUNNING `duration` seconds of robot time after it began."""
+
+    def __init__(self, name, child, duration: float):
+        super().__init__(name, child)
+        self.duration = duration
+        self._start = None
+
+    def initialise(self) -> None:
+        self._start = self.now()
+
+    def update(self) -> Status:
+        elapsed = self.now() - self._start
+        if self.decorated.status == Status.RUNNING and elapsed >= self.duration:
+            self.feedback_message = f"timed out after {elapsed:.2f} s (limit {self.duration:g} s)"
+            self.decorated.stop(Status.INVALID)
+            return Status.FAILURE
+        self.feedback_message = f"{elapsed:.2f} / {self.duration:g} s"
+        return self.decorated.status
+
+
+class RateLimit(_ClockDecorator):
+    """Tick the child at most once every `period` seconds of robot time; RUNNING in between."""
+
+    def __init__(self, name, child, period: float):
+        super().__init__(name, child)
+        self.period = period
+        self._last = None
+
+    def tick(self):
+        now = self.now()
+        if self._last is not None and now - self._last < self.period and self.decorated.status == Status.RUNNING:
+            # Skip the child this tick: report RUNNING without ticking it.
+            if self.status != Status.RUNNING:
+                self.status = Status.RUNNING
+            yield self
+            return
+        self._last = now
+        yield from super().tick()
+
+    def update(self) -> Status:
+        return self.decorated.status

@@ -1,0 +1,186 @@
+"""Motion leaves: odometry as a service, and the nodes that drive (drive_to, follow_path, turn,
+drive_square). They read the pose estimate from the blackboard (role `pose`, default `/pose`)
+and command the robot through the HAL; the control laws live in `plugins.control`."""
+
+from __future__ import annotations
+
+import math
+
+from py_trees.common import Status
+
+from hal.messages import Pose2D
+from plugins.control import (
+    GoToPoseController, GoToPoseParams, MotionController, MotionLimits, MotionParams,
+)
+
+from .base import Leaf
+
+
+class MissionSetupError(Exception):
+    """A node cannot start with what the run gives it (an unknown place, a missing plugin)."""
+
+
+def resolve_pose(ctx, value, path: str):
+    """(x, y[, theta]) from a pose parameter: numbers, or a place name of the world."""
+    if isinstance(value, str):
+        if value not in ctx.places:
+            known = ", ".join(sorted(ctx.places)) or "none (this backend has no named places)"
+            raise MissionSetupError(f"{path}: unknown place '{value}'; places: {known}")
+        return tuple(ctx.places[value])
+    return tuple(value)
+
+
+def limits_from(params) -> MotionLimits:
+    return MotionLimits(max_vx=params["max_speed"], max_wz=params["max_turn_rate"],
+                        max_ax=params["max_accel"], max_aw=params["max_turn_accel"])
+
+
+class Odometry(Leaf):
+    """Service: every tick, feed the encoders (and the gyro) to an odometry plugin and publish
+    its pose on role `pose` (default /pose). Starts from the robot's odometry at its first tick.
+    RUNNING for ever: put it in a parallel beside the task."""
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        self.estimator = self.ctx.plugins[self.params["plugin"]]
+        self._started = False
+        self._last_utime = None
+
+    def update(self) -> Status:
+        enc = self.read("encoders")
+        if enc is None:
+            return Status.RUNNING
+        if not self._started:
+            start = self.read("odometry")
+            if start is not None:
+                self.estimator.reset(start.x, start.y, start.theta)
+            self._started = True
+            self._last_utime = enc.utime
+            self.write("pose", self.estimator.pose)
+            return Status.RUNNING
+        if enc.utime != self._last_utime:
+            self._last_utime = enc.utime
+            imu = self.read("imu")
+            try:
+                pose = self.estimator.update(enc, imu)
+            except TypeError:                       # encoder-only estimators take one argument
+                pose = self.estimator.update(enc)
+            self.write("pose", pose)
+        p = self.estimator.pose
+        self.feedback_message = f"({p.x:.3f}, {p.y:.3f}, {p.theta:.3f})"
+        return Status.RUNNING
+
+
+class _Driver(Leaf):
+    """Shared by the driving nodes: a controller stepped with the pose from the blackboard."""
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        self.period = self.robot.info.period if self.robot is not None else 0.02
+
+    def pose_now(self):
+        pose = self.read("pose")
+        return None if pose is None else (pose.x, pose.y, pose.theta)
+
+    def waypoints(self, pose) -> list:
+        raise NotImplementedError
+
+    def make_controller(self, waypoints):
+        params = MotionParams(d_end_crit=self.params["tolerance"], fwd_kp=self.params["approach_gain"],
+                              min_vx=min(self.params["min_speed"], self.params["max_speed"]),
+                              limits=limits_from(self.params))
+        return MotionController(waypoints, params)
+
+    def initialise(self) -> None:
+        self.controller = None
+        self._reached = 0
+
+    def update(self) -> Status:
+        pose = self.pose_now()
+        if pose is None:
+            return self.fail(f"no pose on {self.keys['pose']}")
+        if self.controller is None:
+            points = self.waypoints(pose)
+            self.controller = self.make_controller(points)
+            length = sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip([pose] + points[:-1], points))
+            self.ctx.event(self.path, "path_started", length_m=round(length, 4),
+                           lower_bound_s=round(length / self.params["max_speed"], 3),
+                           waypoints=[[round(v, 4) for v in p[:2]] for p in points])
+        vx, wz = self.controller.command(pose, self.period)
+        reached = getattr(self.controller, "reached", None)
+        if reached is not None and len(reached) > self._reached:
+            for r in reached[self._reached:]:
+                goal = self.controller.waypoints[r.index]
+                self.ctx.event(self.path, "waypoint_reached", index=r.index, goal=[goal.x, goal.y],
+                               estimate=[round(v, 5) for v in r.pose])
+            self._reached = len(reached)
+        self.robot.drive(vx, wz)
+        self.feedback_message = self.controller.status
+        if self.controller.done:
+            self.robot.stop()
+            return Status.SUCCESS
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status == Status.INVALID and self.ctx is not None and self.robot is not None:
+            self.robot.stop()        # interrupted: do not leave the wheels turning
+
+
+class DriveTo(_Driver):
+    """Drive to `goal` (x, y[, theta] or a place). controller: `turn_drive` (turn, drive
+    straight, final turn) or `smooth` (the polar go-to-pose law)."""
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        self.goal = resolve_pose(self.ctx, self.params["goal"], self.path)
+
+    def waypoints(self, pose):
+        return [self.goal]
+
+    def make_controller(self, waypoints):
+        if self.params["controller"] == "smooth":
+            params = GoToPoseParams(d_end_crit=self.params["tolerance"], limits=limits_from(self.params))
+            return GoToPoseController(waypoints[0], params)
+        return super().make_controller(waypoints)
+
+
+class FollowPath(_Driver):
+    """Drive through `waypoints` in order (each x, y[, theta] or a place)."""
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        self.points = [resolve_pose(self.ctx, w, self.path) for w in self.params["waypoints"]]
+
+    def waypoints(self, pose):
+        return self.points
+
+
+class Turn(_Driver):
+    """Turn on the spot by `angle` [rad] (counter-clockwise positive) from the heading at start."""
+
+    def waypoints(self, pose):
+        x, y, th = pose
+        return [(x, y, math.remainder(th + self.params["angle"], 2 * math.pi))]
+
+
+class DriveSquare(_Driver):
+    """Drive a square of `side` [m], `loops` times, starting at the current pose and heading,
+    turning left (`direction: ccw`) or right (`cw`) at each corner."""
+
+    def waypoints(self, pose):
+        x, y, th = pose
+        side = self.params["side"]
+        turn = math.pi / 2 if self.params["direction"] == "ccw" else -math.pi / 2
+        points = []
+        cx, cy, heading = x, y, th
+        for _ in range(self.params["loops"]):
+            for _ in range(4):
+                cx += side * math.cos(heading)
+                cy += side * math.sin(heading)
+                heading = math.remainder(heading + turn, 2 * math.pi)
+                points.append((cx, cy, heading))
+        return points
+
+
+def pose_tuple(pose: Pose2D) -> tuple[float, float, float]:
+    return (pose.x, pose.y, pose.theta)

@@ -1,0 +1,278 @@
+"""The runner: the one loop that owns time (DESIGN.md, "Runtime model").
+
+Each tick: the robot steps (sim: physics in lock-step; robot: waits for the period), the fresh
+sensor messages land on the run's blackboard, the tree ticks once, and the tick's node statuses
+go to the trace. The run ends when the root succeeds or fails, at the time limit, or on Ctrl-C
+(which stops the robot before anything else).
+
+Output folder:
+  summary.json   status, sim/wall time, final estimated and true pose, pose error, per-node time,
+                 recorded poses and their errors, collisions, overrides, expectation results
+  trace.jsonl    one line per tick: time, the status of every node that ran, changed keys
+  topdown.png    the world, the true path, the estimate (sim)
+  run.avi        with --video (sim)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import py_trees
+from py_trees.common import Status
+
+import hal
+
+from .expect import evaluate
+from .mission import Mission, build_tree
+from .nodes.base import Blackboard, Leaf, RunContext
+from .nodes.motion import MissionSetupError
+from .registry import Registry
+
+STATUS_LETTER = {Status.SUCCESS: "S", Status.FAILURE: "F", Status.RUNNING: "R", Status.INVALID: "-"}
+
+
+class RunError(Exception):
+    """A mission that cannot start (bad robot options, unknown place, ...); nothing moved."""
+
+
+def _jsonable(value):
+    """Blackboard values for the trace: poses as [x, y, theta], numbers as they are."""
+    if hasattr(value, "x") and hasattr(value, "y") and hasattr(value, "theta"):
+        return [round(value.x, 5), round(value.y, 5), round(value.theta, 5)]
+    if isinstance(value, (int, float, str, bool)) or value is None:
+        return value
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value][:20]
+    return type(value).__name__
+
+
+def _pose_error(est, truth) -> tuple[float, float]:
+    return (math.hypot(est[0] - truth[0], est[1] - truth[1]),
+            abs(math.remainder(est[2] - truth[2], 2 * math.pi)))
+
+
+def instantiate_plugins(mission: Mission) -> dict:
+    out = {}
+    for name, (spec, params) in mission.plugins.items():
+        kwargs = {k: v for k, v in params.items()}
+        try:
+            out[name] = spec.factory(**kwargs)
+        except (TypeError, ValueError) as e:
+            raise RunError(f"plugins.{name} ({spec.name}): {e}") from None
+    return out
+
+
+class TerminalView:
+    """The tree with live statuses, redrawn in place on a terminal (stderr) twice a second."""
+
+    def __init__(self, root, enabled: bool):
+        self.root = root
+        self.enabled = enabled
+        self._last = 0.0
+
+    def show(self, t: float, force: bool = False) -> None:
+        if not self.enabled or (not force and time.monotonic() - self._last < 0.5):
+            return
+        self._last = time.monotonic()
+        text = py_trees.display.unicode_tree(self.root, show_status=True)
+        sys.stderr.write("\x1b[H\x1b[2J" + f"t = {t:7.2f} s\n" + text + "\n")
+        sys.stderr.flush()
+
+
+def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = None, robot_options: dict | None = None,
+                realtime: bool = False, video: bool = False, timeout: float | None = None,
+                view: bool | None = None, registry: Registry | None = None) -> dict:
+    """Run `mission`, write the run folder, return the summary (see the module docstring)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    options = dict(mission.robot)
+    options.update(robot_options or {})
+    backend = backend or options.pop("backend", "sim")
+    options.pop("backend", None)
+    if backend == "sim" and realtime:
+        options["realtime"] = True
+    limit = timeout or (mission.expect or {}).get("within", 0) * 1.5 or 600.0
+    root, by_path = build_tree(mission, registry)
+    leaves = {p: b for p, b in by_path.items() if isinstance(b, Leaf)}
+    tree = py_trees.trees.BehaviourTree(root)
+    terminal = TerminalView(root, sys.stderr.isatty() if view is None else view)
+    wall0 = time.monotonic()
+    status, reason = "RUNNING", ""
+    ticks = 0
+    pose_key = (mission.expect or {}).get("pose_key", "/pose")
+    estimate_path: list = []
+    writes_pose = any(mission_node_writes(mission, registry, "/pose"))
+    try:
+        robot = hal.connect(backend, **options)
+    except hal.HalError as e:
+        raise RunError(str(e)) from None
+    with robot, open(out / "trace.jsonl", "w") as trace:
+        bb = Blackboard()
+        places = robot.places() if hasattr(robot.inner, "places") else {}
+        ctx = RunContext(robot=robot, clock=robot.clock, blackboard=bb, plugins=instantiate_plugins(mission),
+                         places=places, parameters=mission.parameters)
+        try:
+            tree.setup(timeout=15.0, context=ctx)
+        except MissionSetupError as e:
+            raise RunError(str(e)) from None
+        has_truth = backend == "sim"
+        if video and hasattr(robot.inner, "start_video"):
+            robot.start_video(out / "run.avi", fps=10.0)
+        versions: dict = {}
+        stamped = 0
+        keys_to_trace = set(mission.record["keys"]) | set(mission.record["poses"].values()) | {pose_key}
+        try:
+            while True:
+                robot.step()
+                t = robot.clock.now()
+                _publish(robot, bb, t, has_truth, writes_pose)
+                tree.tick()
+                ticks += 1
+                if has_truth and len(ctx.events) > stamped:
+                    truth = robot.ground_truth()
+                    for ev in ctx.events[stamped:]:
+                        ev["true_pose"] = [round(truth.x, 5), round(truth.y, 5), round(truth.theta, 5)]
+                        if "goal" in ev:
+                            ev["true_error_m"] = round(math.hypot(truth.x - ev["goal"][0], truth.y - ev["goal"][1]), 5)
+                    stamped = len(ctx.events)
+                st = root.status
+                line = {"tick": ticks, "t": round(t, 4),
+                        "status": {b.botlab_path: STATUS_LETTER[b.status] for b in by_path.values()
+                                   if b.status != Status.INVALID}}
+                changed = {k: _jsonable(bb.get(k)) for k in keys_to_trace if bb.version.get(k) != versions.get(k)}
+                if changed:
+                    line["bb"] = changed
+                    versions.update({k: bb.version.get(k) for k in changed})
+                trace.write(json.dumps(line, separators=(",", ":")) + "\n")
+                est = bb.get(pose_key)
+                if est is not None:
+                    estimate_path.append((est.x, est.y, est.theta))
+                if video:
+                    robot.video_frame()
+                terminal.show(t)
+                if st in (Status.SUCCESS, Status.FAILURE):
+                    status = st.value
+                    if st == Status.FAILURE:
+                        reason = _failure_reason(root)
+                    break
+                if t >= limit:
+                    status, reason = "TIMEOUT", f"still running after {limit:g} s of robot time"
+                    break
+        except KeyboardInterrupt:
+            robot.stop()                       # first: the wheels
+            status, reason = "INTERRUPTED", "Ctrl-C"
+        finally:
+            robot.stop()
+            tree.interrupt()
+        terminal.show(robot.clock.now(), force=True)
+        summary = _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves, ctx, has_truth)
+        if hasattr(robot.inner, "render_topdown"):
+            picture = robot.render_topdown(out / "topdown.png", estimated=estimate_path or None,
+                                           title=f"{mission.name}: {status}")
+            summary["picture"] = str(picture)
+        if video and hasattr(robot.inner, "stop_video"):
+            robot.stop_video()
+            summary["video"] = str(out / "run.avi")
+    summary["expectations"] = {"failures": evaluate(mission.expect, summary)} if mission.expect else None
+    if summary["expectations"] is not None:
+        summary["expectations"]["passed"] = not summary["expectations"]["failures"]
+    summary["trace"] = str(out / "trace.jsonl")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if status == "INTERRUPTED":
+        raise KeyboardInterrupt
+    return summary
+
+
+def mission_node_writes(mission: Mission, registry: Registry | None, key: str):
+    registry = registry or Registry.default()
+    for node in mission.nodes():
+        spec = registry.nodes[node.type]
+        for role in spec.writes:
+            yield node.keys[role] == key
+
+
+def _publish(robot, bb: Blackboard, t: float, has_truth: bool, writes_pose: bool) -> None:
+    bb.set("/time", t)
+    for key, reading in (("/odometry", robot.odometry()), ("/velocity", robot.velocity()),
+                         ("/encoders", robot.encoders()), ("/imu", robot.imu()), ("/forklift", robot.forklift())):
+        if reading is not None:
+            bb.set(key, reading)
+    scan = robot.scan()
+    if scan is not None and bb.get("/scan") is not scan:
+        bb.set("/scan", scan)
+    frame = robot.camera()
+    if frame is not None and bb.get("/camera") is not frame:
+        bb.set("/camera", frame)
+    if has_truth:
+        bb.set("/true_pose", robot.ground_truth())
+    if not writes_pose and bb.get("/odometry") is not None:
+        # No node estimates the pose: the robot's own odometry is the estimate.
+        bb.set("/pose", bb.get("/odometry"))
+
+
+def _failure_reason(root) -> str:
+    """The feedback of the deepest node that failed."""
+    reason = ""
+    for node in root.iterate():
+        if node.status == Status.FAILURE and node.feedback_message:
+            reason = f"{getattr(node, 'botlab_path', node.name)}: {node.feedback_message}"
+    return reason
+
+
+def _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves, ctx, has_truth) -> dict:
+    wall = time.monotonic() - wall0
+    sim_time = robot.clock.now()
+    est = bb.get(pose_key)
+    truth = robot.ground_truth() if has_truth else None
+    summary = {
+        "mission": mission.name,
+        "file": str(mission.path),
+        "status": status,
+        "reason": reason,
+        "ticks": ticks,
+        "sim_time_s": round(sim_time, 4),
+        "wall_time_s": round(wall, 4),
+        "real_time_factor": round(sim_time / wall, 2) if wall > 0 else None,
+        "robot": {"backend": robot.backend, **{k: v for k, v in mission.robot.items() if k != "backend"}},
+        "overrides": mission.overrides,
+        "parameters": mission.parameters,
+        "final_pose": None if est is None else [round(est.x, 5), round(est.y, 5), round(est.theta, 5)],
+        "true_pose": None if truth is None else [round(truth.x, 5), round(truth.y, 5), round(truth.theta, 5)],
+        "pose_error_m": None,
+        "heading_error_rad": None,
+        "poses": {},
+        "node_time_s": {p: round(b.time_spent, 5) for p, b in leaves.items()},
+        "log": ctx.log,
+        "events": ctx.events,
+    }
+    reached = [e for e in ctx.events if e["kind"] == "waypoint_reached"]
+    if reached:
+        summary["waypoints_reached"] = len(reached)
+        errors = [e["true_error_m"] for e in reached if "true_error_m" in e]
+        if errors:
+            summary["waypoint_true_error_max_m"] = max(errors)
+    paths = [e for e in ctx.events if e["kind"] == "path_started"]
+    if paths:
+        summary["path_length_m"] = round(sum(e["length_m"] for e in paths), 4)
+        summary["time_lower_bound_s"] = round(sum(e["lower_bound_s"] for e in paths), 3)
+    if est is not None and truth is not None:
+        d, h = _pose_error((est.x, est.y, est.theta), (truth.x, truth.y, truth.theta))
+        summary["pose_error_m"], summary["heading_error_rad"] = round(d, 5), round(h, 5)
+    for label, key in mission.record["poses"].items():
+        p = bb.get(key)
+        entry = {"key": key, "final": None if p is None else [round(p.x, 5), round(p.y, 5), round(p.theta, 5)]}
+        if p is not None and truth is not None:
+            d, h = _pose_error((p.x, p.y, p.theta), (truth.x, truth.y, truth.theta))
+            entry["error"], entry["heading_error"] = round(d, 5), round(h, 5)
+        summary["poses"][label] = entry
+    if hasattr(robot.inner, "summary"):
+        sim = robot.summary()
+        summary.update({"world": sim["world"], "seed": sim["seed"], "distance_m": sim["distance_m"],
+                        "collisions": sim["collisions"]})
+    for key in mission.record["keys"]:
+        summary.setdefault("keys", {})[key] = _jsonable(bb.get(key))
+    return summary
