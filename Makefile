@@ -1,5 +1,5 @@
 # Two commands for a fresh machine (see README.md):
-#   make demo   set up .venv, install botlab, drive the course's drive_maze arena in simulation
+#   make demo   set up .venv, install botlab, run the speed-run mission in the drive_maze arena (sim)
 #   make test   run the test suite
 VENV ?= .venv
 PYTHON ?= python3
@@ -14,13 +14,14 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 demo: $(VENV)/.installed
-	$(BIN)/botlab sim --world drive_maze --seed 1 --out runs/demo
+	$(BIN)/botlab run missions/speed_run.yaml --out runs/demo
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest
 
 bench: $(VENV)/.installed
 	$(BIN)/botlab bench sim
+	$(BIN)/botlab bench runner
 
 clean:
 	rm -rf runs .pytest_cache

@@ -75,15 +75,13 @@ def compare_with_sim(result: dict, robot) -> dict:
     "max_rel_error": the largest |fitted - true| / |true|}. Raises hal.NotSupportedError on any
     other backend.
     """
-    inner = getattr(robot, "inner", robot)
-    sim = getattr(inner, "sim", None)
-    if robot.backend != "sim" or sim is None:
+    if not hasattr(getattr(robot, "inner", robot), "true_motor_calibration"):
         raise hal.NotSupportedError(f"compare_with_sim needs the sim backend, not '{robot.backend}'")
-    truth = sim.config.robot.calibration          # (left, right) sim2d MotorCalibration
+    truth = robot.true_motor_calibration()
     rows = []
-    for wheel, true_line in zip(("left", "right"), truth):
+    for wheel in ("left", "right"):
         for name in PARAMS:
-            t = float(getattr(true_line, name))
+            t = float(truth[wheel][name])
             f = float(result[wheel][name])
             rows.append({"wheel": wheel, "param": name, "true": t, "fitted": f,
                          "rel_error": abs(f - t) / abs(t) if t != 0 else abs(f - t)})

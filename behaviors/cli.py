@@ -244,6 +244,44 @@ def cmd_schema(args) -> int:
     return EXIT_OK
 
 
+# --- botlab calibrate ---------------------------------------------------------------------------
+def cmd_calibrate(args) -> int:
+    from .calibrate import compare_with_sim, format_table, run_calibration
+    options = parse_sets(args.set)
+    if args.backend == "sim":
+        options.setdefault("world", args.world)
+        options.setdefault("seed", args.seed)
+    with hal.connect(args.backend, **options) as robot:
+        show = sys.stderr.isatty() and not args.json
+
+        def progress(r, proc):
+            if show:
+                print(f"\r  {proc.status:40s} {100 * proc.progress:5.1f} %", end="", file=sys.stderr)
+
+        result = run_calibration(robot, steps=args.steps, hold_time=args.hold, on_step=progress)
+        if show:
+            print("", file=sys.stderr)
+        comparison = compare_with_sim(result, robot) if robot.backend == "sim" else None
+    payload = {k: result[k] for k in ("left", "right", "residuals", "points", "warnings", "ok", "duration_s")}
+    if comparison is not None:
+        payload["comparison"] = comparison
+    if args.out:
+        Path(args.out).write_text(json.dumps(payload, indent=2) + "\n")
+    human = [f"calibration {'ok' if result['ok'] else 'FAILED'} in {result['duration_s']:.1f} s of robot time"]
+    for wheel in ("left", "right"):
+        line = result[wheel]
+        human.append(f"  {wheel:5s}: slope_pos {line['slope_pos']:.6f}  intercept_pos {line['intercept_pos']:.6f}  "
+                     f"slope_neg {line['slope_neg']:.6f}  intercept_neg {line['intercept_neg']:.6f}")
+    human += [f"  warning: {w}" for w in result["warnings"]]
+    if comparison is not None:
+        human.append("against the simulator's true motors:\n" + format_table(comparison))
+        human.append(f"  largest error {100 * comparison['max_rel_error']:.2f} %")
+    if args.out:
+        human.append(f"  wrote {args.out}")
+    emit(args, payload, "\n".join(human))
+    return EXIT_OK if result["ok"] else EXIT_FAILED
+
+
 # --- botlab check-backend ------------------------------------------------------------------------
 def cmd_check_backend(args) -> int:
     options = parse_sets(args.set)
@@ -312,6 +350,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default=None)
     p.set_defaults(func=cmd_schema)
 
+    p = sub.add_parser("calibrate", help="measure the wheel duty/speed lines by driving (report Table II)")
+    p.add_argument("--backend", default="sim", choices=hal.backend_names())
+    p.add_argument("--world", default="empty")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--steps", type=int, default=21, help="duty steps per direction (default 21)")
+    p.add_argument("--hold", type=float, default=0.5, help="seconds per step (default 0.5)")
+    p.add_argument("--out", default=None, help="write the calibration as JSON here")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_calibrate)
+
     p = sub.add_parser("check-backend", help="run the HAL conformance checks on a backend")
     p.add_argument("--backend", default="sim", choices=hal.backend_names())
     p.add_argument("--world", default="empty")
@@ -320,7 +369,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_check_backend)
 
     p = sub.add_parser("bench", help="benchmarks that print their figures (JSON with --json)")
-    p.add_argument("target", choices=["sim"], help="what to measure")
+    p.add_argument("target", choices=["sim", "runner"], help="what to measure")
     p.add_argument("--duration", type=float, default=60.0, help="sim seconds per measurement (default 60)")
     p.add_argument("--world", default="drive_maze")
     p.add_argument("--json", action="store_true")

@@ -209,6 +209,7 @@ class Loader:
             if key not in doc:
                 problems.add(doc.pos, "", f"missing required key '{key}'")
         overrides = dict(overrides or {})
+        self._incomplete = False
         parameters, units = self._parameters(doc, path, problems, overrides)
         robot = self._robot(doc, problems, overrides)
         for key in overrides:
@@ -222,7 +223,8 @@ class Loader:
                               stack=())
         expect = self._expect(doc, problems)
         record = self._record(doc, problems)
-        if tree is not None:
+        if tree is not None and not self._incomplete:
+            # Only on a whole tree: a node that failed to load may be the one that writes a key.
             self._check_blackboard(tree, record, problems)
         if problems.items:
             raise MissionError(problems.items)
@@ -414,6 +416,7 @@ class Loader:
         if spec is None:
             names = list(self.registry.nodes) + ["subtree"] + list(subtrees)
             problems.add(type_pos, path, f"unknown node type '{type_name}'{_suggest(type_name, names)}")
+            self._incomplete = True
             return None
         if not isinstance(body, LocatedDict):
             problems.add(raw.where_value(type_name), path, f"the parameters of '{type_name}' are a mapping, "
@@ -485,13 +488,16 @@ class Loader:
     def _params(self, specs, body, allowed_extra, path, problems, parameters) -> dict:
         out = {}
         names = [p.name for p in specs]
+        misspelt = set()
         for key in body:
             if key not in names and key not in allowed_extra:
+                hint = difflib.get_close_matches(str(key), names, n=1)
+                misspelt.update(hint)
                 problems.add(body.where(key), path, f"unknown parameter '{key}'{_suggest(key, names + list(allowed_extra))}"
-                                                    + (f"; parameters: {', '.join(names)}" if not _suggest(key, names) and names else ""))
+                                                    + (f"; parameters: {', '.join(names)}" if not hint and names else ""))
         for spec in specs:
             if spec.name not in body:
-                if spec.required:
+                if spec.required and spec.name not in misspelt:   # a misspelling already said it
                     problems.add(body.pos, path, f"missing required parameter '{spec.name}' ({spec.describe()})")
                 else:
                     out[spec.name] = spec.default

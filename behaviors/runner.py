@@ -8,7 +8,9 @@ go to the trace. The run ends when the root succeeds or fails, at the time limit
 Output folder:
   summary.json   status, sim/wall time, final estimated and true pose, pose error, per-node time,
                  recorded poses and their errors, collisions, overrides, expectation results
-  trace.jsonl    one line per tick: time, the status of every node that ran, changed keys
+  trace.jsonl    one line per tick: time, the nodes whose status changed (S, F, R, - for idle),
+                 the blackboard keys that changed; every 100th tick (and the first) lists every
+                 node ("full": true), so any tick's statuses can be rebuilt (`read_trace`)
   topdown.png    the world, the true path, the estimate (sim)
   run.avi        with --video (sim)
 """
@@ -33,6 +35,8 @@ from .nodes.motion import MissionSetupError
 from .registry import Registry
 
 STATUS_LETTER = {Status.SUCCESS: "S", Status.FAILURE: "F", Status.RUNNING: "R", Status.INVALID: "-"}
+#: The trace stores each tick's status changes, and every node's status every this many ticks.
+FULL_SNAPSHOT_EVERY = 100
 
 
 class RunError(Exception):
@@ -124,6 +128,9 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
             robot.start_video(out / "run.avi", fps=10.0)
         versions: dict = {}
         stamped = 0
+        behaviours = list(by_path.values())
+        paths = list(by_path)
+        last_statuses = [None] * len(paths)
         keys_to_trace = set(mission.record["keys"]) | set(mission.record["poses"].values()) | {pose_key}
         try:
             while True:
@@ -140,9 +147,14 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
                             ev["true_error_m"] = round(math.hypot(truth.x - ev["goal"][0], truth.y - ev["goal"][1]), 5)
                     stamped = len(ctx.events)
                 st = root.status
-                line = {"tick": ticks, "t": round(t, 4),
-                        "status": {b.botlab_path: STATUS_LETTER[b.status] for b in by_path.values()
-                                   if b.status != Status.INVALID}}
+                statuses = [STATUS_LETTER[b.status] for b in behaviours]
+                line = {"tick": ticks, "t": round(t, 4)}
+                if ticks % FULL_SNAPSHOT_EVERY == 1:
+                    line["status"] = dict(zip(paths, statuses))
+                    line["full"] = True
+                else:
+                    line["status"] = {paths[i]: s for i, s in enumerate(statuses) if s != last_statuses[i]}
+                last_statuses = statuses
                 changed = {k: _jsonable(bb.get(k)) for k in keys_to_trace if bb.version.get(k) != versions.get(k)}
                 if changed:
                     line["bb"] = changed
@@ -185,6 +197,20 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
     if status == "INTERRUPTED":
         raise KeyboardInterrupt
     return summary
+
+
+def read_trace(path: str | Path) -> list[dict]:
+    """The trace with each tick's full status map rebuilt from the changes."""
+    out, current = [], {}
+    with open(path) as f:
+        for line in f:
+            tick = json.loads(line)
+            if tick.get("full"):
+                current = dict(tick["status"])
+            else:
+                current.update(tick["status"])
+            out.append({**tick, "status": dict(current)})
+    return out
 
 
 def mission_node_writes(mission: Mission, registry: Registry | None, key: str):

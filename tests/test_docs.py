@@ -18,9 +18,14 @@ def python_blocks():
 
 
 @pytest.mark.parametrize("code", list(python_blocks()))
-def test_doc_example_runs(code, tmp_path, monkeypatch, capsys):
-    monkeypatch.chdir(tmp_path)
+def test_doc_example_runs(code, monkeypatch):
+    monkeypatch.chdir(ROOT)           # examples name files of the repository (docs/examples/...)
     exec(compile(code, "<doc example>", "exec"), {"__name__": "__doc_example__"})
+
+
+def test_the_mission_shown_in_the_docs_is_the_one_the_example_runs():
+    shown = re.findall(r"```yaml\n(.*?)```", (ROOT / "docs" / "missions.md").read_text(), re.S)[0]
+    assert shown == (ROOT / "docs" / "examples" / "there_and_back.yaml").read_text()
 
 
 def test_readme_quickstart_is_the_makefile_and_ci():

@@ -301,3 +301,9 @@ class SimRobot(Robot):
         out.setdefault("home", world.start.as_tuple())
         out.setdefault("start", world.start.as_tuple())
         return out
+
+    def true_motor_calibration(self) -> dict:
+        """The simulated motors' true duty/speed lines (sim-only: what `botlab calibrate` must
+        recover): {"left": {slope_pos, intercept_pos, slope_neg, intercept_neg}, "right": {...}}."""
+        left, right = self._sim().config.robot.calibration
+        return {name: dataclasses.asdict(line) for name, line in (("left", left), ("right", right))}

@@ -171,7 +171,7 @@ def test_unknown_backend_and_option_names_suggest_the_right_one():
 
 
 def test_ground_truth_is_wrapped_and_odometry_follows_the_firmware_convention():
-    with hal.connect("sim", world="empty", seed=1) as robot:
+    with hal.connect("sim", world="empty", seed=1, robot=NO_SLIP) as robot:
         drive_for(robot, 0.0, 2.0, 3.0)       # more than a full turn
         truth, odo = robot.ground_truth(), robot.odometry()
     assert -math.pi < truth.theta <= math.pi and -math.pi < odo.theta <= math.pi

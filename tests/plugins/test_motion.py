@@ -125,7 +125,7 @@ def test_go_to_pose_parameters_are_validated():
 
 
 def test_square_on_the_sim_reaches_every_waypoint_within_2_cm_within_the_limits():
-    with hal.connect("sim", world="empty", seed=4, robot={"slip": 0.0}) as robot:
+    with hal.connect("sim", world="empty", seed=4, robot={"slip": 0.0, "turn_slip": 0.0}) as robot:
         run_ = drive_waypoints(robot, SQUARE_4, steer_on="wheel", rest=0.2)
         fw = robot.odometry()
     ctrl = run_["controller"]

@@ -106,7 +106,7 @@ def test_on_the_sim_it_matches_the_firmware_odometry_and_euler_matches_it_exactl
 
 
 def test_without_slip_it_follows_the_ground_truth():
-    with hal.connect("sim", world="empty", seed=2, robot={"slip": 0.0}) as robot:
+    with hal.connect("sim", world="empty", seed=2, robot={"slip": 0.0, "turn_slip": 0.0}) as robot:
         odo = WheelOdometry()
         drive_manoeuvre(robot, (odo,))
         truth = robot.ground_truth()
