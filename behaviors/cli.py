@@ -145,6 +145,10 @@ def cmd_run(args) -> int:
     if summary.get("pose_error_m") is not None:
         lines.append(f"  pose error {summary['pose_error_m']:.4f} m, heading {summary['heading_error_rad']:.4f} rad"
                      + (f", {summary.get('collisions')} collisions" if "collisions" in summary else ""))
+    if "waypoints_reached" in summary:
+        lines.append(f"  {summary['waypoints_reached']} waypoints reached, worst true error "
+                     f"{summary.get('waypoint_true_error_max_m', float('nan')):.4f} m; path {summary['path_length_m']:.2f} m, "
+                     f"lower bound {summary['time_lower_bound_s']:.1f} s at the speed limit")
     for label, p in summary["poses"].items():
         if "error" in p:
             lines.append(f"  {label:12s} final error {p['error']:.4f} m, heading {p['heading_error']:.4f} rad")

@@ -81,11 +81,16 @@ class AtPose(Leaf):
     """Condition: SUCCESS if the pose on the blackboard is within `tolerance` [m] of `goal`
     (and within `angle_tolerance` [rad] of its heading when the goal has one), else FAILURE."""
 
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        from .motion import resolve_pose
+        self.goal = resolve_pose(self.ctx, self.params["goal"], self.path)
+
     def update(self) -> Status:
         pose = self.read("pose")
         if pose is None:
             return self.fail(f"no pose on {self.keys['pose']} yet")
-        goal = self.params["goal"]
+        goal = self.goal
         d = math.hypot(goal[0] - pose.x, goal[1] - pose.y)
         ok = d <= self.params["tolerance"]
         if ok and len(goal) == 3 and goal[2] is not None:

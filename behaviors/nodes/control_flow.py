@@ -66,8 +66,38 @@ def wait_for(b: NodeBuild):
 
 def guard(b: NodeBuild):
     """Eternal guard: the first child is the condition, checked every tick; the second the task."""
-    condition, task = b.children
-    return py_trees.decorators.EternalGuard(b.name, task, condition=condition)
+    return Guard(b.name, b.children)
+
+
+class Guard(py_trees.composites.Composite):
+    """Children [condition, task]: every tick the condition runs first; while it succeeds the
+    task is ticked and its status returned; the moment it fails (or runs) the task is stopped
+    and the guard returns that. (py_trees' EternalGuard takes a callable, not a behaviour.)"""
+
+    def __init__(self, name, children):
+        super().__init__(name=name, children=children)
+
+    def tick(self):
+        if self.status != Status.RUNNING:
+            self.initialise()
+        condition, task = self.children
+        for node in condition.tick():
+            yield node
+        if condition.status != Status.SUCCESS:
+            if task.status == Status.RUNNING:
+                task.stop(Status.INVALID)
+            self.feedback_message = f"condition {condition.name} is {condition.status.value}"
+            self.status = Status.FAILURE if condition.status == Status.FAILURE else Status.RUNNING
+            if self.status != Status.RUNNING:
+                self.stop(self.status)
+            yield self
+            return
+        for node in task.tick():
+            yield node
+        self.status = task.status
+        if self.status != Status.RUNNING:
+            self.stop(self.status)
+        yield self
 
 
 def timeout(b: NodeBuild):
