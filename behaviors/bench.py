@@ -155,10 +155,14 @@ def run_bench(target: str, args) -> tuple[dict, str]:
         return {"bench": "runner", **r}, human
     if target != "sim":
         raise ValueError(target)
+    import cv2
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)          # one core: OpenCV's own worker threads off for the measurement
     warm = _warm_up()
     lidar = _rtf(args.world, args.duration, camera_rate=0.0)
     camera = _rtf(args.world, min(args.duration, 20.0), camera_rate=10.0)
     peer = _lidar_peer(args.world)
+    cv2.setNumThreads(threads)
     payload = {
         "bench": "sim", "world": args.world, "python": platform.python_version(), "machine": platform.machine(),
         "kernel_load_s": round(warm, 3),

@@ -226,6 +226,17 @@ class Simulator:
         """MBOT_ODOMETRY_RESET: replace the firmware's dead-reckoned pose."""
         self.odometry_state.reset(x, y, theta)
 
+    def teleport(self, x: float, y: float, theta: float) -> None:
+        """Move the robot to a pose at once (the kidnapped-robot test): the wheels, encoders and
+        odometry notice nothing."""
+        for body in (self.body, self._control):
+            body.position = (float(x), float(y))
+            body.velocity = (0.0, 0.0)
+            body.angular_velocity = 0.0
+        self.body.angle = float(theta)
+        self._space.reindex_shapes_for_body(self.body)
+        self.lidar.record(self.time, float(x), float(y), float(theta))
+
     # --- time -------------------------------------------------------------------------------
     def step(self) -> None:
         """Advance one control period: motors, physics, forklift, then the sensors."""

@@ -307,3 +307,7 @@ class SimRobot(Robot):
         recover): {"left": {slope_pos, intercept_pos, slope_neg, intercept_neg}, "right": {...}}."""
         left, right = self._sim().config.robot.calibration
         return {name: dataclasses.asdict(line) for name, line in (("left", left), ("right", right))}
+
+    def teleport(self, x: float, y: float, theta: float) -> None:
+        """Move the robot at once (sim only: the kidnapped-robot test); odometry is not told."""
+        self._sim().teleport(x, y, theta)
