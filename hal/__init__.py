@@ -22,6 +22,7 @@ from .safety import SafetyWrapper
 #: Backend name -> "module:Class", imported on first use.
 BACKENDS = {
     "sim": "hal.backends.sim:SimRobot",
+    "replay": "hal.backends.replay:ReplayRobot",
 }
 
 

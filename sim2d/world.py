@@ -149,3 +149,28 @@ def bounds_of(points: np.ndarray, margin: float = 0.2) -> tuple[float, float, fl
     lo = pts.min(axis=0) - margin
     hi = pts.max(axis=0) + margin
     return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+
+def rasterize(world: World, shape: tuple[int, int], origin: tuple[float, float], resolution: float) -> np.ndarray:
+    """A boolean (rows = y, cols = x) grid of the cells the world's obstacles cover: a cell is
+    occupied when its centre lies inside an obstacle polygon (or, for a world made from a grid,
+    inside an occupied cell of that grid)."""
+    import cv2
+    h, w = shape
+    ox, oy = origin
+    img = np.zeros((h, w), np.uint8)
+    if world.polygons:
+        scale = 1.0 / resolution
+        for poly in world.polygons:
+            pts = (np.asarray(poly) - (ox, oy)) * scale - 0.5      # cell centres sit at integers
+            cv2.fillPoly(img, [np.round(pts * 16).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=4)
+    elif world.grid is not None:
+        g = world.grid
+        ys, xs = np.mgrid[0:h, 0:w]
+        cx = ((ox + (xs + 0.5) * resolution) - g.origin[0]) / g.resolution
+        cy = ((oy + (ys + 0.5) * resolution) - g.origin[1]) / g.resolution
+        ix, iy = np.floor(cx).astype(int), np.floor(cy).astype(int)
+        gh, gw = g.cells.shape
+        ok = (ix >= 0) & (iy >= 0) & (ix < gw) & (iy < gh)
+        img[ok] = (g.cells[iy[ok], ix[ok]] > 0).astype(np.uint8)
+    return img.astype(bool)

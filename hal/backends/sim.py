@@ -311,3 +311,9 @@ class SimRobot(Robot):
     def teleport(self, x: float, y: float, theta: float) -> None:
         """Move the robot at once (sim only: the kidnapped-robot test); odometry is not told."""
         self._sim().teleport(x, y, theta)
+
+    def true_occupancy(self, shape: tuple[int, int], origin: tuple[float, float], resolution: float) -> np.ndarray:
+        """The world's obstacles as a boolean grid (rows = y) of the given geometry (sim only: to
+        score a SLAM map against the truth)."""
+        from sim2d.world import rasterize
+        return rasterize(self._sim().world, shape, origin, resolution)

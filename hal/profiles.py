@@ -1,0 +1,131 @@
+"""Robot profiles: the geometry that turns a log's raw encoder ticks into odometry.
+
+Figures from `shared/reference/botlab_data_formats.md` section (g):
+
+| profile        | wheel                    | base radius (half track) | ticks/rev | raw counts forward |
+|----------------|--------------------------|--------------------------|-----------|--------------------|
+| `mbot_classic` | radius 0.04185 m         | 0.07786 m                | 3744      | left +, right -    |
+| `maebot`       | circumference 0.100528 m | 0.04 m (track 0.08 m)    | 1200      | both +             |
+
+    profile = get_profile("maebot")
+    odo = EncoderOdometry(profile)
+    vx, wz = odo.update(delta_left, delta_right, dt)     # raw tick changes, seconds
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass
+from typing import Iterable
+
+from .robot import HalError
+
+
+@dataclass(frozen=True)
+class RobotProfile:
+    """A differential-drive robot as its encoders see it.
+
+    `encoder_polarity` (left, right) turns raw tick changes into forward-positive wheel rotation:
+    (+1, -1) on the MBot Classic, whose right encoder counts down when driving forward.
+    """
+
+    name: str
+    description: str
+    wheel_radius: float              # [m]
+    base_radius: float               # [m] robot centre to wheel midpoint (half the track)
+    ticks_per_rev: float             # encoder ticks per wheel revolution
+    encoder_polarity: tuple[int, int]
+    encoder_channel: str
+
+    @property
+    def track(self) -> float:
+        """Wheel separation [m]."""
+        return 2.0 * self.base_radius
+
+    @property
+    def wheel_circumference(self) -> float:
+        return 2.0 * math.pi * self.wheel_radius
+
+    @property
+    def metres_per_tick(self) -> float:
+        return self.wheel_circumference / self.ticks_per_rev
+
+    def body_velocity(self, delta_left: int, delta_right: int, dt: float) -> tuple[float, float]:
+        """(vx [m/s], wz [rad/s]) from raw tick changes over dt [s], as the MBot firmware computes it."""
+        if dt <= 0:
+            return 0.0, 0.0
+        per_tick = 2.0 * math.pi / self.ticks_per_rev
+        omega_l = self.encoder_polarity[0] * delta_left * per_tick / dt    # forward-positive [rad/s]
+        omega_r = self.encoder_polarity[1] * delta_right * per_tick / dt
+        r, b = self.wheel_radius, self.base_radius
+        return r * (omega_l + omega_r) / 2.0, r * (omega_r - omega_l) / (2.0 * b)
+
+
+MBOT_CLASSIC = RobotProfile(
+    name="mbot_classic",
+    description="MBot Classic (2019-2025): wheel radius 0.04185 m, base radius 0.07786 m, 48 x 78 = 3744 ticks/rev",
+    wheel_radius=0.04185,
+    base_radius=0.07786,
+    ticks_per_rev=3744.0,
+    encoder_polarity=(1, -1),
+    encoder_channel="MBOT_ENCODERS",
+)
+
+MAEBOT = RobotProfile(
+    name="maebot",
+    description="Maebot (2015-2018): wheel circumference 0.100528 m, wheelbase 0.08 m, 1200 ticks/rev",
+    wheel_radius=0.100528 / (2.0 * math.pi),
+    base_radius=0.04,
+    ticks_per_rev=1200.0,
+    encoder_polarity=(1, 1),
+    encoder_channel="MAEBOT_ENCODERS",
+)
+
+PROFILES: dict[str, RobotProfile] = {p.name: p for p in (MBOT_CLASSIC, MAEBOT)}
+
+
+def get_profile(name: "str | RobotProfile") -> RobotProfile:
+    """A profile by name ("mbot_classic", "maebot"); HalError with a suggestion otherwise."""
+    if isinstance(name, RobotProfile):
+        return name
+    key = str(name).lower().replace("-", "_")
+    if key in PROFILES:
+        return PROFILES[key]
+    hint = difflib.get_close_matches(key, PROFILES, n=1)
+    suggestion = f" (did you mean '{hint[0]}'?)" if hint else ""
+    raise HalError(f"unknown robot profile '{name}'{suggestion}; profiles: {', '.join(sorted(PROFILES))}")
+
+
+def profile_for(channels: Iterable[str], types: Iterable[str] = ()) -> RobotProfile:
+    """The profile that recorded a log with these channels / (qualified) type names: the Maebot
+    when its channels or types appear, else the MBot Classic."""
+    channels, types = set(channels), set(types)
+    if any(c.startswith("MAEBOT_") or c == "RPLIDAR_LASER" for c in channels) or \
+            any(t.startswith("maebot2018.") for t in types):
+        return MAEBOT
+    return MBOT_CLASSIC
+
+
+class EncoderOdometry:
+    """Dead reckoning from encoder ticks with the MBot firmware's convention: forward-Euler
+    integration of the encoder body velocity (heading before the update), theta wrapped to
+    (-pi, pi]."""
+
+    def __init__(self, profile: RobotProfile, x: float = 0.0, y: float = 0.0, theta: float = 0.0):
+        self.profile = profile
+        self.x, self.y, self.theta = float(x), float(y), float(theta)
+
+    def update(self, delta_left: int, delta_right: int, dt: float) -> tuple[float, float]:
+        """Integrate one reading; returns the body velocity (vx, wz)."""
+        if dt <= 0:
+            return 0.0, 0.0
+        vx, wz = self.profile.body_velocity(delta_left, delta_right, dt)
+        self.x += vx * math.cos(self.theta) * dt
+        self.y += vx * math.sin(self.theta) * dt
+        th = math.remainder(self.theta + wz * dt, 2.0 * math.pi)
+        self.theta = math.pi if th == -math.pi else th
+        return vx, wz
+
+    def reset(self, x: float, y: float, theta: float) -> None:
+        self.x, self.y, self.theta = float(x), float(y), float(theta)
