@@ -7,7 +7,7 @@ import math
 
 from plugins.control import Gyrodometry, WheelOdometry
 
-from .nodes import basic, control_flow, motion
+from .nodes import basic, control_flow, motion, slam
 from .registry import REQUIRED, NodeSpec, Param, PluginSpec, Registry
 
 POSE_IN = {"pose": "/pose"}
@@ -27,6 +27,27 @@ MOTION_LIMITS = (
 
 MEMORY = Param("memory", "bool", REQUIRED, "",
                "true: resume at the running child; false: start from the first child every tick")
+
+
+SLAM_OUT = {"pose": "/pose", "map": "/map", "particles": "/particles"}
+SLAM_IN = {"scan": "/scan", "odometry": "/odometry"}
+SLAM_PARAMS = (
+    Param("particles", "int", 1000, "", "particle count", minimum=1, maximum=1_000_000),
+    Param("k1", "float", 0.005, "rad^2/rad", "action model rotational noise (report)", minimum=0.0),
+    Param("k2", "float", 0.025, "m^2/m", "action model translational noise (report)", minimum=0.0),
+    Param("beam_stride", "int", 1, "", "use every n-th lidar ray in the sensor model (course: 7)", minimum=1),
+)
+
+
+def make_slam(mode: str = "full", map: str | None = None, particles: int = 1000, k1: float = 0.005,
+              k2: float = 0.025, beam_stride: int = 1, hit_odds: int = 3, miss_odds: int = 2,
+              max_range: float = 5.0, global_start: bool = False, *, rng):
+    """The `mcl_slam` plugin: a plugins.slam.Slam, on the map file when one is given."""
+    from plugins.mapping import OccupancyGrid
+    from plugins.slam import Slam
+    grid = OccupancyGrid.load(map) if map else None
+    return Slam(mode, grid=grid, particles=particles, rng=rng, k1=k1, k2=k2, beam_stride=beam_stride,
+                hit_odds=hit_odds, miss_odds=miss_odds, map_range=max_range, global_start=global_start)
 
 
 def register(registry: Registry) -> None:
@@ -117,6 +138,22 @@ def register(registry: Registry) -> None:
         Param("direction", "str", "ccw", "", "turn left (ccw) or right (cw) at the corners", choices=("ccw", "cw")),
         *MOTION_LIMITS), reads=POSE_IN, doc="Drive a square from the current pose (report Fig. 4-5)."))
 
+    add(NodeSpec("slam", "leaf", slam.SlamNode, (), reads={**SLAM_IN, "given_pose": "/true_pose"}, writes=SLAM_OUT,
+                 plugin_kind="slam",
+                 doc="Service: SLAM with a mission plugin (full, localization or mapping mode); publishes the "
+                     "pose, the map and the particles. RUNNING for ever."))
+    add(NodeSpec("localize", "leaf", slam.Localize, (
+        Param("map", "path", REQUIRED, "", "the .map file to localize in"), *SLAM_PARAMS,
+        Param("global_start", "bool", False, "", "unknown start: particles over all free space")),
+        reads=SLAM_IN, writes=SLAM_OUT,
+        doc="Service: Monte Carlo localization on a fixed map; publishes the pose. RUNNING for ever."))
+    add(NodeSpec("map", "leaf", slam.Map, (
+        Param("hit_odds", "int", 3, "", "log-odds added at a ray's end", minimum=1, maximum=127),
+        Param("miss_odds", "int", 2, "", "log-odds taken along a ray", minimum=1, maximum=127),
+        Param("max_range", "float", 5.0, "m", "longest ray that scores its end", minimum=0.1)),
+        reads={**SLAM_IN, "given_pose": "/true_pose"}, writes={"map": "/map"},
+        doc="Service: occupancy-grid mapping from given poses (the sim's truth by default)."))
+
     # --- plugins --------------------------------------------------------------------------------
     registry.add_plugin(PluginSpec("wheel_odometry", "odometry", WheelOdometry, (
         Param("wheel_radius", "float", 0.04185, "m", minimum=0.001),
@@ -132,3 +169,12 @@ def register(registry: Registry) -> None:
         Param("threshold", "float", None, "rad/s", "Borenstein-Feng rule: use the gyro only when it disagrees "
                                                    "with the encoders by more than this (null: always)")),
         doc="Encoder translation with the gyro's heading (bias learnt at rest)."))
+    registry.add_plugin(PluginSpec("mcl_slam", "slam", make_slam, (
+        Param("mode", "str", "full", "", "what to estimate", choices=("full", "localization", "mapping")),
+        Param("map", "path", None, "", "a .map file (required for localization; a start map otherwise)"),
+        *SLAM_PARAMS,
+        Param("hit_odds", "int", 3, "", "mapper: log-odds added at a ray's end", minimum=1, maximum=127),
+        Param("miss_odds", "int", 2, "", "mapper: log-odds taken along a ray", minimum=1, maximum=127),
+        Param("max_range", "float", 5.0, "m", "mapper: longest ray that scores its end", minimum=0.1),
+        Param("global_start", "bool", False, "", "unknown start (localization)")),
+        doc="Particle-filter SLAM on an int8 log-odds grid (report II-B)."))

@@ -143,6 +143,9 @@ def check_value(param: Param, value) -> tuple[Any, str | None]:
     elif t == "str":
         if not isinstance(value, str):
             return None, f"expected {want}, got {_type_name(value)}"
+    elif t == "path":
+        if not isinstance(value, str) or not value:
+            return None, f"expected {want}, got {_type_name(value)}"
     elif t == "key":
         if not isinstance(value, str) or not value.startswith("/"):
             return None, f"expected {want}, got {_type_name(value)}"
@@ -511,6 +514,12 @@ class Loader:
             if err:
                 problems.add(body.where_value(spec.name), f"{path}.{spec.name}", err)
                 continue
+            if spec.type == "path":
+                target = Path(body.where_value(spec.name).file).parent / value
+                if not target.exists():
+                    problems.add(body.where_value(spec.name), f"{path}.{spec.name}", f"no such file {target}")
+                    continue
+                value = str(target.resolve())
             out[spec.name] = value
         return out
 

@@ -43,6 +43,7 @@ PARAM_TYPES = {
     "pose": "[x, y] or [x, y, theta] (m, m, rad), or a place name",
     "poses": "a list of [x, y] / [x, y, theta] points or place names",
     "key": "a blackboard key such as /pose",
+    "path": "a file path (relative to the mission file)",
     "dict": "a mapping",
     "list": "a list",
     "any": "any value",

@@ -59,10 +59,17 @@ def _pose_error(est, truth) -> tuple[float, float]:
             abs(math.remainder(est[2] - truth[2], 2 * math.pi)))
 
 
-def instantiate_plugins(mission: Mission) -> dict:
+def instantiate_plugins(mission: Mission, ctx: RunContext) -> dict:
+    """Build the mission's plugin instances; a factory that takes `rng` gets its own generator."""
+    import inspect
     out = {}
     for name, (spec, params) in mission.plugins.items():
         kwargs = {k: v for k, v in params.items()}
+        try:
+            if "rng" in inspect.signature(spec.factory).parameters:
+                kwargs["rng"] = ctx.rng(f"plugins.{name}")
+        except (TypeError, ValueError):
+            pass
         try:
             out[name] = spec.factory(**kwargs)
         except (TypeError, ValueError) as e:
@@ -89,7 +96,7 @@ class TerminalView:
 
 def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = None, robot_options: dict | None = None,
                 realtime: bool = False, video: bool = False, timeout: float | None = None,
-                view: bool | None = None, registry: Registry | None = None) -> dict:
+                view: bool | None = None, registry: Registry | None = None, record: bool = False) -> dict:
     """Run `mission`, write the run folder, return the summary (see the module docstring)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -109,6 +116,8 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
     ticks = 0
     pose_key = (mission.expect or {}).get("pose_key", "/pose")
     estimate_path: list = []
+    trajectory: list = []          # t, estimate x y theta, truth x y theta (sim)
+    recorder = None
     writes_pose = any(mission_node_writes(mission, registry, "/pose"))
     try:
         robot = hal.connect(backend, **options)
@@ -117,8 +126,9 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
     with robot, open(out / "trace.jsonl", "w") as trace:
         bb = Blackboard()
         places = robot.places() if hasattr(robot.inner, "places") else {}
-        ctx = RunContext(robot=robot, clock=robot.clock, blackboard=bb, plugins=instantiate_plugins(mission),
-                         places=places, parameters=mission.parameters)
+        ctx = RunContext(robot=robot, clock=robot.clock, blackboard=bb, places=places,
+                         parameters=mission.parameters, seed=options.get("seed", 0))
+        ctx.plugins = instantiate_plugins(mission, ctx)
         try:
             tree.setup(timeout=15.0, context=ctx)
         except MissionSetupError as e:
@@ -126,6 +136,9 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
         has_truth = backend == "sim"
         if video and hasattr(robot.inner, "start_video"):
             robot.start_video(out / "run.avi", fps=10.0)
+        if record:
+            from hal.recorder import RunRecorder
+            recorder = RunRecorder(out / "run.lcm")
         versions: dict = {}
         stamped = 0
         behaviours = list(by_path.values())
@@ -163,6 +176,11 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
                 est = bb.get(pose_key)
                 if est is not None:
                     estimate_path.append((est.x, est.y, est.theta))
+                    if has_truth:
+                        gt = bb.get("/true_pose")
+                        trajectory.append((t, est.x, est.y, est.theta, gt.x, gt.y, gt.theta))
+                if recorder is not None:
+                    recorder.record(robot)
                 if video:
                     robot.video_frame()
                 terminal.show(t)
@@ -181,7 +199,13 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
             robot.stop()
             tree.interrupt()
         terminal.show(robot.clock.now(), force=True)
+        if recorder is not None:
+            recorder.close()
         summary = _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves, ctx, has_truth)
+        if recorder is not None:
+            summary["log"] = str(out / "run.lcm")
+        _trajectory_outputs(summary, trajectory, out)
+        _map_outputs(summary, bb.get("/map"), robot, out)
         if hasattr(robot.inner, "render_topdown"):
             picture = robot.render_topdown(out / "topdown.png", estimated=estimate_path or None,
                                            title=f"{mission.name}: {status}")
@@ -197,6 +221,43 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
     if status == "INTERRUPTED":
         raise KeyboardInterrupt
     return summary
+
+
+def _trajectory_outputs(summary: dict, trajectory: list, out: Path) -> None:
+    """trajectory.csv, and the absolute trajectory error of the estimate (report Table V)."""
+    if not trajectory:
+        return
+    import numpy as np
+    from plugins.evaluation import absolute_trajectory_error
+    arr = np.array(trajectory)
+    np.savetxt(out / "trajectory.csv", arr, delimiter=",", fmt="%.6f",
+               header="t_s,est_x_m,est_y_m,est_theta_rad,true_x_m,true_y_m,true_theta_rad", comments="")
+    err = absolute_trajectory_error(arr[:, 0:4], arr[:, [0, 4, 5, 6]], max_dt=1e-6)
+    summary["ate"] = err.as_dict()
+    summary["trajectory_csv"] = str(out / "trajectory.csv")
+
+
+def _map_outputs(summary: dict, grid, robot, out: Path) -> None:
+    """map.map and map.png of a map on the blackboard, and (sim) how well it matches the walls."""
+    if grid is None or not hasattr(grid, "save") or not hasattr(grid, "cells"):
+        return
+    import cv2
+    import numpy as np
+    grid.save(out / "map.map")
+    known = np.argwhere(grid.cells != 0)
+    image = grid.to_image()
+    if len(known):                                # the picture shows the known part, with a margin
+        (r0, c0), (r1, c1) = known.min(axis=0) - 20, known.max(axis=0) + 21
+        h = grid.cells.shape[0]
+        image = image[max(h - r1, 0):h - max(r0, 0), max(c0, 0):c1]
+    scale = max(1, int(round(800 / max(image.shape))))
+    cv2.imwrite(str(out / "map.png"), cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST))
+    summary["map"] = {"file": str(out / "map.map"), "picture": str(out / "map.png"),
+                      "shape": list(grid.cells.shape), "resolution": grid.resolution, "origin": list(grid.origin)}
+    if hasattr(robot.inner, "true_occupancy"):
+        from plugins.evaluation import map_accuracy
+        truth = robot.true_occupancy(grid.cells.shape, grid.origin, grid.resolution)
+        summary["map_accuracy"] = map_accuracy(grid.cells, truth, tolerance_cells=1)
 
 
 def read_trace(path: str | Path) -> list[dict]:

@@ -63,6 +63,14 @@ class RunContext:
     parameters: dict = field(default_factory=dict)
     log: list = field(default_factory=list)
     events: list = field(default_factory=list)
+    seed: int | None = 0
+
+    def rng(self, name: str):
+        """A random generator of its own for `name`, derived from the run's seed (so adding a
+        node does not change the draws of another)."""
+        import zlib
+        import numpy as np
+        return np.random.default_rng(np.random.SeedSequence([self.seed or 0, zlib.crc32(name.encode())]))
 
     def event(self, node: str, kind: str, **data) -> None:
         """Record something that happened (a waypoint reached, a path started). The runner

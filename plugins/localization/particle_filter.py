@@ -14,7 +14,13 @@ Each `update(odometry, scan)`:
    fraction max(0, 1 - w_fast / w_slow) of the particles is replaced by poses drawn uniformly
    over the map's free space at the next resampling, so a kidnapped or wrongly initialised
    robot recovers. w_avg is the prior-weighted mean likelihood *per beam* (the geometric mean
-   over the beams), so it does not underflow and does not depend on the number of beams;
+   over the beams), so it does not underflow and does not depend on the number of beams.
+   With these fast rates only a sudden drop injects; a filter that locked onto a wrong pose
+   keeps a steady (lower) w_avg, so the course's second rule is applied too: when the scan
+   quality at the posterior (`SensorModel.scan_quality`, the mean over beams of
+   exp(-d^2 / 2 sigma_hit^2): about 0.99 when tracking in sim, 0.78-0.86 locked onto a wrong
+   pose) is below `quality_threshold` (0.9), `reinvigoration_fraction` (course 10 %) of the
+   particles are redrawn over free space;
 6. resampling by low-variance sampling when the effective sample size drops below
    `resample_threshold` x N (or when particles are injected); weights become uniform.
 
@@ -102,6 +108,8 @@ class ParticleFilter:
     augmented: inject random particles by the w_slow / w_fast rule; slow_rate, fast_rate its
       rates (course 0.5, 0.9); min_random_fraction: inject only when the fraction reaches this
       (0.02), max_random_fraction: never replace more than this fraction in one update (0.5);
+    quality_threshold, reinvigoration_fraction: redraw this fraction when the scan quality
+      is below the threshold (0 disables; see the module docstring);
     free_threshold: cells with log-odds < this are free space for `initialize_global` and
       random injection (0: known free cells only).
     """
@@ -138,6 +146,7 @@ class ParticleFilter:
         self.free_threshold = int(free_threshold)
         n = self.num_particles
         self._p = np.zeros((n, 3), dtype=np.float64)
+        self._p_spare = np.empty((n, 3), dtype=np.float64)     # resampling target, swapped in
         self._w = np.full(n, 1.0 / n)
         self._loglik = np.empty(n, dtype=np.float64)
         self._logw = np.empty(n, dtype=np.float64)
@@ -146,6 +155,7 @@ class ParticleFilter:
         self._odom: tuple[int, float, float, float] | None = None   # reference odometry (utime, x, y, theta)
         self._utime = 0
         self._first = True                      # next update weighs even without motion
+        self._initialized = False
         self._free: np.ndarray | None = None    # flat indices of free cells
         self._free_geom = None
         self.w_slow = 0.0
@@ -217,6 +227,7 @@ class ParticleFilter:
         self._reset_weights(odometry)
 
     def _reset_weights(self, odometry) -> None:
+        self._initialized = True
         self._w[:] = 1.0 / self.num_particles
         self._mean, self._cov = weighted_pose(self._p, self._w)
         self._first = True
@@ -224,6 +235,7 @@ class ParticleFilter:
         self.random_fraction = 0.0
         if odometry is not None:
             self.reset_odometry(odometry)
+            self._utime = int(getattr(odometry, "utime", 0))
         else:
             self._odom = None
 
@@ -249,6 +261,8 @@ class ParticleFilter:
     def predict(self, odometry) -> bool:
         """Action-only update (the course's --action-only mode): move the particles by the
         odometry delta since the reference. Returns whether the robot had moved."""
+        if not self._initialized:
+            raise RuntimeError("initialize the particle filter (initialize or initialize_global) before predict")
         if self._odom is None:
             self.reset_odometry(odometry)
             return False
@@ -266,6 +280,8 @@ class ParticleFilter:
         taken up to it. Skipped (pose unchanged) when the robot has not moved, unless `force`
         or this is the first update after an initialisation. Returns the posterior pose."""
         self._require_map()
+        if not self._initialized:
+            raise RuntimeError("initialize the particle filter (initialize or initialize_global) before update")
         utime = int(getattr(odometry, "utime", 0))
         if self._odom is None:
             self.reset_odometry(odometry)
@@ -276,7 +292,7 @@ class ParticleFilter:
         self._first = False
         if action.moved:
             self.action_model.apply(self._p, action, self.rng)
-        self.reset_odometry(odometry)
+            self.reset_odometry(odometry)      # otherwise a small motion keeps accumulating
         self._utime = utime
         beams = self.sensor_model.beams(scan, rel if action.moved else None)
         self.weigh(beams)
@@ -315,7 +331,8 @@ class ParticleFilter:
         injected = 0
         if resampled:
             idx = low_variance_resample(self._w, self.rng)
-            self._p[:] = self._p[idx]
+            np.take(self._p, idx, axis=0, out=self._p_spare)
+            self._p, self._p_spare = self._p_spare, self._p
             if frac > 0.0 and self._free is not None and len(self._free):
                 replace = np.flatnonzero(self.rng.random(self.num_particles) < frac)
                 injected = int(replace.size)

@@ -1,0 +1,80 @@
+"""SLAM as behaviour services: `slam` (a mission plugin in any mode), `localize` (a fixed map)
+and `map` (poses given). Each runs for ever beside the task: every tick it notes the odometry,
+processes each new lidar revolution, and publishes the map-frame pose (role `pose`, default
+/pose), the map (role `map`, /map) and the particles (role `particles`, /particles)."""
+
+from __future__ import annotations
+
+import numpy as np
+from py_trees.common import Status
+
+from plugins.mapping import OccupancyGrid
+from plugins.slam import Slam
+
+from .base import Leaf
+
+
+class _SlamService(Leaf):
+    mode = "full"
+
+    def make(self) -> Slam:
+        raise NotImplementedError
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        self.slam = self.make()
+        self._started = False
+        self._last_scan = None
+
+    def update(self) -> Status:
+        odom = self.read("odometry")
+        if odom is None:
+            return Status.RUNNING
+        slam = self.slam
+        if not self._started:
+            start = self.ctx.places.get("start", (odom.x, odom.y, odom.theta))
+            # The map frame is the world frame when the backend knows the start (sim); on a
+            # robot it is the odometry frame at the first tick (the course's SLAM origin).
+            slam.start(start, odom)
+            self._started = True
+            self._offset = start
+        slam.add_odometry(odom)
+        scan = self.read("scan")
+        if scan is not None and scan is not self._last_scan:
+            self._last_scan = scan
+            given = self.read("given_pose") if "given_pose" in self.keys else None
+            slam.update(scan, given_pose=given)
+            self.write("map", slam.grid)
+            if slam.particles is not None:
+                self.write("particles", slam.particles)
+        pose = slam.pose_at(odom) if slam.mode != "mapping" else self.read("given_pose")
+        if pose is not None and "pose" in self.keys:
+            self.write("pose", pose)
+            self.feedback_message = f"{slam.mode}: ({pose.x:.3f}, {pose.y:.3f}, {pose.theta:.3f}), {slam.scans} scans"
+        return Status.RUNNING
+
+
+class SlamNode(_SlamService):
+    """Service: the mission's `slam` plugin (mode full, localization or mapping)."""
+
+    def make(self) -> Slam:
+        return self.ctx.plugins[self.params["plugin"]]
+
+
+class Localize(_SlamService):
+    """Service: MCL on a fixed map (`map`: a .map file), publishing the pose."""
+
+    def make(self) -> Slam:
+        grid = OccupancyGrid.load(self.params["map"])
+        return Slam("localization", grid=grid, particles=self.params["particles"], rng=self.ctx.rng(self.path),
+                    beam_stride=self.params["beam_stride"], k1=self.params["k1"], k2=self.params["k2"],
+                    global_start=self.params["global_start"])
+
+
+class Map(_SlamService):
+    """Service: occupancy-grid mapping from given poses (role `given_pose`, default the sim's
+    /true_pose), publishing the map."""
+
+    def make(self) -> Slam:
+        return Slam("mapping", particles=1, rng=np.random.default_rng(0), hit_odds=self.params["hit_odds"],
+                    miss_odds=self.params["miss_odds"], map_range=self.params["max_range"])

@@ -1,0 +1,174 @@
+"""SLAM: the report's Fig. 1 loop — MCL on the occupancy grid, the grid updated from the
+posterior — with three modes:
+
+* `full`: localize against the map being built, then integrate the scan at the posterior;
+* `localization`: a fixed map (for example a `.map` file); the particle filter only;
+* `mapping`: poses given (ground truth in sim, SLAM_POSE of a log); the mapper only.
+
+Feed it one scan at a time with the odometry (odometry frame, as the robot reports it) at the
+scan's end; `pose_at(odometry_now)` gives the map-frame pose at any later moment by composing
+the last posterior with the odometry since. Each scan is mapped with the robot's pose at the
+start and the end of the revolution (the odometry's motion during the scan, moved into the map
+frame), so the mapper can place every ray at its own time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from hal.messages import LidarScan, Pose2D
+from plugins.localization import ActionModel, ParticleFilter, SensorModel
+from plugins.mapping import Mapper, OccupancyGrid
+
+MODES = ("full", "localization", "mapping")
+
+
+def compose(a: Pose2D | tuple, b: tuple) -> tuple[float, float, float]:
+    """a ⊕ b for planar poses (x [m], y [m], theta [rad])."""
+    ax, ay, at = (a.x, a.y, a.theta) if isinstance(a, Pose2D) else a
+    bx, by, bt = b
+    c, s = math.cos(at), math.sin(at)
+    return ax + c * bx - s * by, ay + s * bx + c * by, math.remainder(at + bt, 2 * math.pi)
+
+
+def relative(a: Pose2D | tuple, b: Pose2D | tuple) -> tuple[float, float, float]:
+    """a⁻¹ ⊕ b: the pose b seen from a."""
+    ax, ay, at = (a.x, a.y, a.theta) if isinstance(a, Pose2D) else a
+    bx, by, bt = (b.x, b.y, b.theta) if isinstance(b, Pose2D) else b
+    c, s = math.cos(at), math.sin(at)
+    dx, dy = bx - ax, by - ay
+    return c * dx + s * dy, -s * dx + c * dy, math.remainder(bt - at, 2 * math.pi)
+
+
+class OdometryHistory:
+    """The last second or so of odometry poses, to read the pose at any scan time [us]."""
+
+    def __init__(self, span_us: int = 2_000_000):
+        self.span = span_us
+        self._buf: deque[Pose2D] = deque()
+
+    def add(self, pose: Pose2D) -> None:
+        if self._buf and pose.utime <= self._buf[-1].utime:
+            return
+        self._buf.append(pose)
+        while len(self._buf) > 2 and self._buf[-1].utime - self._buf[0].utime > self.span:
+            self._buf.popleft()
+
+    def at(self, utime: int) -> Pose2D | None:
+        """Odometry interpolated at `utime` (clamped to the history)."""
+        if not self._buf:
+            return None
+        buf = self._buf
+        if utime <= buf[0].utime:
+            return Pose2D(utime, buf[0].x, buf[0].y, buf[0].theta)
+        for a, b in zip(buf, list(buf)[1:]):
+            if a.utime <= utime <= b.utime:
+                f = (utime - a.utime) / max(b.utime - a.utime, 1)
+                th = a.theta + f * math.remainder(b.theta - a.theta, 2 * math.pi)
+                return Pose2D(utime, a.x + f * (b.x - a.x), a.y + f * (b.y - a.y), math.remainder(th, 2 * math.pi))
+        last = buf[-1]
+        return Pose2D(utime, last.x, last.y, last.theta)
+
+
+class Slam:
+    """Particle-filter SLAM on an int8 log-odds grid (see the module docstring).
+
+    Parameters (units): mode (`full` | `localization` | `mapping`); grid: the map to build on or
+    localize in (default: the course's 20 m x 20 m at 0.025 m); particles; rng (numpy
+    Generator: every random draw); hit_odds, miss_odds, map_range [m] (mapper, course 3 / 2 /
+    5 m); k1, k2 (action model, report defaults); beam_stride, sigma_hit [m] (sensor model);
+    init_std (x [m], y [m], theta [rad]) of the particles around the start pose; global_start:
+    spread the particles over the map's free space instead (unknown start, localization only).
+    """
+
+    def __init__(self, mode: str = "full", grid: OccupancyGrid | None = None, particles: int = 1000, *,
+                 rng: np.random.Generator, hit_odds: int = 3, miss_odds: int = 2, map_range: float = 5.0,
+                 k1: float | None = None, k2: float | None = None, beam_stride: int = 1,
+                 sigma_hit: float = 0.075, init_std=(0.01, 0.01, 0.01), global_start: bool = False,
+                 refresh_versions: int = 5):
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+        if mode == "localization" and grid is None:
+            raise ValueError("localization mode needs a map (grid)")
+        self.mode = mode
+        self.grid = grid if grid is not None else OccupancyGrid()
+        self.mapper = Mapper(self.grid, hit_odds=hit_odds, miss_odds=miss_odds, max_range=map_range) \
+            if mode != "localization" else None
+        self.filter = None
+        if mode != "mapping":
+            action = ActionModel() if k1 is None and k2 is None else ActionModel(
+                **{k: v for k, v in (("k1", k1), ("k2", k2)) if v is not None})
+            sensor = SensorModel(beam_stride=beam_stride, sigma_hit=sigma_hit, refresh_versions=refresh_versions)
+            self.filter = ParticleFilter(particles, rng=rng, action_model=action, sensor_model=sensor)
+        self.init_std = tuple(init_std)
+        self.global_start = global_start
+        self.history = OdometryHistory()
+        self._pose: Pose2D | None = None        # posterior at the last scan (map frame)
+        self._odom_at_pose: Pose2D | None = None
+        self.scans = 0
+
+    # --- feeding ----------------------------------------------------------------------------
+    def start(self, pose: Pose2D | tuple, odometry: Pose2D) -> None:
+        """Begin at map-frame `pose` (ignored with global_start) with the odometry now."""
+        x, y, t = (pose.x, pose.y, pose.theta) if isinstance(pose, Pose2D) else pose
+        self.history.add(odometry)
+        if self.filter is not None:
+            self.filter.set_map(self.grid.cells, self.grid.origin, self.grid.resolution, self.grid.version)
+            if self.global_start:
+                self.filter.initialize_global(odometry=odometry)
+            else:
+                self.filter.initialize((x, y, t), self.init_std, odometry=odometry)
+        self._pose = Pose2D(odometry.utime, x, y, t)
+        self._odom_at_pose = odometry
+
+    def add_odometry(self, odometry: Pose2D) -> None:
+        """Note an odometry pose (every control period), for the scans' start and end times."""
+        self.history.add(odometry)
+
+    def update(self, scan: LidarScan, given_pose: Pose2D | None = None) -> Pose2D:
+        """Process one scan; returns the map-frame pose at the scan's end. `given_pose` (the
+        pose at the scan's end) is required in mapping mode and ignored otherwise."""
+        odom_end = self.history.at(scan.utime)
+        if odom_end is None:
+            raise RuntimeError("Slam.update before any odometry: call start() first")
+        if self.mode == "mapping":
+            if given_pose is None:
+                raise ValueError("mapping mode needs the pose of each scan (given_pose)")
+            end = (given_pose.x, given_pose.y, given_pose.theta)
+        else:
+            if self.mode == "full":
+                self.filter.set_map(self.grid.cells, self.grid.origin, self.grid.resolution, self.grid.version)
+            p = self.filter.update(odom_end, scan)
+            end = (p.x, p.y, p.theta)
+        pose = Pose2D(scan.utime, *end)
+        if self.mapper is not None:
+            t0 = int(scan.times[0]) if len(scan.times) else scan.utime
+            odom_start = self.history.at(t0)
+            start = compose(end, relative(odom_end, odom_start))
+            self.mapper.update(scan, Pose2D(t0, *start), pose)
+        self._pose, self._odom_at_pose = pose, odom_end
+        self.scans += 1
+        return pose
+
+    # --- results ----------------------------------------------------------------------------
+    def pose_at(self, odometry_now: Pose2D) -> Pose2D:
+        """The map-frame pose now: the last posterior moved by the odometry since."""
+        if self._pose is None:
+            return odometry_now
+        x, y, t = compose(self._pose, relative(self._odom_at_pose, odometry_now))
+        return Pose2D(odometry_now.utime, x, y, t)
+
+    @property
+    def pose(self) -> Pose2D | None:
+        return self._pose
+
+    @property
+    def particles(self) -> np.ndarray | None:
+        return None if self.filter is None else self.filter.particles
+
+    @property
+    def covariance(self) -> np.ndarray | None:
+        return None if self.filter is None else self.filter.covariance
