@@ -11,6 +11,7 @@ _TYPES = {
     "bool": {"type": ["boolean", "string"]},
     "str": {"type": "string"},
     "key": {"type": "string", "pattern": "^/"},
+    "path": {"type": ["string", "null"]},
     "dict": {"type": "object"},
     "list": {"type": "array"},
     "any": {},
