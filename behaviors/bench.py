@@ -145,7 +145,26 @@ def bench_runner(ticks: int = 3000) -> dict:
             "meets_target": ours / bare < TARGET_RUNNER_OVERHEAD}
 
 
+def bench_slam() -> tuple[dict, str]:
+    """Particle-filter update times beside report Table IV, and the mapper's scans per second."""
+    from plugins.localization import benchmark_filter, format_benchmark
+    from plugins.mapping import benchmark_mapper
+    rows = benchmark_filter(counts=(100, 500, 1000, 10000, 20000, 50000), beams=300, stride=1)
+    mapper = benchmark_mapper(n_scans=3000)
+    at_20k = next(r for r in rows if r["particles"] == 20000)
+    payload = {"bench": "slam", "filter": rows, "mapper": mapper,
+               "targets": {"particles_at_10hz": 20000, "ms_per_update": 100.0, "mapper_scans_per_s": 1000},
+               "meets_targets": at_20k["ms"] < 100.0 and mapper["scans_per_second"] >= 1000}
+    human = ("slam bench (one core; 300-ray scan):\n" + format_benchmark(rows) + "\n"
+             f"  20 000 particles, all beams: {at_20k['ms']:.1f} ms per update (target < 100 ms at 10 Hz)\n"
+             f"  mapper: {mapper['scans_per_second']:.0f} full scans/s on a {mapper['grid']} grid at "
+             f"{mapper['resolution']} m (target >= 1000)")
+    return payload, human
+
+
 def run_bench(target: str, args) -> tuple[dict, str]:
+    if target == "slam":
+        return bench_slam()
     if target == "runner":
         r = bench_runner()
         human = (f"runner bench: {r['nodes']}-node tree in sim, {r['ticks']} ticks (sim stepping included in both)\n"

@@ -135,7 +135,8 @@ def cmd_run(args) -> int:
     out = Path(args.out or f"runs/{mission.name}")
     try:
         summary = run_mission(mission, out, backend=args.backend, robot_options=options, realtime=args.realtime,
-                              video=args.video, timeout=args.timeout, view=False if args.json else None)
+                              video=args.video, timeout=args.timeout, view=False if args.json else None,
+                              record=args.record)
     except RunError as e:
         raise UsageError(str(e)) from None
     exp = summary.get("expectations")
@@ -145,6 +146,13 @@ def cmd_run(args) -> int:
     if summary.get("pose_error_m") is not None:
         lines.append(f"  pose error {summary['pose_error_m']:.4f} m, heading {summary['heading_error_rad']:.4f} rad"
                      + (f", {summary.get('collisions')} collisions" if "collisions" in summary else ""))
+    if "ate" in summary:
+        a = summary["ate"]
+        lines.append(f"  trajectory error: RMS {a['rms']:.4f} m, mean {a['mean']:.4f}, max {a['max']:.4f} ({a['n']} poses)")
+    if "map_accuracy" in summary:
+        m = summary["map_accuracy"]
+        lines.append(f"  map: {100 * m['precision']:.1f} % of occupied cells within one cell of a wall, "
+                     f"{100 * m['recall']:.1f} % of seen wall cells mapped")
     if "waypoints_reached" in summary:
         lines.append(f"  {summary['waypoints_reached']} waypoints reached, worst true error "
                      f"{summary.get('waypoint_true_error_max_m', float('nan')):.4f} m; path {summary['path_length_m']:.2f} m, "
@@ -248,6 +256,30 @@ def cmd_schema(args) -> int:
     return EXIT_OK
 
 
+# --- botlab replay -------------------------------------------------------------------------------
+def cmd_replay(args) -> int:
+    from .replay import replay
+    summary = replay(args.log, args.out, slam=args.slam, map_path=args.map, particles=args.particles,
+                     robot=args.robot, truth_channel=args.truth_channel, progress=False if args.json else None)
+    ls = summary["log_summary"]
+    warnings = ls.get("warnings", {})
+    def count(v):
+        return v.get("decoded", v.get("events")) if isinstance(v, dict) else v
+
+    lines = [f"{args.log}: " + ", ".join(f"{ch} {count(v)}" for ch, v in ls.get("channels", {}).items())]
+    if any(warnings.values()) if isinstance(warnings, dict) else warnings:
+        lines.append(f"  skipped: {warnings}")
+    if "note" in summary:
+        lines.append(f"  {summary['note']}")
+    if "ate" in summary:
+        a = summary["ate"]
+        lines.append(f"  {summary['slam']}: trajectory error RMS {a['rms']:.4f} m, mean {a['mean']:.4f}, "
+                     f"median {a['median']:.4f}, std {a['std']:.4f}, min {a['min']:.4f}, max {a['max']:.4f}")
+    lines.append(f"  wrote {Path(args.out) / 'summary.json'}")
+    emit(args, summary, "\n".join(lines))
+    return EXIT_OK
+
+
 # --- botlab calibrate ---------------------------------------------------------------------------
 def cmd_calibrate(args) -> int:
     from .calibrate import compare_with_sim, format_table, run_calibration
@@ -331,6 +363,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, default=None, help="stop after this many seconds of robot time")
     p.add_argument("--realtime", action="store_true", help="pace the simulator to the wall clock")
     p.add_argument("--video", action="store_true", help="also write a top-down video (sim)")
+    p.add_argument("--record", action="store_true", help="also write the run as an LCM log (run.lcm) the MBot tools open")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_run)
 
@@ -354,6 +387,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default=None)
     p.set_defaults(func=cmd_schema)
 
+    p = sub.add_parser("replay", help="run SLAM on an LCM log; map, trajectory and its error")
+    p.add_argument("log", help="LCM event log")
+    p.add_argument("--slam", default="full", choices=["full", "mapping", "localization", "none"])
+    p.add_argument("--map", default=None, help=".map file (localization)")
+    p.add_argument("--particles", type=int, default=1000)
+    p.add_argument("--robot", default=None, help="robot profile: mbot_classic or maebot (default: from the log)")
+    p.add_argument("--truth-channel", default=None, help="reference pose channel (default GROUND_TRUTH_POSE)")
+    p.add_argument("--out", default="runs/replay")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_replay)
+
     p = sub.add_parser("calibrate", help="measure the wheel duty/speed lines by driving (report Table II)")
     p.add_argument("--backend", default="sim", choices=hal.backend_names())
     p.add_argument("--world", default="empty")
@@ -373,7 +417,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_check_backend)
 
     p = sub.add_parser("bench", help="benchmarks that print their figures (JSON with --json)")
-    p.add_argument("target", choices=["sim", "runner"], help="what to measure")
+    p.add_argument("target", choices=["sim", "runner", "slam"], help="what to measure")
     p.add_argument("--duration", type=float, default=60.0, help="sim seconds per measurement (default 60)")
     p.add_argument("--world", default="drive_maze")
     p.add_argument("--json", action="store_true")

@@ -84,7 +84,7 @@ def log_likelihood_numpy(sensor_model: SensorModel, particles: np.ndarray, beams
 
 
 def _time_updates(n: int, stride: int, cells, origin, res, pose, scan, repeats: int, seed: int, timer,
-                  interpolation: str) -> float:
+                  interpolation: str) -> tuple[float, float]:
     pf = ParticleFilter(n, rng=np.random.default_rng(seed),
                         sensor_model=SensorModel(beam_stride=stride, interpolation=interpolation))
     pf.set_map(cells, origin, res, version=0)
@@ -99,7 +99,7 @@ def _time_updates(n: int, stride: int, cells, origin, res, pose, scan, repeats: 
         dt = timer() - t0
         if k >= 2:
             times.append(dt)
-    return 1e3 * float(np.median(times))
+    return 1e3 * float(np.median(times)), 1e3 * float(np.min(times))
 
 
 def benchmark_filter(counts=(100, 500, 1000, 10000, 50000), beams: int = 300, stride: int = 1,
@@ -107,10 +107,12 @@ def benchmark_filter(counts=(100, 500, 1000, 10000, 50000), beams: int = 300, st
                      timer=time.perf_counter) -> list[dict]:
     """Median wall time [ms] of one `ParticleFilter.update` per particle count, one core.
 
-    Each row: particles, beams (rays in the scan), stride, ms (update with every `stride`-th
-    beam), ms_stride7 (the course's stride 7), report_ms (Table IV, None where the report has
-    no figure), numpy_ms (peer: the sensor model alone in plain numpy, nearest cell, at
-    `stride`; None above 10 000 particles or without `peer`), beam_evals_per_us.
+    Each row: particles, beams (rays in the scan), stride, ms (median update with every
+    `stride`-th beam) and ms_min (fastest of the `repeats`: what the code costs when nothing
+    else competes for the core), ms_stride7 / ms_stride7_min (the course's stride 7),
+    report_ms (Table IV, None where the report has no figure), numpy_ms (peer: the sensor
+    model alone in plain numpy, nearest cell, at `stride`; None above 10 000 particles or
+    without `peer`), beam_evals_per_us (at ms_min).
     """
     cells, origin, res = synthetic_arena()
     pose = (0.3, 0.2, 0.4)
@@ -118,8 +120,9 @@ def benchmark_filter(counts=(100, 500, 1000, 10000, 50000), beams: int = 300, st
     rows = []
     for n in counts:
         n = int(n)
-        ms = _time_updates(n, stride, cells, origin, res, pose, scan, repeats, seed, timer, interpolation)
-        ms7 = _time_updates(n, COURSE_STRIDE, cells, origin, res, pose, scan, repeats, seed, timer,
+        ms, ms_min = _time_updates(n, stride, cells, origin, res, pose, scan, repeats, seed, timer,
+                                   interpolation)
+        ms7, ms7_min = _time_updates(n, COURSE_STRIDE, cells, origin, res, pose, scan, repeats, seed, timer,
                             interpolation)
         numpy_ms = None
         if peer and n <= 10000:
@@ -133,25 +136,30 @@ def benchmark_filter(counts=(100, 500, 1000, 10000, 50000), beams: int = 300, st
                 t0 = timer()
                 log_likelihood_numpy(sm, particles, b)
                 samples.append(timer() - t0)
-            numpy_ms = 1e3 * float(np.median(samples))
+            numpy_ms = 1e3 * float(np.min(samples))
         used = len(range(0, beams, stride))
-        rows.append({"particles": n, "beams": beams, "stride": stride, "ms": ms, "ms_stride7": ms7,
-                     "report_ms": REPORT_TABLE_IV.get(n), "numpy_ms": numpy_ms,
-                     "beam_evals_per_us": n * used / (ms * 1e3) if ms > 0 else None})
+        rows.append({"particles": n, "beams": beams, "stride": stride, "ms": ms, "ms_min": ms_min,
+                     "ms_stride7": ms7, "ms_stride7_min": ms7_min, "report_ms": REPORT_TABLE_IV.get(n),
+                     "numpy_ms": numpy_ms,
+                     "beam_evals_per_us": n * used / (ms_min * 1e3) if ms_min > 0 else None})
     return rows
 
 
 def format_benchmark(rows: list[dict]) -> str:
     """The benchmark rows as a text table beside the report's Table IV."""
-    lines = [f"{'particles':>9} {'all beams ms':>12} {'stride 7 ms':>11} {'report ms':>9} {'numpy ms':>9} "
-             f"{'vs report':>9}"]
+    beams = rows[0]["beams"] if rows else 0
+    stride = rows[0]["stride"] if rows else 1
+    first = "all beams" if stride == 1 else f"stride {stride}"
+    lines = [f"{'particles':>9} {first + ' ms':>18} {'stride 7 ms':>15} {'report ms':>9} {'numpy ms':>9} "
+             f"{'vs report':>9}",
+             f"{'':>9} {'median / min':>18} {'median / min':>15} {'Table IV':>9} {'sensor':>9} {'':>9}"]
     for r in rows:
         rep = r.get("report_ms")
         ratio = f"{rep / r['ms']:.0f}x" if rep else "-"
         npy = f"{r['numpy_ms']:.1f}" if r.get("numpy_ms") is not None else "-"
-        lines.append(f"{r['particles']:>9} {r['ms']:>12.2f} {r['ms_stride7']:>11.2f} "
-                     f"{(f'{rep:.1f}' if rep else '-'):>9} {npy:>9} {ratio:>9}")
-    beams = rows[0]["beams"] if rows else 0
-    lines.append(f"(update = action + sensor ({beams} beams) + resampling, one core; "
-                 "report: the course C++ filter, Table IV; 'vs report' = report / all beams)")
+        a = f"{r['ms']:.2f} / {r['ms_min']:.2f}"
+        b = f"{r['ms_stride7']:.2f} / {r['ms_stride7_min']:.2f}"
+        lines.append(f"{r['particles']:>9} {a:>18} {b:>15} {(f'{rep:.1f}' if rep else '-'):>9} {npy:>9} {ratio:>9}")
+    lines.append(f"(one update = action + sensor ({beams}-ray scan) + posterior + resampling, one core; report = "
+                 f"the course's C++ filter; 'vs report' = report / our median at {first})")
     return "\n".join(lines)

@@ -102,7 +102,11 @@ class Slam:
             action = ActionModel() if k1 is None and k2 is None else ActionModel(
                 **{k: v for k, v in (("k1", k1), ("k2", k2)) if v is not None})
             sensor = SensorModel(beam_stride=beam_stride, sigma_hit=sigma_hit, refresh_versions=refresh_versions)
-            self.filter = ParticleFilter(particles, rng=rng, action_model=action, sensor_model=sensor)
+            # On a map still being built, beams ending in unexplored space look like a poor fit:
+            # recovery by random injection would keep scattering particles, so full SLAM runs
+            # without it; localization on a finished map keeps it (kidnapped-robot recovery).
+            self.filter = ParticleFilter(particles, rng=rng, action_model=action, sensor_model=sensor,
+                                         augmented=(mode == "localization"))
         self.init_std = tuple(init_std)
         self.global_start = global_start
         self.history = OdometryHistory()

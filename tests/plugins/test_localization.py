@@ -12,7 +12,6 @@ import math
 
 import cv2
 import numpy as np
-import pymunk
 import pytest
 
 import sim2d
@@ -160,8 +159,7 @@ def test_kidnapped_robot_recovers(maze):
     def kidnap(sim, targets):
         if "t" not in state and sim.time >= 12.0:
             # Carried away, unseen by odometry: onto the south corridor, facing west.
-            sim.body.position = pymunk.Vec2d(0.8, -1.24)
-            sim.body.angle = math.pi
+            sim.teleport(0.8, -1.24, math.pi)
             state["t"] = sim.time
             targets[:] = r[3:]
 
