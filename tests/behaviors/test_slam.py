@@ -1,0 +1,114 @@
+"""SLAM end to end in sim: the map and the trajectory error, the kidnapped robot, and replaying
+our own recorded runs (LCM logs)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import hal
+from behaviors.mission import load_mission
+from behaviors.runner import run_mission
+from plugins.mapping import OccupancyGrid
+from plugins.slam import Slam
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def slam_run(tmp_path_factory):
+    """missions/slam_maze.yaml with one lap (the full three-lap run is the mission's own test),
+    recorded as an LCM log."""
+    out = tmp_path_factory.mktemp("slam")
+    mission = load_mission(ROOT / "missions" / "slam_maze.yaml")
+    summary = run_mission(mission, out, view=False, record=True, timeout=80.0)
+    return out, summary
+
+
+def test_full_slam_maps_the_maze_and_tracks_the_robot(slam_run):
+    out, s = slam_run
+    print(f"\nfull SLAM (one lap, {s['sim_time_s']:.0f} s): ATE {s['ate']}, map {s['map_accuracy']}")
+    assert s["ate"]["rms"] < 0.03
+    assert s["map_accuracy"]["precision"] >= 0.95 and s["map_accuracy"]["recall"] >= 0.95
+    assert s["collisions"] == 0
+    grid = OccupancyGrid.load(out / "map.map")
+    assert grid.cells.shape == (800, 800) and (grid.cells > 0).sum() > 500
+    assert (out / "map.png").stat().st_size > 1000 and (out / "trajectory.csv").exists()
+
+
+def test_a_recorded_run_replays_with_slam_and_its_error(slam_run, tmp_path):
+    out, _ = slam_run
+    result = subprocess.run([sys.executable, "-m", "behaviors.cli", "replay", str(out / "run.lcm"), "--slam", "full",
+                             "--particles", "500", "--out", str(tmp_path), "--json"], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    s = json.loads(result.stdout)
+    channels = s["log_summary"]["channels"]
+    assert {"LIDAR", "MBOT_ODOMETRY", "MBOT_ENCODERS", "GROUND_TRUTH_POSE"} <= set(channels)
+    assert s["log_summary"]["warning_count"] == 0
+    assert s["ate"]["rms"] < 0.05 and s["ate"]["n"] > 1000
+    assert (tmp_path / "trajectory.png").exists() and (tmp_path / "map.map").exists()
+
+
+def test_replay_of_a_damaged_log_skips_what_it_cannot_read_and_goes_on(slam_run, tmp_path):
+    out, _ = slam_run
+    from hal.lcmlog import LogReader
+    data = bytearray((out / "run.lcm").read_bytes()[:2_000_000])
+    middle = [e.offset for e, _ in zip(LogReader(out / "run.lcm").events(), range(3000))][2000]
+    data[middle:middle + 4] = b"\x00\x00\x00\x00"          # a corrupted event in the middle
+    bad = tmp_path / "damaged.lcm"
+    bad.write_bytes(bytes(data[:-7]))                      # and truncated at the end
+    result = subprocess.run([sys.executable, "-m", "behaviors.cli", "replay", str(bad), "--slam", "mapping",
+                             "--out", str(tmp_path / "r"), "--json"], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    s = json.loads(result.stdout)
+    assert s["log_summary"]["warning_count"] >= 2           # counted, not fatal
+    assert s["poses"] > 100
+
+
+def test_a_map_file_with_the_wrong_cell_count_is_a_clear_error(tmp_path):
+    (tmp_path / "bad.map").write_text("0 0 3 2 0.05\n1 2 3\n4 5\n")
+    with pytest.raises(ValueError, match=r"bad.map.*header says 3x2 = 6 cells, file has 5"):
+        OccupancyGrid.load(tmp_path / "bad.map")
+
+
+def test_kidnapped_robot_localization_recovers_within_10_s():
+    """Localization on the true map; mid-run the robot is carried 1.2 m away and turned."""
+    with hal.connect("sim", world="drive_maze", seed=3) as robot:
+        grid = OccupancyGrid()
+        truth = robot.true_occupancy(grid.cells.shape, grid.origin, grid.resolution)
+        rows, cols = np.nonzero(truth)                     # free inside the arena, unknown outside
+        grid.cells[rows.min():rows.max() + 1, cols.min():cols.max() + 1] = -60
+        grid.cells[truth] = 100
+        grid.mark_changed()
+        robot.step()
+        slam = Slam("localization", grid=grid, particles=10000, rng=np.random.default_rng(1))
+        slam.start((0.0, 0.0, 0.0), robot.odometry())
+        kidnapped_at, recovered_at = None, None
+        robot.drive(0.0, 0.6)                                # turn on the spot, scanning
+        while robot.clock.now() < 40.0:
+            robot.step()
+            odom = robot.odometry()
+            slam.add_odometry(odom)
+            for scan in robot.scans():
+                slam.update(scan)
+            t = robot.clock.now()
+            if kidnapped_at is None and t >= 10.0:
+                robot.teleport(1.2, -1.0, 2.0)
+                kidnapped_at = t
+            if kidnapped_at is not None and t > kidnapped_at + 0.5:
+                est, gt = slam.pose_at(odom), robot.ground_truth()
+                err = math.hypot(est.x - gt.x, est.y - gt.y)
+                if err < 0.1 and recovered_at is None:
+                    recovered_at = t
+                elif err >= 0.1:
+                    recovered_at = None                      # must stay recovered
+    assert recovered_at is not None, "never recovered"
+    print(f"\nkidnapped at {kidnapped_at:.2f} s, localized again (and stayed) at {recovered_at:.2f} s: "
+          f"{recovered_at - kidnapped_at:.2f} s")
+    assert recovered_at - kidnapped_at < 10.0
