@@ -22,6 +22,7 @@ test: $(VENV)/.installed
 bench: $(VENV)/.installed
 	$(BIN)/botlab bench sim
 	$(BIN)/botlab bench runner
+	$(BIN)/botlab bench slam
 
 clean:
 	rm -rf runs .pytest_cache

@@ -112,3 +112,20 @@ def test_kidnapped_robot_localization_recovers_within_10_s():
     print(f"\nkidnapped at {kidnapped_at:.2f} s, localized again (and stayed) at {recovered_at:.2f} s: "
           f"{recovered_at - kidnapped_at:.2f} s")
     assert recovered_at - kidnapped_at < 10.0
+
+
+def test_a_mission_localizes_on_a_map_built_by_an_earlier_run(slam_run, tmp_path):
+    out, _ = slam_run
+    (tmp_path / "loc.yaml").write_text(f"""\
+mission: localize_on_built_map
+robot: {{world: drive_maze, seed: 5}}
+tree:
+  parallel:
+    policy: success_on_one
+    children:
+      - localize: {{map: {out / 'map.map'}, particles: 2000}}
+      - follow_path: {{waypoints: [cp1, cp2, cp1, home]}}
+""")
+    s = run_mission(load_mission(tmp_path / "loc.yaml"), tmp_path / "run", view=False)
+    print(f"\nlocalization on the SLAM map: ATE {s['ate']}")
+    assert s["status"] == "SUCCESS" and s["ate"]["rms"] < 0.03 and s["collisions"] == 0
