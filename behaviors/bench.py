@@ -162,7 +162,17 @@ def bench_slam() -> tuple[dict, str]:
     return payload, human
 
 
+def bench_planning(data: str | None) -> tuple[dict, str]:
+    from pathlib import Path
+    from plugins.planning.bench import benchmark_planning, format_planning_benchmark
+    folder = Path(data) if data else Path(__file__).resolve().parents[1].parent / "shared" / "data" / "botlab" / "astar"
+    result = benchmark_planning(str(folder) if folder.is_dir() else None)
+    return {"bench": "planning", **result}, format_planning_benchmark(result)
+
+
 def run_bench(target: str, args) -> tuple[dict, str]:
+    if target == "planning":
+        return bench_planning(getattr(args, "data", None))
     if target == "slam":
         return bench_slam()
     if target == "runner":

@@ -280,6 +280,20 @@ def cmd_replay(args) -> int:
     return EXIT_OK
 
 
+# --- botlab astar-test ---------------------------------------------------------------------------
+def cmd_astar_test(args) -> int:
+    from .astar_test import format_astar_test, run_astar_test
+    directory = Path(args.directory)
+    if not directory.is_dir():
+        raise UsageError(f"{directory}: no such folder (it should hold NAME.map and NAME_poses.txt files)")
+    try:
+        result = run_astar_test(directory, robot_radius=args.radius, repeats=args.repeats)
+    except (ValueError, FileNotFoundError) as e:
+        raise UsageError(str(e)) from None
+    emit(args, result, format_astar_test(result))
+    return EXIT_OK if result["passed"] else EXIT_FAILED
+
+
 # --- botlab calibrate ---------------------------------------------------------------------------
 def cmd_calibrate(args) -> int:
     from .calibrate import compare_with_sim, format_table, run_calibration
@@ -398,6 +412,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_replay)
 
+    p = sub.add_parser("astar-test", help="the course's astar_test on a folder of .map grids and poses (report Table VI)")
+    p.add_argument("directory")
+    p.add_argument("--radius", type=float, default=0.1, help="robot radius [m] (default 0.1, as the course)")
+    p.add_argument("--repeats", type=int, default=1, help="plans per problem (default 1)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_astar_test)
+
     p = sub.add_parser("calibrate", help="measure the wheel duty/speed lines by driving (report Table II)")
     p.add_argument("--backend", default="sim", choices=hal.backend_names())
     p.add_argument("--world", default="empty")
@@ -417,7 +438,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_check_backend)
 
     p = sub.add_parser("bench", help="benchmarks that print their figures (JSON with --json)")
-    p.add_argument("target", choices=["sim", "runner", "slam"], help="what to measure")
+    p.add_argument("target", choices=["sim", "runner", "slam", "planning"], help="what to measure")
+    p.add_argument("--data", default=None, help="bench planning: folder of the course's A* grids (default ../shared/data/botlab/astar)")
     p.add_argument("--duration", type=float, default=60.0, help="sim seconds per measurement (default 60)")
     p.add_argument("--world", default="drive_maze")
     p.add_argument("--json", action="store_true")

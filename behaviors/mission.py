@@ -542,6 +542,7 @@ class Loader:
 
     def _keys(self, spec, body, path, problems) -> dict:
         keys = dict(spec.reads)
+        keys.update(spec.optional_reads)
         keys.update(spec.writes)
         remap = body.get("remap")
         if remap is None:

@@ -110,6 +110,7 @@ class NodeSpec:
     doc: str = ""
     plugin_kind: str | None = None
     child_count: tuple | None = None
+    optional_reads: dict = field(default_factory=dict)   # roles read only in some configurations
 
     def __post_init__(self):
         if self.kind not in ("composite", "decorator", "leaf"):

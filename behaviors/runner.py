@@ -167,6 +167,10 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
                     line["full"] = True
                 else:
                     line["status"] = {paths[i]: s for i, s in enumerate(statuses) if s != last_statuses[i]}
+                failed = {paths[i]: behaviours[i].feedback_message for i, s in enumerate(statuses)
+                          if s == "F" and last_statuses[i] != "F" and behaviours[i].feedback_message}
+                if failed:
+                    line["why"] = failed          # the reason of every failure, as it happens
                 last_statuses = statuses
                 changed = {k: _jsonable(bb.get(k)) for k in keys_to_trace if bb.version.get(k) != versions.get(k)}
                 if changed:
@@ -258,6 +262,30 @@ def _map_outputs(summary: dict, grid, robot, out: Path) -> None:
         from plugins.evaluation import map_accuracy
         truth = robot.true_occupancy(grid.cells.shape, grid.origin, grid.resolution)
         summary["map_accuracy"] = map_accuracy(grid.cells, truth, tolerance_cells=1)
+        summary["coverage"] = _coverage(grid, truth, robot.places().get("start"))
+
+
+def _coverage(grid, truth, start) -> dict | None:
+    """How much of the free space reachable from the start the map knows (sim): truly free cells
+    connected to the start cell, and the fraction of them that are known (log-odds != 0)."""
+    import cv2
+    import numpy as np
+    if start is None:
+        return None
+    h, w = truth.shape
+    c = int((start[0] - grid.origin[0]) / grid.resolution)
+    r = int((start[1] - grid.origin[1]) / grid.resolution)
+    if not (0 <= r < h and 0 <= c < w) or truth[r, c]:
+        return None
+    free = (~truth).astype(np.uint8)
+    mask = np.zeros((h + 2, w + 2), np.uint8)
+    cv2.floodFill(free, mask, (c, r), 2, flags=4)
+    reachable = free == 2
+    if reachable.mean() > 0.5:            # leaked out of an open world: not an enclosed arena
+        return None
+    known = grid.cells != 0
+    n = int(reachable.sum())
+    return {"fraction": round(float((known & reachable).sum() / n), 5), "reachable_cells": n}
 
 
 def read_trace(path: str | Path) -> list[dict]:
@@ -356,6 +384,9 @@ def _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves,
             d, h = _pose_error((p.x, p.y, p.theta), (truth.x, truth.y, truth.theta))
             entry["error"], entry["heading_error"] = round(d, 5), round(h, 5)
         summary["poses"][label] = entry
+    home = ctx.places.get("home")
+    if home is not None and truth is not None:
+        summary["home_error_m"] = round(math.hypot(truth.x - home[0], truth.y - home[1]), 5)
     if hasattr(robot.inner, "summary"):
         sim = robot.summary()
         summary.update({"world": sim["world"], "seed": sim["seed"], "distance_m": sim["distance_m"],

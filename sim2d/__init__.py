@@ -4,7 +4,8 @@ Standalone: it imports nothing of the botlab framework, so it can be used like a
 environment. Entry points:
 
 * `load_world(name_or_path)`: a built-in world by name (`builtin_worlds()` lists them), a YAML
-  world file, or a botlab `.map` occupancy grid;
+  world file, a botlab `.map` occupancy grid, or a procedural maze spec such as
+  `maze:seed=7,rows=5,cols=5,cell=0.6,loops=0.2` (`sim2d.mazegen`);
 * `Simulator(world, SimConfig(...), seed=...)`: the robot in that world;
 * `sim2d.render`: top-down pictures and videos of a world and a run.
 """
@@ -15,6 +16,7 @@ from pathlib import Path
 
 from .errors import ConfigError, Sim2dError, WorldError
 from .mapfile import read_map, world_from_map, write_map
+from .mazegen import generate_maze, maze_from_spec
 from .simulator import SimConfig, Simulator
 from .world import CrateSpec, Pose, World
 from .worldfile import load_world_file
@@ -28,8 +30,12 @@ def builtin_worlds() -> list[str]:
 
 
 def load_world(name_or_path: str | Path) -> World:
-    """A built-in world by name, or a world file (`.yaml`/`.yml`, or a botlab `.map`)."""
+    """A built-in world by name, a world file (`.yaml`/`.yml`, or a botlab `.map`), or a maze spec
+    `maze` / `maze:key=value,...` (keys seed, rows, cols, cell, wall_thickness, loops, start_row,
+    start_col; see `sim2d.mazegen`)."""
     text = str(name_or_path)
+    if text.strip() == "maze" or text.strip().startswith("maze:"):
+        return maze_from_spec(text)
     path = Path(text)
     if path.suffix == "" and (WORLDS_DIR / f"{text}.yaml").exists():
         return load_world_file(WORLDS_DIR / f"{text}.yaml")
@@ -48,5 +54,5 @@ def load_world(name_or_path: str | Path) -> World:
 
 __all__ = [
     "ConfigError", "CrateSpec", "Pose", "SimConfig", "Sim2dError", "Simulator", "World", "WorldError",
-    "builtin_worlds", "load_world", "load_world_file", "read_map", "world_from_map", "write_map",
+    "builtin_worlds", "generate_maze", "load_world", "load_world_file", "read_map", "world_from_map", "write_map",
 ]

@@ -1,0 +1,229 @@
+"""Exploration as a subtree: the pieces a mission composes (missions/maze_explore.yaml).
+
+* `find_frontier`: the best frontier of the current map (not blacklisted) -> its goal point on
+  role `goal` (default /frontier_goal); FAILURE "no reachable frontier left" ends exploring.
+* `plan_path`: A* on the current map from the pose to a goal (a blackboard key or a place) ->
+  the path on role `path` (/path); FAILURE with the planner's reason.
+* `follow_plan`: drive the path on the blackboard, re-planning every `replan_period` seconds
+  as the map grows; FAILURE when a re-plan finds no way.
+* `blacklist_frontier`: remember the current frontier goal as one not to try again.
+
+Every outcome is a node status with its reason in the feedback, so it shows in the tree and the
+trace; nothing here is a hidden state machine.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from py_trees.common import Status
+
+from hal.messages import Pose2D
+from plugins.control import MotionController, MotionParams
+from plugins.exploration import find_frontiers, reachable_goals
+from plugins.planning import Planner
+
+from .base import Leaf
+from .motion import limits_from, resolve_pose
+
+BLACKLIST_KEY = "/frontier_blacklist"
+MISSES_KEY = "/frontier_misses"
+
+
+def _map_of(leaf: Leaf):
+    grid = leaf.read("map")
+    if grid is None:
+        return None
+    return grid
+
+
+class FindFrontier(Leaf):
+    """Pick the best frontier of the map and write where to go to see it: the reachable place
+    nearest to it (plugins.exploration.reachable_goals), skipping places already tried."""
+
+    def update(self) -> Status:
+        grid, pose = _map_of(self), self.read("pose")
+        if grid is None or pose is None:
+            return self.fail("no map or pose yet")
+        frontiers = find_frontiers(grid.cells, grid.origin, grid.resolution, min_length=self.params["min_length"])
+        goals = reachable_goals(grid.cells, grid.origin, grid.resolution, frontiers, (pose.x, pose.y),
+                                clearance=self.params["clearance"], max_distance=self.params["max_goal_distance"])
+        banned = self.ctx.blackboard.get(BLACKLIST_KEY, [])
+        radius = self.params["blacklist_radius"]
+        candidates = [(f, g) for f, g, _ in goals
+                      if all(math.hypot(g[0] - b[0], g[1] - b[1]) > radius for b in banned)]
+        if not candidates:
+            self.feedback_message = (f"no reachable frontier left ({len(frontiers)} frontiers, {len(goals)} with a "
+                                     f"reachable view point, {len(banned)} places tried)")
+            self.ctx.event(self.path, "exploration_done", frontiers=len(frontiers), blacklisted=len(banned))
+            return Status.FAILURE
+        weights = self.params["size_weight"]
+        best, goal = min(candidates, key=lambda fg: math.hypot(fg[1][0] - pose.x, fg[1][1] - pose.y)
+                         - weights * fg[0].size_m)
+        self.write("goal", Pose2D(pose.utime, float(goal[0]), float(goal[1]), 0.0))
+        self.feedback_message = (f"frontier of {best.size_m:.2f} m, go to ({goal[0]:.2f}, {goal[1]:.2f}); "
+                                 f"{len(candidates)} candidates")
+        self.ctx.event(self.path, "frontier_chosen", goal=[round(float(v), 3) for v in goal],
+                       size_m=round(float(best.size_m), 3), candidates=len(candidates))
+        return Status.SUCCESS
+
+
+class BlacklistFrontier(Leaf):
+    """Mark the current frontier goal as tried; SUCCESS (exploring goes on). A goal the robot
+    reached (within `reached_radius`) is not chosen again; one it did not reach (the plan failed,
+    or the goal became invalid as the map grew) only after `attempts` such tries."""
+
+    def update(self) -> Status:
+        goal, pose = self.read("goal"), self.read("pose")
+        if goal is None:
+            return self.fail("no frontier goal to blacklist")
+        bb = self.ctx.blackboard
+        reached = pose is not None and math.hypot(goal.x - pose.x, goal.y - pose.y) <= self.params["reached_radius"]
+        misses = dict(bb.get(MISSES_KEY, {}))
+        key = (round(goal.x / 0.25), round(goal.y / 0.25))          # a 25 cm neighbourhood
+        misses[key] = misses.get(key, 0) + (0 if reached else 1)
+        bb.set(MISSES_KEY, misses)
+        if reached or misses[key] >= self.params["attempts"]:
+            banned = list(bb.get(BLACKLIST_KEY, []))
+            banned.append((goal.x, goal.y))
+            bb.set(BLACKLIST_KEY, banned)
+            why = "reached" if reached else f"not reached in {misses[key]} tries"
+            self.feedback_message = f"({goal.x:.2f}, {goal.y:.2f}) {why}; {len(banned)} places done"
+            self.ctx.event(self.path, "frontier_done", goal=[round(goal.x, 3), round(goal.y, 3)], reached=reached)
+        else:
+            self.feedback_message = f"({goal.x:.2f}, {goal.y:.2f}) not reached (try {misses[key]})"
+        return Status.SUCCESS
+
+
+#: When the robot itself stands inside the clearance (it hugged a wall), plan again with these
+#: fractions of the radius, down to the robot's own body (0.1 m), before giving up.
+RADIUS_FALLBACK = (1.0, 0.85, 0.7)
+
+
+def _plan(leaf: Leaf, goal_xy):
+    """Plan on the current map with the node's planners (one per fallback radius, each caching
+    its distance grid and components per map version)."""
+    grid, pose = _map_of(leaf), leaf.read("pose")
+    if grid is None or pose is None:
+        return None, "no map or pose yet"
+    if not hasattr(leaf, "_planners"):
+        r = leaf.params["robot_radius"]
+        leaf._planners = [Planner(robot_radius=max(r * f, min(r, 0.1))) for f in RADIUS_FALLBACK]
+    result = None
+    start = (pose.x, pose.y, pose.theta)
+    for planner in leaf._planners:
+        result = planner.plan(grid.cells, grid.origin, grid.resolution, start, goal_xy, version=grid.version)
+        if result.ok or result.reason != "start inside the clearance":
+            break
+    if not result.ok and result.reason == "start inside the clearance":
+        # Still hugging a wall: plan from the nearest point with the full clearance (within
+        # ESCAPE_RADIUS), and get there first.
+        escape = _escape_point(grid, (pose.x, pose.y), leaf.params["robot_radius"])
+        if escape is not None:
+            result = leaf._planners[0].plan(grid.cells, grid.origin, grid.resolution, (*escape, pose.theta), goal_xy,
+                                            version=grid.version)
+            if result.ok:
+                first = Pose2D(pose.utime, pose.x, pose.y, pose.theta)
+                result = dataclasses.replace(result, poses=[first] + list(result.poses))
+    if not result.ok:
+        return None, result.reason
+    return result, ""
+
+
+#: How far the robot may go to get out of the clearance zone before a plan [m].
+ESCAPE_RADIUS = 0.3
+
+
+def _escape_point(grid, xy, radius: float):
+    """The nearest known-free point with `radius` of clearance within ESCAPE_RADIUS, or None."""
+    import numpy as np
+    from plugins.planning import obstacle_distance
+    d = obstacle_distance(grid.cells, grid.resolution)
+    r = grid.resolution
+    c0 = int((xy[0] - grid.origin[0]) / r)
+    r0 = int((xy[1] - grid.origin[1]) / r)
+    k = int(ESCAPE_RADIUS / r) + 1
+    rows = slice(max(r0 - k, 0), r0 + k + 1)
+    cols = slice(max(c0 - k, 0), c0 + k + 1)
+    window = d[rows, cols]
+    ok = (window > radius) & (grid.cells[rows, cols] < 0)
+    if not ok.any():
+        return None
+    rr, cc = np.nonzero(ok)
+    rr, cc = rr + rows.start, cc + cols.start
+    dist = np.hypot(rr - r0, cc - c0)
+    i = int(np.argmin(dist))
+    if dist[i] * r > ESCAPE_RADIUS:
+        return None
+    return (grid.origin[0] + (cc[i] + 0.5) * r, grid.origin[1] + (rr[i] + 0.5) * r)
+
+
+class PlanPath(Leaf):
+    """A* from the pose to `goal` (a place or [x, y]) or, without it, to the pose on role
+    `goal` (default /frontier_goal); writes the path (role `path`)."""
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        g = self.params["goal"]
+        self.fixed_goal = None if g is None else resolve_pose(self.ctx, g, self.path)
+
+    def update(self) -> Status:
+        if self.fixed_goal is not None:
+            goal = self.fixed_goal[:2]
+        else:
+            target = self.read("goal")
+            if target is None:
+                return self.fail(f"no goal on {self.keys['goal']}")
+            goal = (target.x, target.y)
+        result, reason = _plan(self, goal)
+        if result is None:
+            self.ctx.event(self.path, "plan_failed", goal=[round(goal[0], 3), round(goal[1], 3)], reason=reason)
+            return self.fail(f"no path to ({goal[0]:.2f}, {goal[1]:.2f}): {reason}")
+        self.write("path", result.poses)
+        self.feedback_message = f"{len(result.poses)} poses, {result.length_m:.2f} m, {result.time_us:.0f} us"
+        return Status.SUCCESS
+
+
+class FollowPlan(Leaf):
+    """Drive the path on role `path`, re-planning to its end every `replan_period` seconds of
+    robot time on the current map; SUCCESS at the end, FAILURE when no way is left."""
+
+    def initialise(self) -> None:
+        self.controller = None
+        self._last_plan = self.ctx.now()
+        self._goal = None
+
+    def _start(self, poses) -> None:
+        points = [(p.x, p.y) for p in poses[1:]] or [(poses[-1].x, poses[-1].y)]
+        params = MotionParams(d_end_crit=self.params["tolerance"], fwd_kp=2.0, limits=limits_from(self.params))
+        self.controller = MotionController(points, params)
+
+    def update(self) -> Status:
+        pose = self.read("pose")
+        path = self.read("path")
+        if pose is None or not path:
+            return self.fail("no pose or path")
+        if self.controller is None:
+            self._goal = (path[-1].x, path[-1].y)
+            self._start(path)
+        now = self.ctx.now()
+        if now - self._last_plan >= self.params["replan_period"]:
+            self._last_plan = now
+            result, reason = _plan(self, self._goal)
+            if result is None:
+                self.robot.stop()
+                return self.fail(f"re-plan to ({self._goal[0]:.2f}, {self._goal[1]:.2f}) failed: {reason}")
+            self.write("path", result.poses)
+            self._start(result.poses)
+        vx, wz = self.controller.command((pose.x, pose.y, pose.theta), self.robot.info.period)
+        self.robot.drive(vx, wz)
+        self.feedback_message = self.controller.status
+        if self.controller.done:
+            self.robot.stop()
+            return Status.SUCCESS
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status == Status.INVALID and self.ctx is not None and self.robot is not None:
+            self.robot.stop()

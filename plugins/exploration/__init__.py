@@ -1,0 +1,27 @@
+"""Exploration: frontiers of the occupancy grid and how to pick the next one (course section II-C-2).
+
+Pure algorithms on arrays (no robot, no simulator):
+
+* `find_frontiers` (frontiers.py): unknown cells next to free ones, grouped by 8-connected
+  components, short ones dropped, each with a reachable goal point that keeps a clearance;
+* `frontier_score` / `best_frontier`: which frontier to explore next;
+* `explored_fraction`: how much of the truly free space a map has seen (for tests and scoring).
+"""
+
+from .frontiers import (
+    MIN_FRONTIER_LENGTH,
+    REACHED_POSITION_THRESHOLD,
+    Frontier,
+    FrontierWeights,
+    best_frontier,
+    explored_fraction,
+    find_frontiers,
+    frontier_score,
+)
+
+__all__ = ["MIN_FRONTIER_LENGTH", "REACHED_POSITION_THRESHOLD", "Frontier", "FrontierWeights", "best_frontier",
+           "explored_fraction", "find_frontiers", "frontier_score"]
+
+from .goals import reachable_goals  # noqa: E402
+
+__all__ = [*__all__, "reachable_goals"]

@@ -1,0 +1,74 @@
+"""Where to go to see a frontier: the reachable place nearest to it.
+
+A frontier seen through a gap is often not reachable itself (the free space near it is a thin
+wedge of lidar rays). `reachable_goals` looks at the robot's side instead: the free cells that
+keep `clearance` from every obstacle and unknown cell and are connected to the robot through such
+cells (the planner's own notion of reachable), and for each frontier picks the one nearest to it,
+if it lies within `max_distance`. Going there shows the frontier from closer.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clearance: float,
+                    max_distance: float = 1.5) -> list[tuple[object, tuple[float, float], float]]:
+    """[(frontier, goal (x, y) [m], distance goal -> frontier [m])] for every frontier with a
+    reachable goal. cells: int8 log-odds (H, W); frontiers: `find_frontiers` results."""
+    cells = np.asarray(cells)
+    h, w = cells.shape
+    ox, oy = origin
+    free_known = cells.astype(np.int16) < 0
+    # Distance [m] of each cell to the nearest occupied or unknown cell.
+    d = cv2.distanceTransform(free_known.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * resolution
+    safe = (d > clearance).astype(np.uint8)
+    _, comp = cv2.connectedComponents(safe, connectivity=4)
+    rc, cc = int((robot_xy[1] - oy) / resolution), int((robot_xy[0] - ox) / resolution)
+    label = _label_near(comp, rc, cc, int(0.3 / resolution) + 1)
+    if label == 0 or not frontiers:
+        return []
+    reach = comp == label
+    marks = np.zeros((h, w), np.int32)
+    for k, f in enumerate(frontiers):
+        fc = np.asarray(f.cells)
+        marks[fc[:, 1], fc[:, 0]] = k + 1
+    # Distance of every cell to the nearest frontier cell, and which frontier that is.
+    dist, lab = cv2.distanceTransformWithLabels((marks == 0).astype(np.uint8), cv2.DIST_L2, 5,
+                                                labelType=cv2.DIST_LABEL_PIXEL)
+    zero_r, zero_c = np.nonzero(marks != 0)
+    # DIST_LABEL_PIXEL numbers the zero pixels in row-major order starting at 1.
+    lut = np.zeros(len(zero_r) + 1, np.int32)
+    lut[1:] = marks[zero_r, zero_c]
+    owner = lut[lab]
+    idx = np.flatnonzero(reach.ravel())
+    if len(idx) == 0:
+        return []
+    o = owner.ravel()[idx]
+    dd = dist.ravel()[idx] * resolution
+    order = np.lexsort((dd, o))
+    o, dd, idx = o[order], dd[order], idx[order]
+    first = np.flatnonzero(np.r_[True, o[1:] != o[:-1]])
+    out = []
+    for i in first:
+        k = int(o[i]) - 1
+        if k < 0 or dd[i] > max_distance:
+            continue
+        r, c = divmod(int(idx[i]), w)
+        out.append((frontiers[k], (ox + (c + 0.5) * resolution, oy + (r + 0.5) * resolution), float(dd[i])))
+    return out
+
+
+def _label_near(comp: np.ndarray, r: int, c: int, reach: int) -> int:
+    """The component label at (r, c), or of the nearest labelled cell within `reach` cells."""
+    h, w = comp.shape
+    if 0 <= r < h and 0 <= c < w and comp[r, c]:
+        return int(comp[r, c])
+    r0, r1, c0, c1 = max(r - reach, 0), min(r + reach + 1, h), max(c - reach, 0), min(c + reach + 1, w)
+    window = comp[r0:r1, c0:c1]
+    rr, cc = np.nonzero(window)
+    if len(rr) == 0:
+        return 0
+    i = int(np.argmin((rr + r0 - r) ** 2 + (cc + c0 - c) ** 2))
+    return int(window[rr[i], cc[i]])
