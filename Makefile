@@ -23,6 +23,7 @@ bench: $(VENV)/.installed
 	$(BIN)/botlab bench sim
 	$(BIN)/botlab bench runner
 	$(BIN)/botlab bench slam
+	$(BIN)/botlab bench planning
 
 clean:
 	rm -rf runs .pytest_cache
