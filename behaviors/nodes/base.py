@@ -128,3 +128,21 @@ class Leaf(py_trees.behaviour.Behaviour):
     def fail(self, message: str) -> Status:
         self.feedback_message = message
         return Status.FAILURE
+
+
+class DrivingLeaf(Leaf):
+    """A leaf that commands the wheels: the robot's drive command, sent each tick, and the stop
+    when it finishes or is interrupted (a latched command would keep the wheels turning)."""
+
+    def send(self, vx: float, wz: float, controller) -> Status:
+        """Drive (vx [m/s], wz [rad/s]); SUCCESS (and stop) once `controller` is done."""
+        self.robot.drive(vx, wz)
+        self.feedback_message = controller.status
+        if controller.done:
+            self.robot.stop()
+            return Status.SUCCESS
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status == Status.INVALID and self.ctx is not None and self.robot is not None:
+            self.robot.stop()

@@ -24,7 +24,7 @@ from plugins.control import MotionController, MotionParams
 from plugins.exploration import find_frontiers, reachable_goals
 from plugins.planning import Planner
 
-from .base import Leaf
+from .base import DrivingLeaf, Leaf
 from .motion import limits_from, resolve_pose
 
 BLACKLIST_KEY = "/frontier_blacklist"
@@ -185,7 +185,7 @@ class PlanPath(Leaf):
         return Status.SUCCESS
 
 
-class FollowPlan(Leaf):
+class FollowPlan(DrivingLeaf):
     """Drive the path on role `path`, re-planning to its end every `replan_period` seconds of
     robot time on the current map; SUCCESS at the end, FAILURE when no way is left."""
 
@@ -217,13 +217,4 @@ class FollowPlan(Leaf):
             self.write("path", result.poses)
             self._start(result.poses)
         vx, wz = self.controller.command((pose.x, pose.y, pose.theta), self.robot.info.period)
-        self.robot.drive(vx, wz)
-        self.feedback_message = self.controller.status
-        if self.controller.done:
-            self.robot.stop()
-            return Status.SUCCESS
-        return Status.RUNNING
-
-    def terminate(self, new_status: Status) -> None:
-        if new_status == Status.INVALID and self.ctx is not None and self.robot is not None:
-            self.robot.stop()
+        return self.send(vx, wz, self.controller)

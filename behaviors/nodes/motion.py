@@ -13,7 +13,7 @@ from plugins.control import (
     GoToPoseController, GoToPoseParams, MotionController, MotionLimits, MotionParams,
 )
 
-from .base import Leaf
+from .base import DrivingLeaf, Leaf
 
 
 class MissionSetupError(Exception):
@@ -71,7 +71,7 @@ class Odometry(Leaf):
         return Status.RUNNING
 
 
-class _Driver(Leaf):
+class _Driver(DrivingLeaf):
     """Shared by the driving nodes: a controller stepped with the pose from the blackboard."""
 
     def setup(self, **kwargs) -> None:
@@ -114,16 +114,7 @@ class _Driver(Leaf):
                 self.ctx.event(self.path, "waypoint_reached", index=r.index, goal=[goal.x, goal.y],
                                estimate=[round(v, 5) for v in r.pose])
             self._reached = len(reached)
-        self.robot.drive(vx, wz)
-        self.feedback_message = self.controller.status
-        if self.controller.done:
-            self.robot.stop()
-            return Status.SUCCESS
-        return Status.RUNNING
-
-    def terminate(self, new_status: Status) -> None:
-        if new_status == Status.INVALID and self.ctx is not None and self.robot is not None:
-            self.robot.stop()        # interrupted: do not leave the wheels turning
+        return self.send(vx, wz, self.controller)
 
 
 class DriveTo(_Driver):
