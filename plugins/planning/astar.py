@@ -3,13 +3,16 @@
 Grids follow DESIGN.md: `(row, col)` = (y index, x index). A move to one of the 4 orthogonal
 neighbours costs 1 cell, a diagonal move sqrt(2) cells, and a diagonal move is allowed only when
 both orthogonal cells it passes between are free (no corner cutting). The open list is an indexed
-binary heap (decrease-key) held in flat arrays; ties on f are broken towards the larger g, which
-keeps the search narrow on open ground, and a new child whose f equals the f just expanded skips
-the heap (it is a minimum). Work arrays are kept per grid size and reused (`workspace`), so a
-search touches only the cells it visits: nothing is cleared or allocated per call.
+4-ary heap on f (decrease-key) held in flat arrays, and a new child whose f equals the f just
+expanded skips the heap: it goes on a LIFO stack that is expanded first (it is a minimum), which
+keeps the search narrow and deep on open ground (the effect of breaking ties towards larger g,
+without comparing g in the heap). 4-connected searches without extra costs use two stacks
+instead of the heap (`_search4`). Neighbours are flat index offsets, bounds-checked only for cells
+on the grid border. Work arrays are kept per grid size and reused (`workspace`), so a search
+touches only the cells it visits: nothing is cleared or allocated per call.
 
 Costs inside the kernel are 64-bit integers in units of 2**-30 cell (sqrt(2) rounded once), so
-heap comparisons and tie-breaking are exact and the heuristic is exactly consistent; with
+heap comparisons are exact and the heuristic is exactly consistent; with
 paths up to 10**4 moves the rounding cannot change which path is optimal (two paths of different
 true length differ by more than 3e-5 cell, the rounding by less than 5e-6). Lengths handed back
 are recomputed in floating point from the move counts.
@@ -37,63 +40,61 @@ _DC = np.array([0, 0, -1, 1, -1, 1, -1, 1], dtype=np.int64)
 
 
 @njit(cache=True, error_model="numpy")
-def _sift_up(hf, hg, hn, hpos, i):
-    """Move heap entry i up. Order: smaller f first, then larger g (deeper nodes first)."""
-    fn = hf[i]
-    gn = hg[i]
-    node = hn[i]
+def _sift_up(hf, hn, hpos, i, fn, node):
+    """Place (f, node) at heap entry i or above (4-ary min-heap on f)."""
     while i > 0:
-        p = (i - 1) >> 1
+        p = (i - 1) >> 2
         fp = hf[p]
-        if fp < fn or (fp == fn and hg[p] >= gn):
+        if fp <= fn:
             break
         hf[i] = fp
-        hg[i] = hg[p]
         q = hn[p]
         hn[i] = q
         hpos[q] = i
         i = p
     hf[i] = fn
-    hg[i] = gn
     hn[i] = node
     hpos[node] = i
 
 
 @njit(cache=True, error_model="numpy")
-def _sift_down(hf, hg, hn, hpos, i, size):
-    fn = hf[i]
-    gn = hg[i]
-    node = hn[i]
+def _sift_down(hf, hn, hpos, size, fn, node):
+    """Place (f, node) at the root or below (4-ary min-heap of `size` entries)."""
+    i = 0
     while True:
-        child = 2 * i + 1
+        child = 4 * i + 1
         if child >= size:
             break
-        right = child + 1
-        if right < size and (hf[right] < hf[child] or (hf[right] == hf[child] and hg[right] > hg[child])):
-            child = right
-        fc = hf[child]
-        if fn < fc or (fn == fc and gn >= hg[child]):
+        best = child
+        fb = hf[child]
+        last = min(child + 4, size)
+        for j in range(child + 1, last):
+            fj = hf[j]
+            if fj < fb:
+                best = j
+                fb = fj
+        if fn <= fb:
             break
-        hf[i] = fc
-        hg[i] = hg[child]
-        q = hn[child]
+        hf[i] = fb
+        q = hn[best]
         hn[i] = q
         hpos[q] = i
-        i = child
+        i = best
     hf[i] = fn
-    hg[i] = gn
     hn[i] = node
     hpos[node] = i
 
 
 @njit(cache=True, error_model="numpy")
-def _search(free, extra, use_extra, h, w, start, goal, diagonal, mark, base, g, parent, hpos, hf, hg, hn):
+def _search(free, extra, use_extra, h, w, start, goal, diagonal, mark, base, g, parent, hpos, hf, hn, fs):
     """A* on the flat uint8 mask `free` (h*w, nonzero = traversable) from flat index `start` to
     `goal`. A move into cell n costs step * (1 + extra[n]) when `use_extra` (step 1 or sqrt(2)).
     Work arrays (length >= h*w) come from a `_Workspace`: a cell is new when mark < base, open
     when mark == base, closed when mark == base + 1, so nothing is cleared between searches.
-    The open list is an indexed binary heap (hf, hg, hn: f, g, node of each entry; hpos: entry
-    of each open node) with decrease-key, so it never holds more than h*w entries.
+    The open list is an indexed 4-ary heap (hf, hn: f and node of each entry; hpos: entry of
+    each open node) with decrease-key, so it never holds more than h*w entries, plus the stack
+    `fs` of open nodes whose f is the current minimum. Neighbours are flat index offsets; cells on the grid border take
+    a bounds-checked path.
     Returns (path as flat indices start..goal, or empty; number of orthogonal moves; number of
     diagonal moves; cost in cells as float, -1 if none; nodes expanded)."""
     opened = base
@@ -103,6 +104,9 @@ def _search(free, extra, use_extra, h, w, start, goal, diagonal, mark, base, g, 
     orth = _ORTH
     diag = _DIAG
     nmoves = 8 if diagonal else 4
+    offs = np.empty(8, dtype=np.int64)
+    for k in range(8):
+        offs[k] = _DR[k] * w + _DC[k]
 
     sr = start // w
     sc = start - sr * w
@@ -117,30 +121,27 @@ def _search(free, extra, use_extra, h, w, start, goal, diagonal, mark, base, g, 
     parent[start] = -1
     mark[start] = opened
     hf[0] = h0
-    hg[0] = 0
     hn[0] = start
     hpos[start] = 0
     size = 1
     expanded = 0
     found = False
-    # The fast slot: a new child whose f equals the f just popped is a minimum of the open list,
-    # so it is expanded next without going through the heap (keeps straight runs cheap).
-    fast = -1
-    fast_g = np.int64(0)
-    while size > 0 or fast >= 0:
-        if fast >= 0:
-            cur = fast
-            gcur = fast_g
-            fast = -1
+    # The fast stack `fs`: a new child whose f equals the f just popped is a minimum of the open
+    # list (f never decreases along the expansions, the heuristic being consistent), so it is
+    # expanded before the heap's entries without going through the heap (keeps straight runs
+    # cheap); such a child cannot be improved later, so it needs no heap position.
+    nfs = 0
+    while size > 0 or nfs > 0:
+        if nfs > 0:
+            nfs -= 1
+            cur = np.int64(fs[nfs])
+            gcur = g[cur]
         else:
-            cur = hn[0]
-            gcur = hg[0]
+            cur = np.int64(hn[0])
+            gcur = g[cur]
             size -= 1
             if size > 0:
-                hf[0] = hf[size]
-                hg[0] = hg[size]
-                hn[0] = hn[size]
-                _sift_down(hf, hg, hn, hpos, 0, size)
+                _sift_down(hf, hn, hpos, size, hf[size], hn[size])
         mark[cur] = closed
         expanded += 1
         if cur == goal:
@@ -155,17 +156,23 @@ def _search(free, extra, use_extra, h, w, start, goal, diagonal, mark, base, g, 
             fcur = gcur + orth * (max(adr, adc) - lo) + diag * lo
         else:
             fcur = gcur + orth * (adr + adc)
+        inner = r > 0 and r < h - 1 and c > 0 and c < w - 1
         for k in range(nmoves):
-            nr = r + _DR[k]
-            nc = c + _DC[k]
-            if nr < 0 or nr >= h or nc < 0 or nc >= w:
+            dr = _DR[k]
+            dc = _DC[k]
+            nr = r + dr
+            nc = c + dc
+            if not inner:
+                if nr < 0 or nr >= h or nc < 0 or nc >= w:
+                    continue
+            nb = cur + offs[k]
+            if free[nb] == 0:
                 continue
-            nb = nr * w + nc
             mk = mark[nb]
-            if free[nb] == 0 or mk == closed:
+            if mk == closed:
                 continue
             if k >= 4:
-                if free[r * w + nc] == 0 or free[nr * w + c] == 0:
+                if free[cur + dc] == 0 or free[cur + offs[k] - dc] == 0:
                     continue
                 step = diag
             else:
@@ -184,27 +191,18 @@ def _search(free, extra, use_extra, h, w, start, goal, diagonal, mark, base, g, 
                 g[nb] = ng
                 parent[nb] = cur
                 mark[nb] = opened
-                if ng + hh == fcur and (fast < 0 or ng > fast_g):
-                    if fast < 0:
-                        fast = nb
-                        fast_g = ng
-                        continue
-                    # the previous fast node goes to the heap, this one takes the slot
-                    nb, fast = fast, nb
-                    ng, fast_g = fast_g, ng
-                    hh = fcur - ng
-                hf[size] = ng + hh
-                hg[size] = ng
-                hn[size] = nb
+                if ng + hh == fcur:
+                    fs[nfs] = nb
+                    nfs += 1
+                    continue
                 size += 1
-                _sift_up(hf, hg, hn, hpos, size - 1)
+                _sift_up(hf, hn, hpos, size - 1, ng + hh, nb)
             elif ng < g[nb]:
                 i = hpos[nb]
-                hf[i] = hf[i] - g[nb] + ng
-                hg[i] = ng
+                fn = hf[i] - g[nb] + ng
                 g[nb] = ng
                 parent[nb] = cur
-                _sift_up(hf, hg, hn, hpos, i)
+                _sift_up(hf, hn, hpos, i, fn, nb)
     if not found:
         return np.empty(0, dtype=np.int64), 0, 0, -1.0, expanded
     count = 1
@@ -227,6 +225,101 @@ def _search(free, extra, use_extra, h, w, start, goal, diagonal, mark, base, g, 
         else:
             n_diag += 1
     return path, n_orth, n_diag, g[goal] / _SCALE, expanded
+
+
+@njit(cache=True, error_model="numpy")
+def _search4(free, h, w, start, goal, mark, base, g, parent, hpos, s0, s1):
+    """`_search` for 4-connected unit moves (no extra cost). With unit moves and the Manhattan
+    heuristic every f has the parity of the start's, a child's f is the parent's or 2 more, so
+    the open list holds only two f values: it is two stacks (`s0`, `s1`: f = fmin and fmin + 2,
+    LIFO, which favours the deepest nodes among equal f), and a node improved while open moves
+    from the second to the first (hpos: its place in its stack). g is in cells here."""
+    opened = base
+    closed = base + 1
+    gr = goal // w
+    gc = goal - gr * w
+    offs = np.empty(4, dtype=np.int64)
+    for k in range(4):
+        offs[k] = _DR[k] * w + _DC[k]
+    g[start] = 0
+    parent[start] = -1
+    mark[start] = opened
+    a = s0                      # f == fmin
+    b = s1                      # f == fmin + 2
+    a[0] = start
+    hpos[start] = 0
+    na = 1
+    nbn = 0
+    sr = start // w
+    fmin = abs(sr - gr) + abs(start - sr * w - gc)
+    expanded = 0
+    found = False
+    while True:
+        if na == 0:
+            if nbn == 0:
+                break
+            a, b = b, a
+            na = nbn
+            nbn = 0
+            fmin += 2
+        na -= 1
+        cur = np.int64(a[na])
+        gcur = g[cur]
+        mark[cur] = closed
+        expanded += 1
+        if cur == goal:
+            found = True
+            break
+        r = cur // w
+        c = cur - r * w
+        inner = r > 0 and r < h - 1 and c > 0 and c < w - 1
+        ng = gcur + 1
+        for k in range(4):
+            nr = r + _DR[k]
+            nc = c + _DC[k]
+            if not inner:
+                if nr < 0 or nr >= h or nc < 0 or nc >= w:
+                    continue
+            nb = cur + offs[k]
+            if free[nb] == 0:
+                continue
+            mk = mark[nb]
+            if mk == closed:
+                continue
+            if mk != opened:
+                mark[nb] = opened
+            elif ng < g[nb]:
+                # it was in b (f = fmin + 2) and now has f = fmin: take it out of b
+                i = hpos[nb]
+                nbn -= 1
+                q = b[nbn]
+                b[i] = q
+                hpos[q] = i
+            else:
+                continue
+            g[nb] = ng
+            parent[nb] = cur
+            if ng + abs(nr - gr) + abs(nc - gc) == fmin:
+                a[na] = nb
+                hpos[nb] = na
+                na += 1
+            else:
+                b[nbn] = nb
+                hpos[nb] = nbn
+                nbn += 1
+    if not found:
+        return np.empty(0, dtype=np.int64), 0, 0, -1.0, expanded
+    count = 1
+    node = goal
+    while parent[node] >= 0:
+        node = parent[node]
+        count += 1
+    path = np.empty(count, dtype=np.int64)
+    node = goal
+    for i in range(count - 1, -1, -1):
+        path[i] = node
+        node = parent[node]
+    return path, count - 1, 0, float(g[goal]), expanded
 
 
 @njit(cache=True, error_model="numpy")
@@ -304,20 +397,24 @@ class _Workspace:
         self.parent = np.empty(n, dtype=np.int32)
         self.hpos = np.empty(n, dtype=np.int32)
         self.hf = np.empty(n, dtype=np.int64)
-        self.hg = np.empty(n, dtype=np.int64)
         self.hn = np.empty(n, dtype=np.int32)
-        for a in (self.mark, self.g, self.parent, self.hpos, self.hf, self.hg, self.hn):
+        self.hb = np.empty(n, dtype=np.int32)            # stack of equal-f nodes / `_search4`'s second stack
+        for a in (self.mark, self.g, self.parent, self.hpos, self.hf, self.hn, self.hb):
             a.fill(0)                                   # fault the pages in now, not in the first search
 
     def search(self, free, extra, use_extra, h, w, start, goal, diagonal):
-        """`_search` with these arrays; see there for the result."""
+        """`_search` with these arrays (`_search4` for 4-connected moves without extra costs:
+        same result, its cost in cells); see there for the result."""
         if self.base >= 2**31 - 4:
             self.mark[:] = 0
             self.base = 2
         base = self.base
         self.base += 2
+        if not diagonal and not use_extra:
+            return _search4(free, h, w, start, goal, self.mark, base, self.g, self.parent, self.hpos, self.hn,
+                            self.hb)
         return _search(free, extra, use_extra, h, w, start, goal, diagonal, self.mark, base, self.g,
-                       self.parent, self.hpos, self.hf, self.hg, self.hn)
+                       self.parent, self.hpos, self.hf, self.hn, self.hb)
 
 
 _WORKSPACES: dict[int, _Workspace] = {}
@@ -445,6 +542,7 @@ def warm_up() -> None:
     the compilation."""
     free = np.ones((3, 3), dtype=bool)
     astar_grid(free, (0, 0), (2, 2))
+    astar_grid(free, (0, 0), (2, 2), connectivity=4)
     _Workspace(9).search(free.view(np.uint8).ravel(), np.zeros(9, dtype=np.float32), True, 3, 3, 0, 8, True)
     shortcut_indices(free, [0, 1, 2], [0, 1, 2])
     collinear_indices([0, 1, 2], [0, 1, 1])

@@ -119,6 +119,40 @@ def test_astar_grid_4_connected_and_edge_cases():
         astar_grid(free, (1, 1), (1, 1), connectivity=6)
 
 
+def test_astar_grid_4_connected_is_optimal_against_dijkstra():
+    # The 4-connected unit-move search has its own open list (two stacks): many problems on
+    # non-square grids, searches that reuse the work arrays, starts and goals on the border.
+    from plugins.planning.astar import _NO_EXTRA, workspace
+    rng = np.random.default_rng(99)
+    problems = found = 0
+    for k in range(12):
+        h, w = int(rng.integers(2, 50)), int(rng.integers(2, 50))
+        free = rng.random((h, w)) >= rng.uniform(0.0, 0.45)
+        cells = np.argwhere(free)
+        if len(cells) == 0:
+            continue
+        for _ in range(4):
+            s = tuple(int(v) for v in cells[rng.integers(len(cells))])
+            ref = dijkstra(free, s, connectivity=4)
+            for _ in range(6):
+                g = tuple(int(v) for v in cells[rng.integers(len(cells))])
+                out = astar_grid(free, s, g, connectivity=4)
+                problems += 1
+                assert (out is None) == math.isinf(ref[g])
+                if out is None:
+                    continue
+                found += 1
+                assert abs(out[1] - ref[g]) <= 1e-6
+                check_path(free, out[0], s, g, out[1], connectivity=4)
+                # the heap search (taken with per-cell extra costs) agrees when the extra is zero
+                path, n_orth, n_diag, cost, _ = workspace(h * w).search(
+                    free.view(np.uint8).ravel(), np.zeros(h * w, np.float32), True, h, w, s[0] * w + s[1],
+                    g[0] * w + g[1], False)
+                assert n_diag == 0 and n_orth == len(path) - 1 and abs(cost - ref[g]) <= 1e-6
+    assert problems > 200 and found > 100
+    assert _NO_EXTRA.size == 1
+
+
 def test_segment_is_clear_checks_touched_cells_and_corners():
     free = np.ones((5, 5), bool)
     assert segment_is_clear(free, (0, 0), (4, 4))
