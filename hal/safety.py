@@ -139,10 +139,22 @@ class SafetyWrapper(Robot):
         with self._lock:
             self.inner.set_wheel_velocity(self._clamp("left", left, limit), self._clamp("right", right, limit))
 
-    def set_forklift(self, height: float) -> None:
+    def set_forklift(self, height) -> None:
+        """Fork target: a height [m] or a named height (`down`, `carry`, `stack_2`, ...). A height
+        outside the fork's travel is refused (ForkliftError), never clamped or passed on."""
         self._require("set_forklift")
+        target = self.forklift_config.height_of(height)
         with self._lock:
-            self.inner.set_forklift(self._clamp("height", height, 10.0))
+            self.inner.set_forklift(target)
+
+    @property
+    def forklift_config(self):
+        """The fork's configuration: from the backend (`info.extras["forklift"]`) or the defaults."""
+        if getattr(self, "_forklift", None) is None:
+            from .forklift import ForkliftConfig
+            spec = dict(self.inner.info.extras.get("forklift") or {}) if self.inner.connected else {}
+            self._forklift = ForkliftConfig.from_dict(spec) if spec else ForkliftConfig()
+        return self._forklift
 
     def reset_odometry(self, x: float, y: float, theta: float) -> None:
         self._require("reset_odometry")

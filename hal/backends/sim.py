@@ -135,7 +135,15 @@ class SimRobot(Robot):
         return RobotInfo(backend="sim", period=self.config.dt, realtime=self.realtime,
                          wheel_radius=p.wheel_radius, base_radius=p.base_radius,
                          body_radius=p.body_radius, ticks_per_rev=p.ticks_per_rev,
-                         extras={"world": self.sim.world.name if self.sim else None, "seed": self.seed})
+                         extras={"world": self.sim.world.name if self.sim else None, "seed": self.seed,
+                                 "forklift": {"min_height": self.config.forklift.min_height,
+                                              "max_height": self.config.forklift.max_height,
+                                              "max_rate": self.config.forklift.rate,
+                                              "linkage_heights": (self.config.forklift.min_height,
+                                                                  self.config.forklift.max_height),
+                                              "heights": {"down": self.config.forklift.min_height,
+                                                          "carry": 0.05,
+                                                          "up": self.config.forklift.max_height}}})
 
     # --- time -----------------------------------------------------------------------------
     def step(self) -> None:
