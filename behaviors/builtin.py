@@ -7,7 +7,7 @@ import math
 
 from plugins.control import Gyrodometry, WheelOdometry
 
-from .nodes import basic, control_flow, explore, motion, slam
+from .nodes import basic, control_flow, explore, forklift, motion, slam
 from .registry import REQUIRED, NodeSpec, Param, PluginSpec, Registry
 
 POSE_IN = {"pose": "/pose"}
@@ -182,6 +182,26 @@ def register(registry: Registry) -> None:
                                                 minimum=0.001) for p in MOTION_LIMITS]),
         reads={"map": "/map", "pose": "/pose", "path": "/path"}, writes={"path": "/path"},
         doc="Drive the planned path, re-planning as the map grows; FAILURE when no way is left."))
+
+    fork_params = (Param("tolerance", "float", 0.005, "m", "the fork counts as there within this", minimum=0.0),
+                   Param("timeout", "float", 10.0, "s", "fail when the fork is not there by then", minimum=0.0))
+    add(NodeSpec("set_fork", "leaf", forklift.SetFork, (
+        Param("height", "any", REQUIRED, "m", "a height [m] or a name: down, carry, up, stack_K"), *fork_params),
+        doc="Move the fork to a height and wait until it is there."))
+    add(NodeSpec("raise_fork", "leaf", forklift.RaiseFork, (
+        Param("height", "any", "carry", "m", "a height [m] or a name"), *fork_params),
+        doc="Raise the fork (default: the carry height) and wait until it is there."))
+    add(NodeSpec("lower_fork", "leaf", forklift.LowerFork, (
+        Param("height", "any", "down", "m", "a height [m] or a name"), *fork_params),
+        doc="Lower the fork (default: all the way down) and wait until it is there."))
+    straight = (Param("distance", "float", REQUIRED, "m", "how far", minimum=0.0, maximum=2.0),
+                Param("speed", "float", 0.08, "m/s", "driving speed", minimum=0.01, maximum=0.3),
+                Param("tolerance", "float", 0.005, "m", "done within", minimum=0.0),
+                Param("timeout", "float", 15.0, "s", "fail when not done by then (blocked)", minimum=0.0))
+    add(NodeSpec("insert_fork", "leaf", forklift.InsertFork, straight, reads=POSE_IN,
+                 doc="Drive straight forward slowly (the fork slides into the pallet)."))
+    add(NodeSpec("back_off", "leaf", forklift.BackOff, straight, reads=POSE_IN,
+                 doc="Drive straight backwards by a distance."))
 
     # --- plugins --------------------------------------------------------------------------------
     registry.add_plugin(PluginSpec("wheel_odometry", "odometry", WheelOdometry, (

@@ -391,6 +391,8 @@ def _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves,
         sim = robot.summary()
         summary.update({"world": sim["world"], "seed": sim["seed"], "distance_m": sim["distance_m"],
                         "collisions": sim["collisions"]})
+        if sim["crates"]:
+            summary["crates"] = sim["crates"]
     for key in mission.record["keys"]:
         summary.setdefault("keys", {})[key] = _jsonable(bb.get(key))
     return summary

@@ -1,0 +1,54 @@
+"""Fork leaves: lift a crate with insert_fork + raise_fork, set it down, back off; a lift above
+the fork's range fails with the reason."""
+
+from __future__ import annotations
+
+import pytest
+
+from behaviors.mission import load_mission
+from behaviors.runner import read_trace, run_mission
+
+WORLD = """\
+world: one_crate
+start: [0.0, 0.0, 0.0]
+walls:
+  - polyline: [[-1, -1], [2, -1], [2, 1], [-1, 1], [-1, -1]]
+crates:
+  - {id: 5, pose: [0.6, 0.0, 3.14159]}
+"""
+
+
+def run(tmp_path, tree):
+    (tmp_path / "w.yaml").write_text(WORLD)
+    (tmp_path / "m.yaml").write_text(f"mission: fork\nrobot: {{world: {tmp_path / 'w.yaml'}, seed: 1}}\ntree:\n{tree}")
+    return run_mission(load_mission(tmp_path / "m.yaml"), tmp_path / "run", view=False)
+
+
+def test_insert_raise_carry_lower_and_back_off(tmp_path):
+    s = run(tmp_path, """\
+  sequence:
+    memory: true
+    children:
+      - lower_fork: {}
+      - insert_fork: {distance: 0.41}
+      - raise_fork: {height: carry}
+      - back_off: {distance: 0.3}
+      - lower_fork: {}
+      - back_off: {distance: 0.2}
+""")
+    assert s["status"] == "SUCCESS", s["reason"]
+    crate = s["crates"][0]
+    assert crate["id"] == 5 and not crate["carried"] and crate["level"] == 0
+    assert crate["pose"][0] == pytest.approx(0.6 - 0.3, abs=0.03)   # carried 0.3 m back, set down
+    assert s["collisions"] <= 1          # the chassis may touch the crate face as the fork slides in
+
+
+def test_a_lift_above_the_range_fails_with_the_reason(tmp_path):
+    s = run(tmp_path, "  set_fork: {height: 0.9}\n")
+    assert s["status"] == "FAILURE"
+    assert "outside the fork's range" in s["reason"]
+
+
+def test_a_blocked_insert_fails_after_its_timeout(tmp_path):
+    s = run(tmp_path, "  insert_fork: {distance: 1.5, timeout: 5.0}\n")
+    assert s["status"] == "FAILURE" and "blocked" in s["reason"]
