@@ -156,10 +156,30 @@ class Forklift:
                 crate.resting_on = None if base is None else base.tag_id
                 crate.lift_height = 0.0
                 self.holding = None
+                if base is None:
+                    under = self._overlapped(crate)
+                    if under is not None:
+                        # Set down half on another crate, not aligned: it tips off onto the floor
+                        # beside it, pushed out along the offset between their centres.
+                        dx, dy = crate.x - under.x, crate.y - under.y
+                        d = math.hypot(dx, dy) or 1e-9
+                        gap = (crate.size + under.size) / 2.0 + 0.01
+                        crate.x, crate.y = under.x + dx / d * gap, under.y + dy / d * gap
+                        events.append(("fell", crate.tag_id))
+                        return events
                 events.append(("placed", crate.tag_id))
             else:
                 crate.lift_height = self.height - self.params.lift_threshold / 2.0
         return events
+
+    def _overlapped(self, carried: CrateState) -> CrateState | None:
+        """A crate on the floor whose footprint the carried crate's centre region overlaps."""
+        for crate in self.crates.values():
+            if crate.tag_id == carried.tag_id or crate.carried:
+                continue
+            if math.hypot(crate.x - carried.x, crate.y - carried.y) < (crate.size + carried.size) / 2.0:
+                return crate
+        return None
 
     def _support_below(self, carried: CrateState) -> CrateState | None:
         """The top crate of the stack under the carried crate's centre, if any."""

@@ -315,7 +315,7 @@ class Simulator:
             self._space.add(shape)
             self._carried_shape = shape
             self._carried_offset = (local.x, local.y, rel)
-        elif kind == "placed":
+        elif kind in ("placed", "fell"):
             if self._carried_shape is not None:
                 self._space.remove(self._carried_shape)
                 self._carried_shape = None

@@ -100,3 +100,16 @@ def test_the_lidar_sees_a_crate_on_the_floor():
     scan = scans[1]
     ahead = [r for r, t in zip(scan.ranges, scan.thetas) if (t < 0.05 or t > 2 * math.pi - 0.05) and r > 0]
     assert ahead and min(ahead) == pytest.approx(0.525, abs=0.03)   # the crate face, not the wall at 2 m
+
+
+def test_a_crate_set_down_out_of_alignment_tips_off_beside_the_other():
+    sim = sim2d.Simulator(world_with_crates(), seed=4)
+    drive_to_x(sim, 0.42)
+    move_fork(sim, 0.05)
+    move_fork(sim, 0.20)
+    drive_to_x(sim, 1.5 - 0.18 - 0.08)                    # 8 cm short: beyond the 5 cm tolerance
+    move_fork(sim, 0.0)
+    crates = {c.tag_id: c for c in sim.crates()}
+    assert [e[1:] for e in sim.events] == [("lifted", 1), ("fell", 1)]
+    assert crates[1].level == 0 and not crates[1].carried
+    assert math.hypot(crates[1].x - crates[2].x, crates[1].y - crates[2].y) > 0.14   # side by side
