@@ -24,6 +24,7 @@ bench: $(VENV)/.installed
 	$(BIN)/botlab bench runner
 	$(BIN)/botlab bench slam
 	$(BIN)/botlab bench planning
+	$(BIN)/botlab bench vision
 
 clean:
 	rm -rf runs .pytest_cache

@@ -345,6 +345,9 @@ def cmd_check_backend(args) -> int:
 
 # --- botlab bench ------------------------------------------------------------------------------
 def cmd_bench(args) -> int:
+    if args.target == "vision":
+        from .bench_vision import cmd_bench_vision
+        return cmd_bench_vision(args)
     from .bench import run_bench
     payload, human = run_bench(args.target, args)
     emit(args, payload, human)
@@ -419,6 +422,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_astar_test)
 
+    p = sub.add_parser("detect", help="find AprilTags in images: ids, corners, poses; draw them")
+    p.add_argument("images", nargs="+", metavar="IMAGE")
+    p.add_argument("--family", default="36h11", choices=["36h11", "25h9", "16h5"])
+    p.add_argument("--backend", default="apriltag", choices=["apriltag", "opencv"])
+    p.add_argument("--intrinsics", metavar="FILE", help="camera calibration (YAML/JSON: K, dist)")
+    p.add_argument("--size", type=float, metavar="M", help="tag black square side [m] (needs --intrinsics)")
+    p.add_argument("--draw", metavar="OUT.png", help="write the image with the tags drawn")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=lambda a: __import__("behaviors.detect_cli", fromlist=["cmd_detect"]).cmd_detect(a))
+
     p = sub.add_parser("calibrate", help="measure the wheel duty/speed lines by driving (report Table II)")
     p.add_argument("--backend", default="sim", choices=hal.backend_names())
     p.add_argument("--world", default="empty")
@@ -438,7 +451,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_check_backend)
 
     p = sub.add_parser("bench", help="benchmarks that print their figures (JSON with --json)")
-    p.add_argument("target", choices=["sim", "runner", "slam", "planning"], help="what to measure")
+    p.add_argument("target", choices=["sim", "runner", "slam", "planning", "vision"], help="what to measure")
+    p.add_argument("--quick", action="store_true", help="bench vision: a 32-frame sweep")
+    p.add_argument("--backend", action="append", choices=["apriltag", "opencv"], help="bench vision: backends")
+    p.add_argument("--seed", type=int, default=0, help="bench vision: seed of the sweep")
     p.add_argument("--data", default=None, help="bench planning: folder of the course's A* grids (default ../shared/data/botlab/astar)")
     p.add_argument("--duration", type=float, default=60.0, help="sim seconds per measurement (default 60)")
     p.add_argument("--world", default="drive_maze")

@@ -1,0 +1,14 @@
+"""AprilTag vision: detection (`detect`), tag poses (`pose`), camera calibration (`calibrate`).
+
+Pure: images and arrays in, typed results out. Pixels follow the OpenCV convention (the centre
+of pixel (col, row) is at (col, row)); metres and radians elsewhere.
+"""
+
+from .calibrate import CameraCalibration, calibrate_camera, save_intrinsics
+from .detect import FAMILIES, TagDetection, TagDetector
+from .pose import (CameraExtrinsics, CameraIntrinsics, IntrinsicsError, TagPose, TagPoseEstimator,
+                   TagSizeError, TagSizes, load_intrinsics)
+
+__all__ = ["FAMILIES", "CameraCalibration", "CameraExtrinsics", "CameraIntrinsics", "IntrinsicsError",
+           "TagDetection", "TagDetector", "TagPose", "TagPoseEstimator", "TagSizeError", "TagSizes",
+           "calibrate_camera", "load_intrinsics", "save_intrinsics"]
