@@ -7,7 +7,7 @@ import math
 
 from plugins.control import Gyrodometry, WheelOdometry
 
-from .nodes import basic, control_flow, explore, forklift, motion, slam
+from .nodes import basic, control_flow, explore, forklift, motion, slam, vision
 from .registry import REQUIRED, NodeSpec, Param, PluginSpec, Registry
 
 POSE_IN = {"pose": "/pose"}
@@ -202,6 +202,18 @@ def register(registry: Registry) -> None:
                  doc="Drive straight forward slowly (the fork slides into the pallet)."))
     add(NodeSpec("back_off", "leaf", forklift.BackOff, straight, reads=POSE_IN,
                  doc="Drive straight backwards by a distance."))
+
+    add(NodeSpec("track_crates", "leaf", vision.TrackCrates, (
+        Param("family", "str", "tag36h11", "", "AprilTag family", choices=("tag36h11", "tag25h9", "tag16h5")),
+        Param("backend", "str", "apriltag", "", "detector", choices=("apriltag", "opencv")),
+        Param("tag_size", "float", 0.08, "m", "side of the tags' black square", minimum=0.005),
+        Param("crate_size", "float", 0.15, "m", "side of the crates", minimum=0.01),
+        Param("camera_x", "float", 0.08, "m", "camera ahead of the robot centre"),
+        Param("camera_z", "float", 0.10, "m", "camera height"),
+        Param("camera_pitch", "float", 0.0, "rad", "camera tilt, positive down")),
+        reads={"camera": "/camera", "pose": "/pose"}, writes={"crates": "/crates"},
+        doc="Service: AprilTags in the camera frames -> crate estimates (map pose, covariance, last seen) "
+            "on /crates. RUNNING for ever."))
 
     # --- plugins --------------------------------------------------------------------------------
     registry.add_plugin(PluginSpec("wheel_odometry", "odometry", WheelOdometry, (

@@ -23,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import py_trees
 from py_trees.common import Status
 
@@ -393,6 +394,12 @@ def _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves,
                         "collisions": sim["collisions"]})
         if sim["crates"]:
             summary["crates"] = sim["crates"]
+    tracked = bb.get("/crates")
+    if isinstance(tracked, dict) and tracked:
+        summary["tracked_crates"] = [{"id": int(k), "pose": [round(float(v), 4) for v in c.pose],
+                                      "std_m": round(float(np.sqrt(max(c.covariance[0, 0], c.covariance[1, 1]))), 4),
+                                      "last_seen_s": round(float(c.last_seen), 3), "sightings": int(c.sightings)}
+                                     for k, c in sorted(tracked.items()) if hasattr(c, "pose")]
     for key in mission.record["keys"]:
         summary.setdefault("keys", {})[key] = _jsonable(bb.get(key))
     return summary
