@@ -215,6 +215,20 @@ def register(registry: Registry) -> None:
         doc="Service: AprilTags in the camera frames -> crate estimates (map pose, covariance, last seen) "
             "on /crates. RUNNING for ever."))
 
+    add(NodeSpec("find_crate", "leaf", vision.FindCrate, (
+        Param("tag_id", "int", -1, "", "the crate's tag id; -1: the nearest crate seen", minimum=-1),
+        Param("turn_rate", "float", 0.5, "rad/s", "search turn rate", minimum=0.05, maximum=3.0)),
+        reads={"crates": "/crates", "pose": "/pose"}, writes={"target": "/target_crate"},
+        doc="Turn on the spot until a crate is known; write its id. FAILURE after a full turn without."))
+    add(NodeSpec("align_to_tag", "leaf", vision.AlignToTag, (
+        Param("standoff", "float", 0.20, "m", "distance in front of the pallet face", minimum=0.05, maximum=1.0),
+        Param("tolerance", "float", 0.01, "m", "position tolerance", minimum=0.001),
+        Param("angle_tolerance", "float", 0.03, "rad", "heading tolerance", minimum=0.001),
+        Param("max_speed", "float", 0.15, "m/s", "approach speed", minimum=0.01, maximum=0.5),
+        Param("timeout", "float", 30.0, "s", "fail when not aligned by then", minimum=0.0)),
+        reads={"crates": "/crates", "pose": "/pose", "target": "/target_crate"},
+        doc="Drive to the standoff pose in front of the target crate's pallet, facing it."))
+
     # --- plugins --------------------------------------------------------------------------------
     registry.add_plugin(PluginSpec("wheel_odometry", "odometry", WheelOdometry, (
         Param("wheel_radius", "float", 0.04185, "m", minimum=0.001),

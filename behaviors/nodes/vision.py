@@ -56,3 +56,87 @@ class TrackCrates(Leaf):
         self.write("crates", dict(self.tracker.crates))
         self.feedback_message = f"{len(self.tracker.crates)} crates known, seen now: {sorted(seen)}"
         return Status.RUNNING
+
+
+def _standoff(crate, distance: float):
+    """The pose `distance` [m] in front of a crate's pallet face, facing it (x, y, theta)."""
+    th = crate.theta
+    half = 0.075 if not hasattr(crate, "size") else crate.size / 2.0
+    r = half + distance
+    return (crate.x + r * math.cos(th), crate.y + r * math.sin(th), math.remainder(th + math.pi, 2 * math.pi))
+
+
+class FindCrate(Leaf):
+    """Turn on the spot until a crate (`tag_id`, or any when -1) is on role `crates`; write its
+    id to role `target`. FAILURE after a full turn (plus a margin) without one."""
+
+    def initialise(self) -> None:
+        self._start = None
+        self._turned = 0.0
+        self._last_theta = None
+
+    def update(self) -> Status:
+        crates = self.read("crates") or {}
+        want = self.params["tag_id"]
+        known = [k for k in crates if want < 0 or k == want]
+        if known:
+            self.robot.stop()
+            pose = self.read("pose")
+            pick = min(known, key=lambda k: math.hypot(crates[k].x - pose.x, crates[k].y - pose.y)) if pose else known[0]
+            self.write("target", int(pick))
+            self.feedback_message = f"crate {pick} found"
+            return Status.SUCCESS
+        pose = self.read("pose")
+        if pose is not None:
+            if self._last_theta is not None:
+                self._turned += abs(math.remainder(pose.theta - self._last_theta, 2 * math.pi))
+            self._last_theta = pose.theta
+        if self._turned > 2 * math.pi + 0.5:
+            self.robot.stop()
+            return self.fail(f"no crate {'' if want < 0 else want} seen in a full turn".replace("  ", " "))
+        self.robot.drive(0.0, self.params["turn_rate"])
+        self.feedback_message = f"looking for a crate: turned {self._turned:.2f} rad"
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status == Status.INVALID and self.ctx is not None and self.robot is not None:
+            self.robot.stop()
+
+
+class AlignToTag(Leaf):
+    """Drive to the standoff pose `standoff` [m] in front of the target crate's pallet face
+    (role `target` holds its id, estimates on role `crates`), re-aiming as the estimate improves;
+    SUCCESS within `tolerance` [m] and `angle_tolerance` [rad]."""
+
+    def initialise(self) -> None:
+        from plugins.control import GoToPoseController, GoToPoseParams, MotionLimits
+        self.controller = GoToPoseController(None, GoToPoseParams(
+            d_end_crit=self.params["tolerance"], angle_end_crit=self.params["angle_tolerance"],
+            limits=MotionLimits(max_vx=self.params["max_speed"], max_wz=1.5)))
+        self._t0 = self.ctx.now()
+        self._goal = None
+
+    def update(self) -> Status:
+        crates, target, pose = self.read("crates") or {}, self.read("target"), self.read("pose")
+        if target is None or target not in crates:
+            return self.fail(f"no estimate of the target crate {target}")
+        if pose is None:
+            return self.fail("no pose")
+        goal = _standoff(crates[target], self.params["standoff"])
+        if self._goal is None or math.hypot(goal[0] - self._goal[0], goal[1] - self._goal[1]) > 0.01:
+            self._goal = goal
+            self.controller.reset(goal)
+        vx, wz = self.controller.command((pose.x, pose.y, pose.theta), self.robot.info.period)
+        self.robot.drive(vx, wz)
+        self.feedback_message = f"to ({goal[0]:.3f}, {goal[1]:.3f}, {goal[2]:.2f}): {self.controller.status}"
+        if self.controller.done:
+            self.robot.stop()
+            return Status.SUCCESS
+        if self.ctx.now() - self._t0 > self.params["timeout"]:
+            self.robot.stop()
+            return self.fail(f"not aligned after {self.params['timeout']:g} s")
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status == Status.INVALID and self.ctx is not None and self.robot is not None:
+            self.robot.stop()
