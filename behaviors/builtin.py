@@ -222,6 +222,7 @@ def register(registry: Registry) -> None:
         doc="Turn on the spot until a crate is known; write its id. FAILURE after a full turn without."))
     add(NodeSpec("align_to_tag", "leaf", vision.AlignToTag, (
         Param("standoff", "float", 0.20, "m", "distance in front of the pallet face", minimum=0.05, maximum=1.0),
+        Param("crate_size", "float", 0.15, "m", "side of the crates", minimum=0.01),
         Param("tolerance", "float", 0.01, "m", "position tolerance", minimum=0.001),
         Param("angle_tolerance", "float", 0.03, "rad", "heading tolerance", minimum=0.001),
         Param("max_speed", "float", 0.15, "m/s", "approach speed", minimum=0.01, maximum=0.5),

@@ -18,7 +18,7 @@ from py_trees.common import Status
 from plugins.vision import CameraExtrinsics, TagDetector, TagPoseEstimator, TagSizes
 from plugins.vision.tracking import CrateTracker
 
-from .base import Leaf
+from .base import DrivingLeaf, Leaf
 
 
 class TrackCrates(Leaf):
@@ -58,15 +58,14 @@ class TrackCrates(Leaf):
         return Status.RUNNING
 
 
-def _standoff(crate, distance: float):
+def _standoff(crate, distance: float, crate_size: float):
     """The pose `distance` [m] in front of a crate's pallet face, facing it (x, y, theta)."""
     th = crate.theta
-    half = 0.075 if not hasattr(crate, "size") else crate.size / 2.0
-    r = half + distance
+    r = crate_size / 2.0 + distance
     return (crate.x + r * math.cos(th), crate.y + r * math.sin(th), math.remainder(th + math.pi, 2 * math.pi))
 
 
-class FindCrate(Leaf):
+class FindCrate(DrivingLeaf):
     """Turn on the spot until a crate (`tag_id`, or any when -1) is on role `crates`; write its
     id to role `target`. FAILURE after a full turn (plus a margin) without one."""
 
@@ -98,12 +97,8 @@ class FindCrate(Leaf):
         self.feedback_message = f"looking for a crate: turned {self._turned:.2f} rad"
         return Status.RUNNING
 
-    def terminate(self, new_status: Status) -> None:
-        if new_status == Status.INVALID and self.ctx is not None and self.robot is not None:
-            self.robot.stop()
 
-
-class AlignToTag(Leaf):
+class AlignToTag(DrivingLeaf):
     """Drive to the standoff pose `standoff` [m] in front of the target crate's pallet face
     (role `target` holds its id, estimates on role `crates`), re-aiming as the estimate improves;
     SUCCESS within `tolerance` [m] and `angle_tolerance` [rad]."""
@@ -122,21 +117,15 @@ class AlignToTag(Leaf):
             return self.fail(f"no estimate of the target crate {target}")
         if pose is None:
             return self.fail("no pose")
-        goal = _standoff(crates[target], self.params["standoff"])
+        goal = _standoff(crates[target], self.params["standoff"], self.params["crate_size"])
         if self._goal is None or math.hypot(goal[0] - self._goal[0], goal[1] - self._goal[1]) > 0.01:
             self._goal = goal
             self.controller.reset(goal)
         vx, wz = self.controller.command((pose.x, pose.y, pose.theta), self.robot.info.period)
-        self.robot.drive(vx, wz)
-        self.feedback_message = f"to ({goal[0]:.3f}, {goal[1]:.3f}, {goal[2]:.2f}): {self.controller.status}"
-        if self.controller.done:
-            self.robot.stop()
+        if self.send(vx, wz, self.controller) == Status.SUCCESS:
             return Status.SUCCESS
+        self.feedback_message = f"to ({goal[0]:.3f}, {goal[1]:.3f}, {goal[2]:.2f}): {self.controller.status}"
         if self.ctx.now() - self._t0 > self.params["timeout"]:
             self.robot.stop()
             return self.fail(f"not aligned after {self.params['timeout']:g} s")
         return Status.RUNNING
-
-    def terminate(self, new_status: Status) -> None:
-        if new_status == Status.INVALID and self.ctx is not None and self.robot is not None:
-            self.robot.stop()
