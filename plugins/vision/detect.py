@@ -89,6 +89,34 @@ def opencv_rotation() -> int:
     return _ROTATION
 
 
+#: pupil_apriltags detectors by (family, options), kept for the life of the process. Its
+#: `Detector.__del__` frees the tag families before the detector, whose destroy then walks the
+#: freed families: a use-after-free that aborted the interpreter now and then when a detector was
+#: garbage-collected. Pooled detectors are never destroyed; at exit their pointer is detached so
+#: pupil's finalizer does nothing (the OS reclaims the memory).
+_PUPIL_POOL: dict = {}
+
+
+def _pupil_detector(family: str, opts: dict):
+    import atexit
+    import pupil_apriltags
+    key = (family, tuple(sorted(opts.items())))
+    det = _PUPIL_POOL.get(key)
+    if det is None:
+        det = pupil_apriltags.Detector(families=family, **opts)
+        # pupil_apriltags 1.0.4 stores int(decode_sharpening), i.e. 0: set the real value
+        det.tag_detector_ptr.contents.decode_sharpening = float(opts["decode_sharpening"])
+        if not _PUPIL_POOL:
+            atexit.register(_detach_pool)
+        _PUPIL_POOL[key] = det
+    return det
+
+
+def _detach_pool() -> None:
+    for det in _PUPIL_POOL.values():
+        det.tag_detector_ptr = None
+
+
 def opencv_to_apriltag_order() -> list[int]:
     """Indices into OpenCV's corner list giving the AprilTag order (BL, BR, TR, TL)."""
     k = opencv_rotation()
@@ -185,9 +213,7 @@ class TagDetector:
                                  f"expected {sorted(opts) + ['max_hamming']}")
             opts.update(tuning)
             self.tuning = opts
-            self._det = pupil_apriltags.Detector(families=self.family, **opts)
-            # pupil_apriltags 1.0.4 stores int(decode_sharpening), i.e. 0: set the real value
-            self._det.tag_detector_ptr.contents.decode_sharpening = float(opts["decode_sharpening"])
+            self._det = _pupil_detector(self.family, opts)
         else:
             params = cv2.aruco.DetectorParameters()
             opts = dict(OPENCV_DEFAULTS)
@@ -234,21 +260,8 @@ class TagDetector:
         return out
 
     def close(self) -> None:
-        """Release the pupil_apriltags detector safely (also done when garbage-collected).
-
-        pupil_apriltags' own `Detector.__del__` frees the tag families before the detector, whose
-        destroy then walks the freed families (a use-after-free that crashed the interpreter now
-        and then); detaching the families first makes its destroy safe."""
-        det = self.__dict__.pop("_det", None)
-        if det is not None and self.backend == "apriltag" and getattr(det, "tag_detector_ptr", None) is not None:
-            try:
-                det.libc.apriltag_detector_clear_families.restype = None
-                det.libc.apriltag_detector_clear_families(det.tag_detector_ptr)
-            except Exception:  # noqa: BLE001 - never raise from a finalizer
-                pass
-
-    def __del__(self):
-        self.close()
+        """Let go of the backend detector (pupil_apriltags detectors stay in the process pool)."""
+        self.__dict__.pop("_det", None)
 
     def __repr__(self) -> str:
         return f"TagDetector(family={self.family!r}, backend={self.backend!r})"

@@ -46,7 +46,15 @@ def crate_facing_camera(tag_id: int, distance: float, bearing: float = 0.0, turn
 
 @pytest.fixture(scope="module")
 def pupil():
-    return pupil_apriltags.Detector(families="tag36h11", quad_decimate=1.0)
+    det = pupil_apriltags.Detector(families="tag36h11", quad_decimate=1.0)
+    yield det
+    # pupil_apriltags' finalizer frees its tag families before the detector (a use-after-free
+    # that can abort the interpreter when the object is collected): detach it, leak it.
+    _KEEP.append(det)
+    det.tag_detector_ptr = None
+
+
+_KEEP: list = []
 
 
 def gray(img: np.ndarray) -> np.ndarray:
