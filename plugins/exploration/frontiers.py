@@ -54,6 +54,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from plugins.mapping.distance import distance_to_zero
+
 __all__ = ["MIN_FRONTIER_LENGTH", "REACHED_POSITION_THRESHOLD", "Frontier", "FrontierWeights",
            "best_frontier", "explored_fraction", "find_frontiers", "frontier_score"]
 
@@ -212,7 +214,7 @@ def _safe_cells(ringed: np.ndarray, clearance_cells: float) -> np.ndarray:
         disc = (np.hypot(yy, xx) < clearance_cells - 1e-9).astype(np.uint8)
         out = cv2.erode(ringed, disc, borderType=cv2.BORDER_CONSTANT, borderValue=0)
         return out[1:-1, 1:-1] > 0
-    dist = cv2.distanceTransform(ringed, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    dist = distance_to_zero(ringed)
     return dist[1:-1, 1:-1] >= clearance_cells - 1e-6
 
 
@@ -248,7 +250,7 @@ def _goal_cell(cells: np.ndarray, cc: float, cr: float, safe: np.ndarray, free: 
         return None
     not_frontier = np.ones(window_safe.shape, np.uint8)
     not_frontier[cells[:, 1] - ra, cells[:, 0] - ca] = 0
-    dist = cv2.distanceTransform(not_frontier, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    dist = distance_to_zero(not_frontier)
     _, comp = cv2.connectedComponents(free[ra:rb, ca:cb], connectivity=8, ltype=cv2.CV_32S)
     touching = np.unique(comp[(dist < 1.5) & (comp > 0)])          # free components next to the frontier
     wr, wc = np.nonzero(window_safe & (dist <= radius_cells + 1e-6) & np.isin(comp, touching))

@@ -12,6 +12,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from plugins.mapping.distance import distance_to_zero
+
 
 def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clearance: float,
                     max_distance: float = 1.5) -> list[tuple[object, tuple[float, float], float]]:
@@ -22,7 +24,7 @@ def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clear
     ox, oy = origin
     free_known = cells.astype(np.int16) < 0
     # Distance [m] of each cell to the nearest occupied or unknown cell.
-    d = cv2.distanceTransform(free_known.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * resolution
+    d = distance_to_zero(free_known.astype(np.uint8)) * resolution
     safe = (d > clearance).astype(np.uint8)
     _, comp = cv2.connectedComponents(safe, connectivity=4)
     rc, cc = int((robot_xy[1] - oy) / resolution), int((robot_xy[0] - ox) / resolution)

@@ -7,7 +7,7 @@ over the beams of
     log( z_hit * N(dist; 0, sigma_hit) + z_rand / z_max )
 
 where `dist` [m] is the distance from the end point to the nearest occupied cell
-(cv2.distanceTransform of the occupied cells, exact Euclidean), N the Gaussian density and
+(exact Euclidean, `plugins.mapping.distance`), N the Gaussian density and
 z_max = max_range. The report's course code finds the nearest cell by a breadth-first search
 around each end point; here the whole field of log-likelihoods is computed once per map
 (recomputed only when the map's version has advanced by `refresh_versions`, or its geometry
@@ -29,9 +29,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numba
 import numpy as np
+
+from plugins.mapping.distance import distance_to_zero
 
 INTERPOLATIONS = ("nearest", "bilinear")
 
@@ -78,7 +79,7 @@ class LikelihoodField:
         if occupied.any():
             # distanceTransform: distance of every non-zero pixel to the nearest zero pixel.
             free = np.where(occupied, 0, 255).astype(np.uint8)
-            dist = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float32)
+            dist = distance_to_zero(free)
             dist *= np.float32(self.resolution)
         else:
             dist = np.full(self.shape, 100.0, dtype=np.float32)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
+
+from plugins.mapping.distance import distance_cells
 
 __all__ = ["distance_cells", "obstacle_distance", "obstacle_mask"]
 
@@ -33,7 +34,8 @@ def obstacle_distance(cells, resolution: float, unknown_is_obstacle: bool = True
     `resolution` [m/cell]. Obstacles as in `obstacle_mask`. Cells beyond the grid are not
     obstacles; a grid without any obstacle cell gives `inf` everywhere.
 
-    Exact (cv2.distanceTransform, DIST_L2 with DIST_MASK_PRECISE).
+    Exact and reproducible (`plugins.mapping.distance`: cv2.distanceTransform, DIST_L2 with
+    DIST_MASK_PRECISE, its last-bit noise removed).
     """
     res = float(resolution)
     if not (res > 0 and math.isfinite(res)):
@@ -41,13 +43,3 @@ def obstacle_distance(cells, resolution: float, unknown_is_obstacle: bool = True
     dist = distance_cells(obstacle_mask(cells, unknown_is_obstacle, occupied_threshold))
     dist *= np.float32(res)
     return dist
-
-
-def distance_cells(obstacles: np.ndarray) -> np.ndarray:
-    """float32 (H, W): Euclidean distance [cells] from each cell's centre to the nearest `True`
-    cell of the boolean mask `obstacles` (`inf` everywhere when there is none)."""
-    obstacles = np.asarray(obstacles, dtype=bool)
-    if not obstacles.any():
-        return np.full(obstacles.shape, np.inf, dtype=np.float32)
-    src = np.where(obstacles, np.uint8(0), np.uint8(255))
-    return cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)

@@ -1,0 +1,43 @@
+"""The shared distance transform: exact, and the same bits wherever the arrays lie in memory."""
+
+import numpy as np
+from scipy import ndimage
+
+from plugins.mapping.distance import distance_cells, distance_to_zero
+
+
+def _grid(size: int, seed: int = 1) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    src = np.ones((size, size), np.uint8)
+    src[rng.random((size, size)) < 0.01] = 0
+    return src
+
+
+def test_same_bits_at_every_buffer_offset():
+    # cv2.distanceTransform alone gives one-ulp differences between some of these offsets
+    # (the cause of two runs of one seed drifting apart in SLAM).
+    src = _grid(101)
+    outs = set()
+    for off in range(32):
+        buf = np.zeros(src.size + 32, np.uint8)
+        view = buf[off:off + src.size].reshape(src.shape)
+        view[:] = src
+        outs.add(distance_to_zero(view).tobytes())
+    assert len(outs) == 1
+
+
+def test_exact_euclidean_distance():
+    src = _grid(301, seed=2)
+    exact = ndimage.distance_transform_edt(src).astype(np.float32)
+    assert np.array_equal(distance_to_zero(src), exact)
+    assert np.array_equal(distance_cells(src == 0), exact)
+
+
+def test_far_distances_stay_exact():
+    src = np.ones((3, 1600), np.uint8)
+    src[0, 0] = 0                           # distances up to ~1600 cells: past the rounding's safe range
+    assert np.array_equal(distance_to_zero(src), ndimage.distance_transform_edt(src).astype(np.float32))
+
+
+def test_no_targets_is_infinite():
+    assert np.isinf(distance_cells(np.zeros((4, 5), bool))).all()
