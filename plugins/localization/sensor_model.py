@@ -58,10 +58,24 @@ class LikelihoodField:
 
     cells: (H, W) int8 log-odds (row = y, column = x), occupied where > occupied_threshold;
     origin: (x, y) [m] of the lower-left corner of cell (0, 0); resolution [m] per cell.
-    `loglik` is the (H + 2, W + 2) float32 field, padded by one "far" cell on every side
-    (cell (r, c) of the map is loglik[r + 1, c + 1]); `distance` the (H, W) float32 distance
-    [m] to the nearest occupied cell (capped at 100 m when nothing is occupied).
+
+    The field is computed on a window of the map only: the occupied cells' bounding box grown
+    by `reach` [m], the distance beyond which a beam's likelihood is the uniform floor to the
+    last float32 bit (about 6.9 sigma_hit: 0.52 m for the course's 0.075 m). Outside it every
+    value would be "far" anyway, so the result is the same as on the whole map, at a fraction
+    of the cost and memory (a 3 m maze on the course's 800 x 800 grid: a 130 x 130 window, not
+    the 10 MB bilinear table of the whole grid).
+
+    `window` = (row0, col0, rows, cols): the window's place in the map; `window_origin` (x, y)
+    [m] the lower-left corner of its cell (0, 0). `loglik` is the (rows + 2, cols + 2) float32
+    field of the window, padded by one "far" cell on every side (map cell (r, c) is
+    loglik[r - row0 + 1, c - col0 + 1]); `distance` the (rows, cols) float32 distance [m] to the
+    nearest occupied cell (100 m when nothing is occupied). Beams ending outside the window
+    score "far", as off the map.
     """
+
+    #: Windows are aligned to this many cells, so a growing map moves them seldom.
+    ALIGN = 16
 
     def __init__(self, cells: np.ndarray, origin, resolution: float, *, sigma_hit: float, z_hit: float,
                  z_rand: float, max_range: float, occupied_threshold: int = 0, unknown_uniform: bool = False,
@@ -75,34 +89,55 @@ class LikelihoodField:
         self.origin = (float(origin[0]), float(origin[1]))
         self.resolution = float(resolution)
         self.version = version
-        occupied = cells.astype(np.int16) > occupied_threshold
-        if occupied.any():
-            # distanceTransform: distance of every non-zero pixel to the nearest zero pixel.
-            free = np.where(occupied, 0, 255).astype(np.uint8)
-            dist = distance_to_zero(free)
-            dist *= np.float32(self.resolution)
-        else:
-            dist = np.full(self.shape, 100.0, dtype=np.float32)
-        self.distance = dist
         norm = z_hit / (math.sqrt(2.0 * math.pi) * sigma_hit)
         floor = z_rand / max_range
+        far = np.float32(math.log(floor)) if floor > 0 else np.float32(-50.0)
+        self.far = float(far)
+        self.reach = field_reach(sigma_hit, norm, floor)
+        occupied = cells.astype(np.int16) > occupied_threshold
+        self.window = self._window(occupied, self.reach)
+        r0, c0, h, w = self.window
+        self.window_origin = (self.origin[0] + c0 * self.resolution, self.origin[1] + r0 * self.resolution)
+        occupied = occupied[r0:r0 + h, c0:c0 + w]
+        if occupied.any():
+            # distance_to_zero: distance of every non-zero pixel to the nearest zero pixel.
+            dist = distance_to_zero(np.where(occupied, 0, 255).astype(np.uint8))
+            dist *= np.float32(self.resolution)
+        else:
+            dist = np.full((h, w), 100.0, dtype=np.float32)
+        self.distance = dist
         ll = np.square(dist)
         ll *= np.float32(-0.5 / sigma_hit**2)
         np.exp(ll, out=ll)
         ll *= np.float32(norm)
         ll += np.float32(floor)
         np.log(ll, out=ll)
-        far = np.float32(math.log(floor)) if floor > 0 else np.float32(-50.0)
         if unknown_uniform:
-            ll[cells == 0] = far
-        self.far = float(far)
-        padded = np.full((self.shape[0] + 2, self.shape[1] + 2), far, dtype=np.float32)
+            ll[cells[r0:r0 + h, c0:c0 + w] == 0] = far
+        padded = np.full((h + 2, w + 2), far, dtype=np.float32)
         padded[1:-1, 1:-1] = ll
         self.loglik = padded
         # Bilinear layout: quad[r, c] = the four corners (r, c), (r, c+1), (r+1, c), (r+1, c+1)
         # of the padded field, so one bilinear lookup is one 16-byte load.
         self.quad = np.ascontiguousarray(np.stack(
             [padded[:-1, :-1], padded[:-1, 1:], padded[1:, :-1], padded[1:, 1:]], axis=-1))
+
+    def _window(self, occupied: np.ndarray, reach: float) -> tuple[int, int, int, int]:
+        """(row0, col0, rows, cols): the occupied cells' bounding box grown by `reach` [m] and
+        aligned to `ALIGN` cells, clipped to the map; one cell when nothing is occupied."""
+        rows = np.flatnonzero(occupied.any(axis=1))
+        if rows.size == 0:
+            return 0, 0, 1, 1
+        cols = np.flatnonzero(occupied.any(axis=0))
+        if not math.isfinite(reach):
+            return 0, 0, self.shape[0], self.shape[1]
+        m = int(math.ceil(reach / self.resolution)) + 1
+        a = self.ALIGN
+        r0 = max(0, (int(rows[0]) - m) // a * a)
+        c0 = max(0, (int(cols[0]) - m) // a * a)
+        r1 = min(self.shape[0], -(-(int(rows[-1]) + 1 + m) // a) * a)
+        c1 = min(self.shape[1], -(-(int(cols[-1]) + 1 + m) // a) * a)
+        return r0, c0, r1 - r0, c1 - c0
 
     def same_geometry(self, shape, origin, resolution: float) -> bool:
         """Whether a map of this shape, origin [m] and resolution [m] lies on the same grid."""
@@ -120,12 +155,21 @@ class LikelihoodField:
         return out
 
 
+def field_reach(sigma_hit: float, norm: float, floor: float) -> float:
+    """The distance [m] beyond which log(norm * N + floor) is log(floor) in float32: the
+    Gaussian term below a quarter of float32's spacing at `floor` (inf when floor is 0)."""
+    if floor <= 0:
+        return math.inf
+    tiny = floor * 2.0 ** -26
+    return sigma_hit * math.sqrt(2.0 * math.log(max(norm / tiny, 1.0)))
+
+
 def score_particles(field: LikelihoodField, particles: np.ndarray, beams: Beams, interpolation: str,
                     out: np.ndarray) -> np.ndarray:
     """Sum over `beams` of the field's log-likelihood for each particle ((N, 3) float64
     x [m], y [m], theta [rad]) into `out` ((N,) float64); returns `out`."""
     inv = 1.0 / field.resolution
-    ox, oy = field.origin
+    ox, oy = field.window_origin
     if beams.count == 0:
         out[:] = 0.0
         return out
@@ -328,9 +372,11 @@ class SensorModel:
         c, s = math.cos(t), math.sin(t)
         ex = x + c * beams.x - s * beams.y
         ey = y + s * beams.x + c * beams.y
-        col = np.floor((ex - f.origin[0]) / f.resolution).astype(np.int64)
-        row = np.floor((ey - f.origin[1]) / f.resolution).astype(np.int64)
-        h, w = f.shape
+        # Beams ending outside the field's window are farther than its reach from every
+        # obstacle: their term (below 1e-9) is left out.
+        col = np.floor((ex - f.window_origin[0]) / f.resolution).astype(np.int64)
+        row = np.floor((ey - f.window_origin[1]) / f.resolution).astype(np.int64)
+        h, w = f.distance.shape
         inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
         d = f.distance[row[inside], col[inside]].astype(np.float64)
         return float(np.exp(-0.5 * (d / self.sigma_hit) ** 2).sum() / beams.count)

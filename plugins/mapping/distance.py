@@ -47,4 +47,18 @@ def distance_cells(targets: np.ndarray) -> np.ndarray:
     targets = np.asarray(targets, dtype=bool)
     if not targets.any():
         return np.full(targets.shape, np.inf, dtype=np.float32)
-    return distance_to_zero(np.where(targets, np.uint8(0), np.uint8(1)))
+    # Outside the bounding box of the non-target cells every cell is a target (distance 0),
+    # and the box grown by one cell holds the nearest target of every cell inside: clamping
+    # a farther target onto the ring around the box only brings it nearer. So a map that is
+    # mostly unknown (an obstacle to a planner) costs only its known part.
+    rows = np.flatnonzero(~targets.all(axis=1))
+    out = np.zeros(targets.shape, dtype=np.float32)
+    if rows.size == 0:
+        return out
+    cols = np.flatnonzero(~targets.all(axis=0))
+    h, w = targets.shape
+    r0, r1 = max(int(rows[0]) - 1, 0), min(int(rows[-1]) + 2, h)
+    c0, c1 = max(int(cols[0]) - 1, 0), min(int(cols[-1]) + 2, w)
+    box = targets[r0:r1, c0:c1]
+    out[r0:r1, c0:c1] = distance_to_zero(np.where(box, np.uint8(0), np.uint8(1)))
+    return out

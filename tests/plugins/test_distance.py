@@ -41,3 +41,14 @@ def test_far_distances_stay_exact():
 
 def test_no_targets_is_infinite():
     assert np.isinf(distance_cells(np.zeros((4, 5), bool))).all()
+
+
+def test_a_mostly_target_grid_gives_the_whole_grid_transform():
+    # distance_cells computes only around the non-target cells; the result must be the same.
+    rng = np.random.default_rng(3)
+    targets = np.ones((200, 300), bool)
+    targets[40:90, 120:260] = rng.random((50, 140)) < 0.9          # a known pocket with holes
+    targets[0:5, 0:3] = False                                    # and one at the corner
+    exact = ndimage.distance_transform_edt(~targets).astype(np.float32)
+    assert np.array_equal(distance_cells(targets), exact)
+    assert np.array_equal(distance_cells(np.ones((4, 4), bool)), np.zeros((4, 4), np.float32))

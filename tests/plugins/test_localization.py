@@ -351,8 +351,31 @@ def test_field_recomputed_only_when_the_map_changed_enough(arena):
     assert sm.set_map(cells[:-1], origin, res)                     # no version: always
     assert sm.field_builds == 4
     d = sm.field.distance
-    occ = cells[:-1] > 0
+    r0, c0, h, w = sm.field.window
+    occ = (cells[:-1] > 0)[r0:r0 + h, c0:c0 + w]
     assert np.all(d[occ] == 0) and d[~occ].min() == pytest.approx(res)
+
+
+def test_the_field_window_scores_as_the_whole_map_would(arena):
+    # The field is computed around the occupied cells only; every cell of the map (and off
+    # it) must score what the likelihood formula gives on the whole map.
+    from scipy import ndimage
+    cells, origin, res, _, _ = arena
+    cells = np.pad(cells, 60)                        # room beyond the walls: outside the window
+    origin = (origin[0] - 60 * res, origin[1] - 60 * res)
+    sm = SensorModel()
+    sm.set_map(cells, origin, res)
+    f = sm.field
+    assert f.window[2] * f.window[3] < cells.size
+    dist = ndimage.distance_transform_edt(cells <= 0).astype(np.float32) * np.float32(res)
+    norm = sm.z_hit / (np.sqrt(2 * np.pi) * sm.sigma_hit)
+    ll = np.square(dist) * np.float32(-0.5 / sm.sigma_hit ** 2)
+    ll = np.log(np.exp(ll) * np.float32(norm) + np.float32(sm.z_rand / sm.max_range))
+    rows, cols = np.mgrid[-2:cells.shape[0] + 2, -2:cells.shape[1] + 2]
+    xy = np.stack([origin[0] + (cols.ravel() + 0.5) * res, origin[1] + (rows.ravel() + 0.5) * res], axis=1)
+    want = np.pad(ll, 2, constant_values=np.float32(f.far)).ravel()
+    assert np.array_equal(f.lookup(xy, "nearest"), want.astype(np.float64))
+    assert np.allclose(f.lookup(xy, "bilinear"), want, atol=1e-5)
 
 
 def test_benchmark_rows():
