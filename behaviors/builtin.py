@@ -160,7 +160,10 @@ def register(registry: Registry) -> None:
         Param("max_goal_distance", "float", 1.5, "m", "farthest a goal may be from its frontier", minimum=0.0),
         Param("size_weight", "float", 0.25, "m/m", "metres of travel one metre of frontier is worth", minimum=0.0),
         Param("blacklist_radius", "float", 0.25, "m", "a goal this close to a place already tried is skipped",
-              minimum=0.0)),
+              minimum=0.0),
+        Param("views", "int", 2, "", "view points tried for one frontier before it is given up", minimum=1),
+        Param("pocket_area", "float", 0.25, "m^2", "no second view of a frontier in front of an enclosed unknown "
+              "pocket smaller than this", minimum=0.0)),
         reads={"map": "/map", "pose": "/pose"}, writes={"goal": "/frontier_goal"},
         doc="Pick the best reachable frontier (distance and size) and write its goal point; FAILURE when "
             "no reachable frontier is left."))

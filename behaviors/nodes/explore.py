@@ -21,7 +21,7 @@ from py_trees.common import Status
 
 from hal.messages import Pose2D
 from plugins.control import MotionController, MotionParams
-from plugins.exploration import find_frontiers, reachable_goals
+from plugins.exploration import find_frontiers, hidden_area, reachable_goals
 from plugins.planning import Planner
 
 from .base import DrivingLeaf, Leaf
@@ -29,6 +29,8 @@ from .motion import limits_from, resolve_pose
 
 BLACKLIST_KEY = "/frontier_blacklist"
 MISSES_KEY = "/frontier_misses"
+VIEWS_KEY = "/frontier_views"          # cells of the frontiers whose view points were tried
+TARGET_KEY = "/frontier_target"        # cells of the frontier the current goal is for
 
 
 def _map_of(leaf: Leaf):
@@ -40,19 +42,23 @@ def _map_of(leaf: Leaf):
 
 class FindFrontier(Leaf):
     """Pick the best frontier of the map and write where to go to see it: the reachable place
-    nearest to it (plugins.exploration.reachable_goals), skipping places already tried."""
+    nearest to it (plugins.exploration.reachable_goals) that is not a place already tried. A
+    frontier still there after the robot stood at its view point gets the next one (a wall's
+    end hid the room behind it), up to `views` of them; unless the unknown space behind it is a
+    pocket the map encloses, smaller than `pocket_area` (the inside of a box)."""
 
     def update(self) -> Status:
         grid, pose = _map_of(self), self.read("pose")
         if grid is None or pose is None:
             return self.fail("no map or pose yet")
         frontiers = find_frontiers(grid.cells, grid.origin, grid.resolution, min_length=self.params["min_length"])
-        goals = reachable_goals(grid.cells, grid.origin, grid.resolution, frontiers, (pose.x, pose.y),
-                                clearance=self.params["clearance"], max_distance=self.params["max_goal_distance"])
         banned = self.ctx.blackboard.get(BLACKLIST_KEY, [])
         radius = self.params["blacklist_radius"]
-        candidates = [(f, g) for f, g, _ in goals
-                      if all(math.hypot(g[0] - b[0], g[1] - b[1]) > radius for b in banned)]
+        goals = reachable_goals(grid.cells, grid.origin, grid.resolution, frontiers, (pose.x, pose.y),
+                                clearance=self.params["clearance"], max_distance=self.params["max_goal_distance"],
+                                avoid=banned, avoid_radius=radius)
+        candidates = [(f, g) for f, g, _ in goals if self._worth_a_view(grid, f)
+                      and all(math.hypot(g[0] - b[0], g[1] - b[1]) > radius for b in banned)]
         if not candidates:
             self.feedback_message = (f"no reachable frontier left ({len(frontiers)} frontiers, {len(goals)} with a "
                                      f"reachable view point, {len(banned)} places tried)")
@@ -62,11 +68,30 @@ class FindFrontier(Leaf):
         best, goal = min(candidates, key=lambda fg: math.hypot(fg[1][0] - pose.x, fg[1][1] - pose.y)
                          - weights * fg[0].size_m)
         self.write("goal", Pose2D(pose.utime, float(goal[0]), float(goal[1]), 0.0))
+        self.ctx.blackboard.set(TARGET_KEY, _cell_set(best))
         self.feedback_message = (f"frontier of {best.size_m:.2f} m, go to ({goal[0]:.2f}, {goal[1]:.2f}); "
                                  f"{len(candidates)} candidates")
         self.ctx.event(self.path, "frontier_chosen", goal=[round(float(v), 3) for v in goal],
                        size_m=round(float(best.size_m), 3), candidates=len(candidates))
         return Status.SUCCESS
+
+    def _worth_a_view(self, grid, frontier) -> bool:
+        """Whether to (still) go and look at `frontier`: not yet seen from `views` view points,
+        and a second look only when more than `pocket_area` of unknown space lies behind it."""
+        # A frontier is the one seen before while it keeps a cell of it: one the view revealed
+        # nothing of keeps them all, one it pushed back is a new frontier.
+        cells = _cell_set(frontier)
+        seen = sum(1 for v in self.ctx.blackboard.get(VIEWS_KEY, []) if not cells.isdisjoint(v))
+        if seen == 0:
+            return True
+        if seen >= self.params["views"]:
+            return False
+        (area,) = hidden_area(grid.cells, grid.resolution, [frontier])
+        return area > self.params["pocket_area"]
+
+
+def _cell_set(frontier) -> frozenset:
+    return frozenset(map(tuple, frontier.cells.tolist()))
 
 
 class BlacklistFrontier(Leaf):
@@ -88,6 +113,9 @@ class BlacklistFrontier(Leaf):
             banned = list(bb.get(BLACKLIST_KEY, []))
             banned.append((goal.x, goal.y))
             bb.set(BLACKLIST_KEY, banned)
+            target = bb.get(TARGET_KEY)
+            if target is not None:
+                bb.set(VIEWS_KEY, [*bb.get(VIEWS_KEY, []), target])
             why = "reached" if reached else f"not reached in {misses[key]} tries"
             self.feedback_message = f"({goal.x:.2f}, {goal.y:.2f}) {why}; {len(banned)} places done"
             self.ctx.event(self.path, "frontier_done", goal=[round(goal.x, 3), round(goal.y, 3)], reached=reached)

@@ -5,6 +5,10 @@ wedge of lidar rays). `reachable_goals` looks at the robot's side instead: the f
 keep `clearance` from every obstacle and unknown cell and are connected to the robot through such
 cells (the planner's own notion of reachable), and for each frontier picks the one nearest to it,
 if it lies within `max_distance`. Going there shows the frontier from closer.
+
+Places already visited (`avoid`, with `avoid_radius`) are no view point: a frontier still there
+after the robot stood at its nearest view point (a wall's end hid it) gets the next one, from
+another side, until none within `max_distance` is left.
 """
 
 from __future__ import annotations
@@ -16,9 +20,11 @@ from plugins.mapping.distance import distance_to_zero
 
 
 def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clearance: float,
-                    max_distance: float = 1.5) -> list[tuple[object, tuple[float, float], float]]:
+                    max_distance: float = 1.5, avoid=(), avoid_radius: float = 0.0
+                    ) -> list[tuple[object, tuple[float, float], float]]:
     """[(frontier, goal (x, y) [m], distance goal -> frontier [m])] for every frontier with a
-    reachable goal. cells: int8 log-odds (H, W); frontiers: `find_frontiers` results."""
+    reachable goal. cells: int8 log-odds (H, W); frontiers: `find_frontiers` results; avoid:
+    (x, y) [m] places no goal may lie within `avoid_radius` [m] of."""
     cells = np.asarray(cells)
     h, w = cells.shape
     ox, oy = origin
@@ -45,6 +51,13 @@ def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clear
     lut[1:] = marks[zero_r, zero_c]
     owner = lut[lab]
     idx = np.flatnonzero(reach.ravel())
+    if len(avoid) and len(idx):
+        r, c = np.divmod(idx, w)
+        x, y = ox + (c + 0.5) * resolution, oy + (r + 0.5) * resolution
+        keep = np.ones(len(idx), bool)
+        for ax, ay in avoid:
+            keep &= np.hypot(x - ax, y - ay) > avoid_radius
+        idx = idx[keep]
     if len(idx) == 0:
         return []
     o = owner.ravel()[idx]
@@ -59,6 +72,26 @@ def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clear
             continue
         r, c = divmod(int(idx[i]), w)
         out.append((frontiers[k], (ox + (c + 0.5) * resolution, oy + (r + 0.5) * resolution), float(dd[i])))
+    return out
+
+
+def hidden_area(cells, resolution: float, frontiers) -> list[float]:
+    """For each frontier, the area [m^2] of the unknown space behind it: the 4-connected
+    components of unknown cells (log-odds 0) its cells belong to; `inf` when one of them reaches
+    the grid's edge (open to the unexplored world). A small finite area is a pocket enclosed by
+    the map, such as the inside of a box seen through its opening."""
+    unknown = (np.asarray(cells) == 0).astype(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(unknown, connectivity=4, ltype=cv2.CV_32S)
+    h, w = unknown.shape
+    x, y, bw, bh = (stats[:, k] for k in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
+    open_edge = (x == 0) | (y == 0) | (x + bw == w) | (y + bh == h)
+    area = np.where(open_edge, np.inf, stats[:, cv2.CC_STAT_AREA] * resolution ** 2)
+    out = []
+    for f in frontiers:
+        fc = np.asarray(f.cells)
+        ids = np.unique(labels[fc[:, 1], fc[:, 0]])
+        ids = ids[ids > 0]
+        out.append(float(area[ids].sum()) if ids.size else 0.0)
     return out
 
 

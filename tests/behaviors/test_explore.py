@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -58,3 +59,15 @@ def test_maze_explore_maps_a_generated_maze_and_comes_home(tmp_path, seed):
     print(f"\nmaze:seed={seed}: {s['status']} in {s['sim_time_s']:.0f} s, coverage {s['coverage']['fraction']:.3f}, "
           f"home error {s['home_error_m']:.3f} m")
     assert s["expectations"]["passed"], s["expectations"]["failures"]
+
+
+def test_a_room_hidden_behind_a_wall_end_is_explored_from_a_second_view_point():
+    # Maze event, 2 x 2 maze, seed 1: the first view point of the big frontier is beside the
+    # inner wall's end, from where the room behind it stays hidden; the frontier is still there
+    # when the robot arrives. It must go to a second view point, not declare the maze explored.
+    from behaviors.compete.episode import Episode, file_sha256, run_episode
+    mission = "missions/maze_explore.yaml"
+    r = run_episode(Episode(event="maze", mission=str(Path(mission).resolve()),
+                            mission_sha256=file_sha256(mission), world="maze:rows=2,cols=2", seed=1, traces="none"))
+    assert r["status"] == "SUCCESS", r["reason"]
+    assert r["metrics"]["coverage"] >= 0.95 and r["success"], r["failures"]

@@ -17,6 +17,8 @@ from plugins.exploration import (
     explored_fraction,
     find_frontiers,
     frontier_score,
+    hidden_area,
+    reachable_goals,
 )
 
 FREE, WALL = -60, 90
@@ -225,6 +227,35 @@ def test_score_prefers_near_then_long_frontiers_and_rejects_unreachable_ones():
     assert frontier_score(right, robot, path_length=2.0) == pytest.approx(2.0 - 0.25 * right.size_m)
     assert frontier_score(right, robot, path_length=math.inf) == math.inf
     assert best_frontier([], robot) is None
+
+
+def test_a_frontier_gets_another_view_point_once_the_nearest_was_tried():
+    g = room()
+    g[10:20, 30] = FREE                                   # a door in the right wall
+    frontiers = find_frontiers(g, ORIGIN, RES)
+    robot = xy(10, 15)
+    ((f, first, d1),) = reachable_goals(g, ORIGIN, RES, frontiers, robot, clearance=0.1)
+    ((_, second, d2),) = reachable_goals(g, ORIGIN, RES, frontiers, robot, clearance=0.1,
+                                         avoid=[first], avoid_radius=0.25)
+    assert math.dist(second, first) > 0.25 and d2 >= d1  # the next place, no nearer than the first
+    assert g[int((second[1] - ORIGIN[1]) / RES), int((second[0] - ORIGIN[0]) / RES)] == FREE
+    # Nothing left within max_distance of the frontier: no goal for it.
+    assert reachable_goals(g, ORIGIN, RES, frontiers, robot, clearance=0.1, max_distance=0.5,
+                           avoid=[first], avoid_radius=1.0) == []
+
+
+def test_hidden_area_tells_a_box_seen_through_its_opening_from_an_open_door():
+    g = room()
+    g[10:20, 30] = FREE                                   # a door: the unknown world beyond
+    g[24:30, 10:18] = WALL                                # a box, 8 x 6 cells, open on its top side
+    g[25:29, 11:17] = 0                                   # its inside never seen ...
+    g[24, 11:17] = FREE                                   # ... but for its opening (row 24)
+    g[23, 11:17] = FREE
+    frontiers = find_frontiers(g, ORIGIN, RES, min_length=0.2)
+    areas = {tuple(np.round(f.centroid, 2)): a for f, a in zip(frontiers, hidden_area(g, RES, frontiers))}
+    door, box = sorted(areas, key=lambda c: -c[0])       # the door is the right-most
+    assert areas[door] == math.inf
+    assert areas[box] == pytest.approx(4 * 6 * RES ** 2)
 
 
 def test_explored_fraction():
