@@ -490,7 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("target", choices=["sim", "runner", "slam", "planning", "vision", "compete", "serial", "viewer"],
                    help="what to measure")
     p.add_argument("--mission", default=None, help="bench viewer: the mission (default missions/maze_explore.yaml)")
-    p.add_argument("--quick", action="store_true", help="bench vision: a 32-frame sweep")
+    p.add_argument("--quick", action="store_true", help="bench vision: a 72-frame sweep and smaller scene and clutter sets (~12 s)")
     p.add_argument("--backend", action="append", choices=["apriltag", "opencv"], help="bench vision: backends")
     p.add_argument("--seed", type=int, default=0, help="bench vision: seed of the sweep")
     p.add_argument("--data", default=None, help="bench planning: folder of the course's A* grids (default ../shared/data/botlab/astar)")
@@ -540,4 +540,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # `python -m behaviors.cli`: run the importable module's main, so that the modules which
+    # import `behaviors.cli` (UsageError, emit) and this one share one set of classes.
+    from behaviors.cli import main as _main
+    sys.exit(_main())
