@@ -1,6 +1,6 @@
 # Two commands for a fresh machine (see README.md):
 #   make demo   set up .venv, install botlab, run the speed-run mission in the drive_maze arena (sim)
-#   make test   run the test suite
+#   make test   run the test suite (first adding the `cluster` extra, Ray, for the Ray engine's test)
 VENV ?= .venv
 PYTHON ?= python3
 BIN := $(VENV)/bin
@@ -13,10 +13,16 @@ $(VENV)/.installed: pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $@
 
+# The tests also cover `botlab compete --cluster` on a local Ray cluster: Ray (an 80 MB wheel)
+# is installed for them, not for the demo.
+$(VENV)/.cluster: $(VENV)/.installed
+	$(BIN)/python -m pip install --quiet -e '.[dev,cluster]'
+	touch $@
+
 demo: $(VENV)/.installed
 	$(BIN)/botlab run missions/speed_run.yaml --out runs/demo
 
-test: $(VENV)/.installed
+test: $(VENV)/.cluster
 	$(BIN)/python -m pytest
 
 bench: $(VENV)/.installed
