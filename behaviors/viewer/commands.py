@@ -15,11 +15,8 @@ from .server import is_loopback
 
 
 def usage_error(message: str) -> Exception:
-    """behaviors.cli's UsageError (one line, exit 2), of the copy that is running: `python -m
-    behaviors.cli` runs the module as __main__, and its `except UsageError` catches only its own."""
-    main = sys.modules.get("__main__")
-    if getattr(getattr(main, "__spec__", None), "name", None) == "behaviors.cli":
-        return main.UsageError(message)
+    """behaviors.cli's UsageError (one line, exit 2). (`python -m behaviors.cli` too runs the
+    importable module's main, so this is the class its `except` catches.)"""
     from behaviors.cli import UsageError
     return UsageError(message)
 
