@@ -13,6 +13,8 @@ another side, until none within `max_distance` is left.
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -26,22 +28,27 @@ def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clear
     reachable goal. cells: int8 log-odds (H, W); frontiers: `find_frontiers` results; avoid:
     (x, y) [m] places no goal may lie within `avoid_radius` [m] of."""
     cells = np.asarray(cells)
-    h, w = cells.shape
     ox, oy = origin
+    # Work on the free cells' bounding box grown by 2 cells (it holds every frontier cell, and
+    # the ring of non-free cells that bounds every distance): a map is mostly unknown.
+    r0, c0, h, w = _free_window(cells, 2)
+    if h == 0 or not frontiers:
+        return []
+    cells = cells[r0:r0 + h, c0:c0 + w]
     free_known = cells.astype(np.int16) < 0
     # Distance [m] of each cell to the nearest occupied or unknown cell.
     d = distance_to_zero(free_known.astype(np.uint8)) * resolution
     safe = (d > clearance).astype(np.uint8)
     _, comp = cv2.connectedComponents(safe, connectivity=4)
-    rc, cc = int((robot_xy[1] - oy) / resolution), int((robot_xy[0] - ox) / resolution)
+    rc, cc = int((robot_xy[1] - oy) / resolution) - r0, int((robot_xy[0] - ox) / resolution) - c0
     label = _label_near(comp, rc, cc, int(0.3 / resolution) + 1)
-    if label == 0 or not frontiers:
+    if label == 0:
         return []
     reach = comp == label
     marks = np.zeros((h, w), np.int32)
     for k, f in enumerate(frontiers):
         fc = np.asarray(f.cells)
-        marks[fc[:, 1], fc[:, 0]] = k + 1
+        marks[fc[:, 1] - r0, fc[:, 0] - c0] = k + 1
     # Distance of every cell to the nearest frontier cell, and which frontier that is.
     dist, lab = cv2.distanceTransformWithLabels((marks == 0).astype(np.uint8), cv2.DIST_L2, 5,
                                                 labelType=cv2.DIST_LABEL_PIXEL)
@@ -53,7 +60,7 @@ def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clear
     idx = np.flatnonzero(reach.ravel())
     if len(avoid) and len(idx):
         r, c = np.divmod(idx, w)
-        x, y = ox + (c + 0.5) * resolution, oy + (r + 0.5) * resolution
+        x, y = ox + (c + c0 + 0.5) * resolution, oy + (r + r0 + 0.5) * resolution
         keep = np.ones(len(idx), bool)
         for ax, ay in avoid:
             keep &= np.hypot(x - ax, y - ay) > avoid_radius
@@ -71,8 +78,23 @@ def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clear
         if k < 0 or dd[i] > max_distance:
             continue
         r, c = divmod(int(idx[i]), w)
-        out.append((frontiers[k], (ox + (c + 0.5) * resolution, oy + (r + 0.5) * resolution), float(dd[i])))
+        out.append((frontiers[k], (ox + (c + c0 + 0.5) * resolution, oy + (r + r0 + 0.5) * resolution),
+                    float(dd[i])))
     return out
+
+
+def _free_window(cells: np.ndarray, margin: int) -> tuple[int, int, int, int]:
+    """(row0, col0, rows, cols): the bounding box of the free cells (log-odds < 0) grown by
+    `margin` cells and clipped to the map; (0, 0, 0, 0) when nothing is free."""
+    free = cells < 0
+    rows = np.flatnonzero(free.any(axis=1))
+    if rows.size == 0:
+        return 0, 0, 0, 0
+    cols = np.flatnonzero(free.any(axis=0))
+    h, w = cells.shape
+    r0, c0 = max(int(rows[0]) - margin, 0), max(int(cols[0]) - margin, 0)
+    r1, c1 = min(int(rows[-1]) + margin + 1, h), min(int(cols[-1]) + margin + 1, w)
+    return r0, c0, r1 - r0, c1 - c0
 
 
 def hidden_area(cells, resolution: float, frontiers) -> list[float]:
@@ -80,16 +102,21 @@ def hidden_area(cells, resolution: float, frontiers) -> list[float]:
     components of unknown cells (log-odds 0) its cells belong to; `inf` when one of them reaches
     the grid's edge (open to the unexplored world). A small finite area is a pocket enclosed by
     the map, such as the inside of a box seen through its opening."""
-    unknown = (np.asarray(cells) == 0).astype(np.uint8)
+    cells = np.asarray(cells)
+    # On the free cells' bounding box grown by 2: outside it all is unknown and reaches the
+    # map's edge, so a component touching the box's border is open as one touching the edge.
+    r0, c0, h, w = _free_window(cells, 2)
+    if h == 0:
+        return [math.inf] * len(frontiers)
+    unknown = (cells[r0:r0 + h, c0:c0 + w] == 0).astype(np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(unknown, connectivity=4, ltype=cv2.CV_32S)
-    h, w = unknown.shape
     x, y, bw, bh = (stats[:, k] for k in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
     open_edge = (x == 0) | (y == 0) | (x + bw == w) | (y + bh == h)
     area = np.where(open_edge, np.inf, stats[:, cv2.CC_STAT_AREA] * resolution ** 2)
     out = []
     for f in frontiers:
         fc = np.asarray(f.cells)
-        ids = np.unique(labels[fc[:, 1], fc[:, 0]])
+        ids = np.unique(labels[fc[:, 1] - r0, fc[:, 0] - c0])
         ids = ids[ids > 0]
         out.append(float(area[ids].sum()) if ids.size else 0.0)
     return out

@@ -100,8 +100,26 @@ class PlanResult:
 class _MapProducts:
     """What the planner derives from one map: distances, traversable mask, costs, components."""
 
-    __slots__ = ("key", "cells_ref", "cells_copy", "shape", "origin", "resolution", "distance_m",
-                 "obstacle", "traversable", "trav_flat", "extra", "labels", "prepare_us")
+    # The arrays cover `window` = (row0, col0, rows, cols) of the map only: the bounding box of
+    # the cells that are not obstacles, grown by one cell. Outside it every cell is an obstacle
+    # (with unknown counted as one, a map is mostly that), at distance 0, not traversable.
+    __slots__ = ("key", "cells_ref", "cells_copy", "shape", "origin", "resolution", "window", "distance_m",
+                 "obstacle", "traversable", "trav_flat", "extra", "labels", "prepare_us", "full")
+
+    def inside(self, cell) -> tuple | None:
+        """A map cell (row, col) in window coordinates, or None outside the window."""
+        r, c = cell[0] - self.window[0], cell[1] - self.window[1]
+        return (r, c) if 0 <= r < self.window[2] and 0 <= c < self.window[3] else None
+
+    def whole(self, name: str, fill) -> np.ndarray:
+        """Product `name` over the whole map (the window's values, `fill` outside it)."""
+        if name not in self.full:
+            part = getattr(self, name)
+            out = np.full(self.shape, fill, dtype=part.dtype)
+            r0, c0, h, w = self.window
+            out[r0:r0 + h, c0:c0 + w] = part
+            self.full[name] = out
+        return self.full[name]
 
 
 class Planner:
@@ -155,17 +173,17 @@ class Planner:
     @property
     def distance_m(self) -> np.ndarray | None:
         """float32 (H, W) obstacle distance [m] of the current map (None before any map)."""
-        return None if self._products is None else self._products.distance_m
+        return None if self._products is None else self._products.whole("distance_m", 0.0)
 
     @property
     def traversable(self) -> np.ndarray | None:
         """bool (H, W): cells farther than robot_radius from every obstacle (None before any map)."""
-        return None if self._products is None else self._products.traversable
+        return None if self._products is None else self._products.whole("traversable", False)
 
     @property
     def labels(self) -> np.ndarray | None:
         """int32 (H, W): 4-connected component of each traversable cell (0 = not traversable)."""
-        return None if self._products is None else self._products.labels
+        return None if self._products is None else self._products.whole("labels", 0)
 
     def _prepare(self, cells, origin, resolution, version) -> bool:
         arr = np.asarray(cells)
@@ -191,7 +209,13 @@ class Planner:
         p.shape = arr.shape
         p.origin = (ox, oy)
         p.resolution = res
+        p.full = {}
         obstacle = obstacle_mask(arr, self.unknown_is_obstacle, self.occupied_threshold)
+        p.window = _free_window(obstacle)
+        r0, c0, hh, ww = p.window
+        obstacle = obstacle[r0:r0 + hh, c0:c0 + ww]
+        # Exact in the window: the ring of obstacles around its free cells holds the nearest
+        # obstacle of each; where it meets the map's edge, beyond is no obstacle, as on the map.
         d_cells = distance_cells(obstacle)
         p.obstacle = obstacle
         p.distance_m = d_cells * np.float32(res)
@@ -201,7 +225,7 @@ class Planner:
         _, labels = cv2.connectedComponents(trav_u8, connectivity=4, ltype=cv2.CV_32S)
         p.labels = labels
         p.extra = self._extra(p.distance_m)
-        workspace(arr.size)                              # the search's work arrays, ready
+        workspace(hh * ww)                               # the search's work arrays, ready
         p.prepare_us = (self._clock() - t0) / 1000.0
         self._products = p
         return True
@@ -248,19 +272,20 @@ class Planner:
             return fail(START_OFF_MAP)
         if g_cell is None:
             return fail(GOAL_OFF_MAP)
-        if p.obstacle[s_cell]:
+        s_in, g_in = p.inside(s_cell), p.inside(g_cell)      # None: outside the window, an obstacle
+        if s_in is None or p.obstacle[s_in]:
             return fail(START_IN_OBSTACLE)
-        if p.obstacle[g_cell]:
+        if g_in is None or p.obstacle[g_in]:
             return fail(GOAL_IN_OBSTACLE)
-        if not p.traversable[s_cell]:
+        if not p.traversable[s_in]:
             return fail(START_IN_CLEARANCE)
-        if not p.traversable[g_cell]:
+        if not p.traversable[g_in]:
             return fail(GOAL_IN_CLEARANCE)
-        if p.labels[s_cell] != p.labels[g_cell]:
+        if p.labels[s_in] != p.labels[g_in]:
             return fail(UNREACHABLE)
-        h, w = p.shape
-        s = s_cell[0] * w + s_cell[1]
-        g = g_cell[0] * w + g_cell[1]
+        r0, c0, h, w = p.window
+        s = s_in[0] * w + s_in[1]
+        g = g_in[0] * w + g_in[1]
         use_extra = self.cost_form != "none" and self.cost_weight > 0.0
         path, _, _, cost, expanded = workspace(h * w).search(p.trav_flat, p.extra, use_extra, h, w, s, g, True)
         if path.size == 0:                      # cannot happen when the components agree
@@ -272,6 +297,7 @@ class Planner:
             keep = collinear_indices(rc[:, 0], rc[:, 1])
         else:
             keep = np.arange(rc.shape[0])
+        rc = rc + np.array([r0, c0], dtype=rc.dtype)             # back to map cells
         res = p.resolution
         ox, oy = p.origin
         pts = [(sx, sy)]
@@ -307,6 +333,21 @@ class Planner:
         if 0 <= row < p.shape[0] and 0 <= col < p.shape[1]:
             return (row, col)
         return None
+
+
+def _free_window(obstacle: np.ndarray) -> tuple[int, int, int, int]:
+    """(row0, col0, rows, cols): the bounding box of the non-obstacle cells grown by one cell,
+    clipped to the map; the whole map when that saves little."""
+    h, w = obstacle.shape
+    rows = np.flatnonzero(~obstacle.all(axis=1))
+    if rows.size == 0:
+        return 0, 0, h, w
+    cols = np.flatnonzero(~obstacle.all(axis=0))
+    r0, r1 = max(int(rows[0]) - 1, 0), min(int(rows[-1]) + 2, h)
+    c0, c1 = max(int(cols[0]) - 1, 0), min(int(cols[-1]) + 2, w)
+    if (r1 - r0) * (c1 - c0) > 0.5 * h * w:
+        return 0, 0, h, w
+    return r0, c0, r1 - r0, c1 - c0
 
 
 def plan(cells, origin, resolution: float, start, goal, robot_radius: float = 0.1,

@@ -313,3 +313,23 @@ def test_speed_on_the_course_grid(capsys):
         print(f"\nfind_frontiers on 800x800: maze-sized known area {t_maze:.2f} ms; "
               f"whole grid free/half known {t_full:.2f} ms with clearance + reachability, "
               f"{t_bare:.2f} ms without ({len(fs_full)} frontiers)")
+
+
+def test_goals_and_hidden_areas_of_a_map_inside_much_unknown_are_those_of_the_map_alone():
+    # reachable_goals and hidden_area work on the known part of the map only.
+    g = room()
+    g[10:20, 30] = FREE
+    g[24:30, 10:18] = WALL
+    g[25:29, 11:17] = 0
+    g[23:25, 11:17] = FREE
+    big = np.zeros((300, 260), np.int8)
+    big[100:140, 120:180] = g
+    big_origin = (ORIGIN[0] - 120 * RES, ORIGIN[1] - 100 * RES)
+    robot = xy(10, 15)
+    small_f = find_frontiers(g, ORIGIN, RES, min_length=0.2)
+    big_f = find_frontiers(big, big_origin, RES, min_length=0.2)
+    small = reachable_goals(g, ORIGIN, RES, small_f, robot, clearance=0.1, avoid=[robot], avoid_radius=0.2)
+    large = reachable_goals(big, big_origin, RES, big_f, robot, clearance=0.1, avoid=[robot], avoid_radius=0.2)
+    assert [(np.round(goal, 9).tolist(), d) for _, goal, d in large] == \
+        [(np.round(goal, 9).tolist(), d) for _, goal, d in small]
+    assert hidden_area(big, RES, big_f) == hidden_area(g, RES, small_f)

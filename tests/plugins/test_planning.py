@@ -411,3 +411,27 @@ def test_collinear_indices():
     rows = [0, 1, 2, 3, 3, 3, 4]
     cols = [0, 1, 2, 3, 4, 5, 6]
     assert collinear_indices(rows, cols).tolist() == [0, 3, 5, 6]
+
+
+def test_a_map_inside_much_unknown_plans_as_the_map_alone():
+    # The planner works on the known part of a map only (the rest is obstacle): the same room
+    # inside a large unknown grid must give the same path, cell for cell, shifted.
+    rng = np.random.default_rng(4)
+    room = np.full((40, 50), -20, np.int8)
+    room[0, :] = room[-1, :] = room[:, 0] = room[:, -1] = 90
+    room[rng.random(room.shape) < 0.04] = 90
+    room[3:8, 3:8] = room[32:37, 42:47] = -20          # room around the start and the goal
+    big = np.zeros((400, 300), np.int8)
+    big[200:240, 100:150] = room
+    res = 0.05
+    small = Planner(robot_radius=0.05).plan(room, (0.0, 0.0), res, (0.275, 0.275), (2.225, 1.725))
+    large_planner = Planner(robot_radius=0.05)
+    large = large_planner.plan(big, (-5.0, -10.0), res, (-5.0 + 5.275, -10.0 + 10.275),
+                               (-5.0 + 7.225, -10.0 + 11.725))
+    assert small.ok and large.ok
+    assert np.array_equal(large.cells, small.cells + [200, 100])
+    assert large.cost == pytest.approx(small.cost) and large.expanded == small.expanded
+    assert large_planner.traversable.shape == big.shape and large_planner.traversable[:200].sum() == 0
+    start = (-5.0 + 5.275, -10.0 + 10.275)
+    for goal, reason in (((-4.9, -9.9), "goal in an obstacle"), ((99.0, 0.0), "goal off the map")):
+        assert large_planner.plan(big, (-5.0, -10.0), res, start, goal).reason == reason
