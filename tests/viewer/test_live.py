@@ -74,8 +74,9 @@ def wait_for(predicate, timeout=15.0, what="condition"):
     raise AssertionError(f"timed out waiting for {what}")
 
 
-async def read_frames(url: str, n: int, abort: bool):
-    """Connect, read `n` frames, then leave: abruptly (transport torn down) or politely."""
+async def read_frames(url: str, n: int, abort: bool, on_hello=None):
+    """Connect, read `n` frames, then leave: abruptly (transport torn down) or politely.
+    `on_hello()` is called once the server has greeted the page."""
     frames, hello = [], None
     session = aiohttp.ClientSession()
     ws = await session.ws_connect(url.replace("http", "ws", 1) + "ws")
@@ -84,6 +85,8 @@ async def read_frames(url: str, n: int, abort: bool):
             msg = json.loads((await ws.receive(timeout=10)).data)
             if msg["type"] == "hello":
                 hello = msg
+                if on_hello is not None:
+                    on_hello()
             elif msg["type"] == "frame":
                 frames.append(msg)
     finally:
@@ -101,10 +104,14 @@ def test_a_page_that_comes_and_goes_leaves_the_mission_exactly_as_without_one(mi
 
     def drive(viewer):
         asyncio.run(read_frames(viewer.url, 1, abort=True))                 # one page, torn down at once
-        post(viewer, "resume")
-        seen["hello"], seen["frames"] = asyncio.run(read_frames(viewer.url, 5, abort=True))   # another, mid-run
+        # Another, there when the run resumes (so the run cannot end before it connects) and
+        # torn down mid-run.
+        seen["hello"], seen["frames"] = asyncio.run(read_frames(viewer.url, 5, abort=True,
+                                                                on_hello=lambda: post(viewer, "resume")))
 
-    with LiveViewer(port=0, paused=True) as viewer:
+    # Frames at up to 200 a second: the 6 s of sim run in well under a second of wall time, and
+    # the page must have its 5 frames before the run ends.
+    with LiveViewer(port=0, paused=True, rate_hz=200.0) as viewer:
         viewed = run_driven(mission, tmp_path / "viewed", viewer, drive)
     hello, frames = seen["hello"], seen["frames"]
     assert hello["mode"] == "live" and len(hello["tree"]) == len(frames[-1]["nodes"])
