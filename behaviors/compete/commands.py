@@ -24,6 +24,10 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 DEFAULT_SEEDS = "1-10"
 BENCH_WORLD = "maze:rows=2,cols=2"
 BENCH_TARGET_SPEEDUP = 1.8
+#: `bench compete` runs its episodes in this many rounds, the worker counts taking turns (1, 2
+#: then 2, 1: a steady drift of the host's speed falls on both alike). Each round ends with a
+#: tail in which a worker idles, so more rounds would cost the pool more than they balance.
+BENCH_ROUNDS = 2
 
 
 def add_parsers(sub) -> None:
@@ -170,6 +174,55 @@ def cmd_report(args) -> int:
 
 # --------------------------------------------------------------------------- bench compete
 
+#: The peer of `bench compete`: a fixed pure-Python loop (the interpreter work an episode is
+#: mostly made of, with no memory traffic and no I/O), in one process, then in N at once. Its
+#: speedup is what this machine's cores give any CPU-bound Python work: on a virtual machine
+#: whose cores are hyperthreads of one physical core, well under N.
+_REFERENCE_LOOP = "x = 0\nfor i in range(12_000_000):\n    x += i * i % 7\n"
+
+
+class _KeptOpen:
+    """An engine whose pool outlives one `run_batch` (the bench's rounds): started once, closed
+    by `shut()` (or at once on Ctrl-C)."""
+
+    def __init__(self, engine):
+        self.engine, self.started = engine, False
+
+    def __getattr__(self, name):
+        return getattr(self.engine, name)
+
+    def start(self) -> None:
+        if not self.started:
+            self.engine.start()
+            self.started = True
+
+    def close(self, cancel: bool = False) -> None:
+        if cancel:
+            self.shut(cancel=True)
+
+    def shut(self, cancel: bool = False) -> None:
+        if self.started:
+            self.engine.close(cancel=cancel)
+            self.started = False
+
+
+def reference_scaling(n: int) -> dict:
+    """Wall time [s] of the reference loop in 1 process and in `n` processes at once, and the
+    throughput ratio n * t1 / tn."""
+    import subprocess
+    import time
+
+    def timed(k: int) -> float:
+        t0 = time.monotonic()
+        procs = [subprocess.Popen([sys.executable, "-c", _REFERENCE_LOOP]) for _ in range(k)]
+        for proc in procs:
+            proc.wait()
+        return time.monotonic() - t0
+
+    t1, tn = timed(1), timed(n)
+    return {"processes": n, "one_s": round(t1, 3), "all_s": round(tn, 3), "speedup": round(n * t1 / tn, 3)}
+
+
 def cmd_bench_compete(args) -> int:
     """Throughput of the maze event with 1 worker, then 2 (or `--workers`), in the same run;
     their ratio, and whether every episode's outcome is the same under both."""
@@ -181,29 +234,50 @@ def cmd_bench_compete(args) -> int:
     mission = Path("missions/maze_explore.yaml")
     if not mission.exists():                 # run from elsewhere: the checkout's own
         mission = Path(__file__).resolve().parents[2] / "missions" / "maze_explore.yaml"
+    # The episodes in rounds, the worker counts taking turns (first in one round, last in the
+    # next), each count's pool kept open from round to round: the cores' speed drifts with the
+    # host's other load, and turns spread that drift over every count alike.
+    rounds = max(1, min(BENCH_ROUNDS, episodes))
+    bounds = [round(episodes * k / rounds) for k in range(rounds + 1)]
     try:
-        plan = plan_batch("maze", str(mission), worlds=[world], seeds=f"1-{episodes}", traces="none")
+        plans = [plan_batch("maze", str(mission), worlds=[world], seeds=f"{a + 1}-{b}", traces="none")
+                 for a, b in zip(bounds, bounds[1:]) if b > a]
     except PlanError as e:
         return _fail(args, "\n".join(e.problems))
     show = sys.stderr.isatty() and not args.json
-    runs, outcomes = [], []
     load0 = os.getloadavg()
+    # The peer before and after the runs.
+    peers = [reference_scaling(max(counts))] if len(counts) > 1 else []
+    pools = {n: _KeptOpen(LocalPool(n)) for n in counts}
+    walls = {n: 0.0 for n in counts}
+    results = {n: [] for n in counts}
     with tempfile.TemporaryDirectory(prefix="botlab-bench-compete-") as tmp:
-        for n in counts:
-            cpu0 = os.times()
-            done = run_batch(plan, Path(tmp) / f"w{n}", LocalPool(n), progress=show)
-            cpu1 = os.times()
-            wall = done["wall_time_s"]
-            k = max(len(done["results"]), 1)
-            runs.append({"workers": n, "episodes": done["ran"], "wall_time_s": wall,
-                         "episodes_per_min": round(60 * done["ran"] / wall, 2),
-                         "episode_wall_mean_s": round(sum(r.get("wall_time_s") or 0 for r in done["results"]) / k, 3),
-                         "episode_cpu_mean_s": round(sum(r.get("cpu_time_s") or 0 for r in done["results"]) / k, 3),
-                         "workers_cpu_s": round(cpu1.children_user + cpu1.children_system
-                                                - cpu0.children_user - cpu0.children_system, 2),
-                         "successes": sum(1 for r in done["results"] if r.get("success")),
-                         "errors": done["errors"]})
-            outcomes.append({r["id"]: outcome(r) for r in done["results"]})
+        try:
+            for k, plan in enumerate(plans):
+                for n in (counts if k % 2 == 0 else counts[::-1]):
+                    done = run_batch(plan, Path(tmp) / f"w{n}" / f"r{k}", pools[n], progress=show)
+                    walls[n] += done["wall_time_s"]
+                    results[n] += done["results"]
+                    if done["interrupted"]:
+                        return EXIT_INTERRUPTED
+        finally:
+            for pool in pools.values():
+                pool.shut()
+    runs, outcomes = [], []
+    for n in counts:
+        rs, wall = results[n], walls[n]
+        k = max(len(rs), 1)
+        runs.append({"workers": n, "episodes": len(rs), "wall_time_s": round(wall, 3),
+                     "episodes_per_min": round(60 * len(rs) / wall, 2) if wall else None,
+                     "episode_wall_mean_s": round(sum(r.get("wall_time_s") or 0 for r in rs) / k, 3),
+                     "episode_cpu_mean_s": round(sum(r.get("cpu_time_s") or 0 for r in rs) / k, 3),
+                     "successes": sum(1 for r in rs if r.get("success")),
+                     "errors": sum(1 for r in rs if r.get("status") == "ERROR")})
+        outcomes.append({r["id"]: outcome(r) for r in rs})
+    if peers:
+        peers.append(reference_scaling(max(counts)))
+    peer = ({"processes": peers[0]["processes"], "runs": peers,
+             "speedup": round(sum(p["speedup"] for p in peers) / len(peers), 3)} if peers else None)
     load1 = os.getloadavg()
     base = runs[0]["episodes_per_min"]
     for r in runs:
@@ -226,14 +300,22 @@ def cmd_bench_compete(args) -> int:
                "differences": differences,
                "target_speedup": BENCH_TARGET_SPEEDUP,
                "speedup": runs[-1]["speedup"] if len(runs) > 1 else None,
+               "reference": peer,
                "load_average_before": [round(v, 2) for v in load0], "load_average_after": [round(v, 2) for v in load1],
-               "note": "throughput counts worker start-up; other load on the machine lowers the speedup"}
+               "rounds": len(plans),
+               "note": "throughput counts worker start-up; the worker counts take turns over the rounds; "
+                       "other load on the machine lowers the speedup (see the reference)"}
     human = [f"bench compete: maze on {world}, {episodes} episodes, {os.cpu_count()} cores "
              f"(load average {load0[0]:.2f} before, {load1[0]:.2f} after)"]
     for r in runs:
         human.append(f"  {r['workers']} worker(s): {r['wall_time_s']:.1f} s, {r['episodes_per_min']:.1f} episodes/min, "
                      f"speedup {r['speedup']:.2f}x; {r['episode_cpu_mean_s']:.2f} s CPU per episode "
                      f"(CPU-bound speedup {r['cpu_bound_speedup']:.2f}x); {r['successes']}/{r['episodes']} succeeded")
+    if peer:
+        human.append(f"  peer, a pure-Python loop: {peer['processes']} processes at once give "
+                     f"{peer['speedup']:.2f}x the throughput of one (before the runs "
+                     f"{peers[0]['speedup']:.2f}x, after {peers[-1]['speedup']:.2f}x): what these cores give "
+                     "any CPU-bound Python")
     human.append(f"  per-episode outcomes identical across worker counts: {'yes' if same else 'NO'}; "
                  f"target speedup >= {BENCH_TARGET_SPEEDUP}x")
     if args.json:

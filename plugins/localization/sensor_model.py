@@ -9,10 +9,11 @@ over the beams of
 where `dist` [m] is the distance from the end point to the nearest occupied cell
 (exact Euclidean, `plugins.mapping.distance`), N the Gaussian density and
 z_max = max_range. The report's course code finds the nearest cell by a breadth-first search
-around each end point; here the whole field of log-likelihoods is computed once per map
-(recomputed only when the map's version has advanced by `refresh_versions`, or its geometry
-changed), so a beam costs one lookup (`interpolation="nearest"`) or a bilinear blend of four
-(`"bilinear"`, the default). End points off the map score as "far from everything".
+around each end point; here the field of log-likelihoods is computed once per map, on the
+window around the occupied cells where it differs from the floor (`LikelihoodField`), and
+recomputed only when the map's version has advanced by `refresh_versions` or its geometry
+changed, so a beam costs one lookup (`interpolation="nearest"`) or a bilinear blend of four
+(`"bilinear"`, the default). End points off the window score as "far from everything".
 
 Beams: every `beam_stride`-th ray of the scan (1 = all), skipping rays with range 0 (no return),
 below `min_range` or above `max_range`. The end points are computed once per scan in the robot
