@@ -35,6 +35,8 @@ from ..messages import (
 )
 from ..robot import Clock, HalError, NotConnectedError, Robot
 
+#: With `realtime`, how far [s] the sim may fall behind wall time before pacing starts afresh.
+MAX_PACE_LAG_S = 0.25
 OPTIONS = ("world", "seed", "dt", "substeps", "camera_rate", "realtime", "robot", "lidar", "imu", "forklift")
 
 
@@ -112,6 +114,7 @@ class SimRobot(Robot):
         self._frame = None
         self._next_frame = 0.0
         self._wall_start = time.monotonic()
+        self._pace_start = self._wall_start       # realtime pacing: sim time t is due at _pace_start + t
         self.true_path: list[tuple[float, float, float]] = [self.sim.true_pose()]
         self.odometry_path: list[tuple[float, float, float]] = [world.start.as_tuple()]
         self.camera_frames = 0
@@ -160,9 +163,13 @@ class SimRobot(Robot):
         o = sim.odometry_state
         self.odometry_path.append((o.x, o.y, o.theta))
         if self.realtime:
-            lag = sim.time - (time.monotonic() - self._wall_start)
+            lag = sim.time - (time.monotonic() - self._pace_start)
             if lag > 0:
                 time.sleep(lag)
+            elif lag < -MAX_PACE_LAG_S:
+                # Behind wall time (the run was paused in the viewer, or the CPU is too slow):
+                # go on at real speed from here; a burst to catch up is what a robot cannot do.
+                self._pace_start = time.monotonic() - sim.time
 
     def _sim(self) -> sim2d.Simulator:
         if self.sim is None or self._closed:

@@ -186,3 +186,25 @@ def test_camera_frames_arrive_at_the_configured_rate_and_carry_intrinsics():
         assert frame.image.shape == (480, 640, 3) and frame.image.dtype == np.uint8
         assert frame.K.shape == (3, 3)
         assert abs(robot.summary()["camera_frames"] - 50) <= 1
+
+
+def test_realtime_pacing_goes_on_at_real_speed_after_a_pause():
+    # A run paused in the viewer (or a CPU too slow for a while) leaves the sim behind wall
+    # time; it must not then race through the missed seconds, as a real robot could not.
+    import time
+
+    from hal.backends.sim import SimRobot
+    robot = SimRobot(world="empty", seed=1, realtime=True)      # the backend alone: its pacing
+    robot.connect()
+    try:
+        dt = robot.info.period
+        for _ in range(30):                               # past the first lidar scans (compiled once)
+            robot.step()
+        time.sleep(1.0)                                   # the pause: 50 periods
+        t0 = time.monotonic()
+        for _ in range(25):
+            robot.step()
+        # paced: 25 periods (0.5 s); racing to catch up: 25 steps of CPU (a few ms here)
+        assert time.monotonic() - t0 >= 20 * dt
+    finally:
+        robot.close()
