@@ -430,6 +430,14 @@ def diagnose(backend: str = "mbot", port: str | None = None, lidar_port: str | N
             raise UsageError("\n".join(e.problems)) from None
         needs = mission_requirements(mission)
     robot_options = {k: v for k, v in (mission.robot if mission else {}).items() if k != "backend"}
+    if mission is None and sets:
+        # No mission: only robot options mean something (the world, the ports, the servos).
+        given = parse_sets(sets)
+        others = sorted(k for k in given if k != "robot")
+        if others:
+            raise UsageError(f"--set {others[0]}=...: a mission parameter needs --mission M "
+                             "(without one, only robot.* options apply)")
+        robot_options.update(given.get("robot") or {})
     checks: list[Check] = []
     if backend == "sim":
         import sim2d

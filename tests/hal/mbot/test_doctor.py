@@ -122,3 +122,12 @@ def test_doctor_reads_the_camera_and_checks_its_calibration_size(capsys, tmp_pat
     assert code == 1 and cam["status"] == "fail"
     assert cam["data"]["width"] == 64 and cam["data"]["height"] == 48 and cam["data"]["fps"] > 5
     assert "is for 640x480 images, not 64x48" in cam["detail"]
+
+
+def test_doctor_without_a_mission_takes_robot_options_and_refuses_mission_parameters(capsys):
+    assert main(["doctor", "--backend", "sim", "--set", "robot.world=maze_small"]) == 0
+    assert "world maze_small" in capsys.readouterr().out
+    assert main(["doctor", "--backend", "sim", "--set", "robot.world=nosuch"]) == 2
+    assert "nosuch: no built-in world" in capsys.readouterr().err
+    assert main(["doctor", "--backend", "sim", "--set", "speed=2"]) == 2
+    assert "needs --mission" in capsys.readouterr().err
