@@ -237,10 +237,11 @@ def register(registry: Registry) -> None:
     add(NodeSpec("find_crate", "leaf", vision.FindCrate, (
         Param("tag_id", "int", -1, "", "the crate's tag id; -1: the nearest crate seen", minimum=-1),
         Param("turn_rate", "float", 0.5, "rad/s", "search turn rate", minimum=0.05, maximum=3.0)),
-        reads={"crates": "/crates", "pose": "/pose"}, optional_reads={"skip": "/stack"},
+        reads={"crates": "/crates", "pose": "/pose"}, optional_reads={"skip": "/stack", "face": "/face"},
         writes={"target": "/target_crate"},
         doc="Turn on the spot until a crate (not on the stack) is known; write its id. FAILURE after a "
-            "full turn without."))
+            "full turn without. With role `face` remapped to a pose (a lookout's), the turn goes the short "
+            "way to that pose's heading first."))
     add(NodeSpec("crate_lookout", "leaf", vision.CrateLookout, (
         Param("distance", "float", 0.55, "m", "how far from the obstacle to look from", minimum=0.2, maximum=2.0),
         Param("max_extent", "float", 0.35, "m", "largest obstacle that may be a crate", minimum=0.05),

@@ -37,7 +37,7 @@ subtrees:
                             - crate_lookout: {}
                             - plan_path: {robot_radius: $radius, remap: {goal: /lookout}}
                             - follow_plan: {robot_radius: $radius, max_speed: $speed, tolerance: 0.08}
-                  - find_crate: {}
+                  - find_crate: {remap: {face: /lookout}}        # the short way round to the obstacle first
   pick:
     retry:
       attempts: 3

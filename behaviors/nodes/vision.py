@@ -68,12 +68,20 @@ def _standoff(crate, distance: float, crate_size: float):
 class FindCrate(DrivingLeaf):
     """Turn on the spot until a crate (`tag_id`, or any when -1) is on role `crates` and not on
     role `skip` (the stack, by default); write its id to role `target` (the nearest of those
-    known). FAILURE after a full turn (plus a margin) without one."""
+    known). FAILURE after a full turn (plus a margin) without one. When role `face` holds a
+    pose (a lookout's, which faces the obstacle to look at), the turn starts the short way
+    round towards its heading: the tag, if on that side, shows within a fraction of the turn."""
 
     def initialise(self) -> None:
         self._start = None
         self._turned = 0.0
         self._last_theta = None
+        self._direction = 1.0
+        face = self.read("face")
+        pose = self.read("pose")
+        if face is not None and pose is not None:
+            if math.remainder(face.theta - pose.theta, 2 * math.pi) < 0:
+                self._direction = -1.0
 
     def update(self) -> Status:
         crates = self.read("crates") or {}
@@ -95,7 +103,7 @@ class FindCrate(DrivingLeaf):
         if self._turned > 2 * math.pi + 0.5:
             self.robot.stop()
             return self.fail(f"no crate {'' if want < 0 else want} seen in a full turn".replace("  ", " "))
-        self.robot.drive(0.0, self.params["turn_rate"])
+        self.robot.drive(0.0, self._direction * self.params["turn_rate"])
         self.feedback_message = f"looking for a crate: turned {self._turned:.2f} rad"
         return Status.RUNNING
 
