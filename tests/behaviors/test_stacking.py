@@ -96,3 +96,28 @@ def test_place_on_sets_the_carried_crate_on_another(tmp_path):
     placed = [e for e in s["events"] if e["kind"] == "placed"]
     assert placed and placed[0]["level"] == 1
     assert s["collisions"] == 0 and s["dockings"] >= 1
+
+
+def test_find_crate_turns_the_short_way_round_to_the_lookouts_heading():
+    # After a drive to a lookout, the search turn starts towards the obstacle the lookout faces.
+    import math
+
+    import hal
+    from behaviors.nodes.base import NodeBuild, RunContext
+    from behaviors.nodes.vision import FindCrate
+    from hal.messages import Pose2D
+    keys = {"crates": "/crates", "pose": "/pose", "skip": "/stack", "face": "/lookout", "target": "/target_crate"}
+    for face_theta, sign in ((-1.5, -1.0), (1.5, 1.0), (None, 1.0)):      # none: the default way
+        with hal.connect("sim", world="empty", seed=1) as robot:
+            ctx = RunContext(robot=robot, clock=robot.clock)
+            ctx.blackboard.set("/crates", {})
+            ctx.blackboard.set("/pose", Pose2D(0, 0.0, 0.0, 0.0))
+            if face_theta is not None:
+                ctx.blackboard.set("/lookout", Pose2D(0, 0.5, 0.5, face_theta))
+            node = FindCrate(NodeBuild("find", "find_crate", {"tag_id": -1, "turn_rate": 0.5}, keys, [], "find"))
+            node.setup(context=ctx)
+            for _ in range(25):
+                node.tick_once()
+                robot.step()
+            turned = math.remainder(robot.inner.sim.true_pose()[2], 2 * math.pi)
+            assert turned * sign > 0.2, (face_theta, turned)
