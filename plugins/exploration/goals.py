@@ -18,7 +18,7 @@ import math
 import cv2
 import numpy as np
 
-from plugins.mapping.distance import distance_to_zero
+from plugins.mapping.distance import bounding_box, distance_to_zero
 
 
 def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clearance: float,
@@ -86,15 +86,7 @@ def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clear
 def _free_window(cells: np.ndarray, margin: int) -> tuple[int, int, int, int]:
     """(row0, col0, rows, cols): the bounding box of the free cells (log-odds < 0) grown by
     `margin` cells and clipped to the map; (0, 0, 0, 0) when nothing is free."""
-    free = cells < 0
-    rows = np.flatnonzero(free.any(axis=1))
-    if rows.size == 0:
-        return 0, 0, 0, 0
-    cols = np.flatnonzero(free.any(axis=0))
-    h, w = cells.shape
-    r0, c0 = max(int(rows[0]) - margin, 0), max(int(cols[0]) - margin, 0)
-    r1, c1 = min(int(rows[-1]) + margin + 1, h), min(int(cols[-1]) + margin + 1, w)
-    return r0, c0, r1 - r0, c1 - c0
+    return bounding_box(cells < 0, margin=margin) or (0, 0, 0, 0)
 
 
 def hidden_area(cells, resolution: float, frontiers) -> list[float]:

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from plugins.mapping.distance import distance_to_zero
+from plugins.mapping.distance import bounding_box, distance_to_zero
 
 INTERPOLATIONS = ("nearest", "bilinear")
 
@@ -126,19 +126,10 @@ class LikelihoodField:
     def _window(self, occupied: np.ndarray, reach: float) -> tuple[int, int, int, int]:
         """(row0, col0, rows, cols): the occupied cells' bounding box grown by `reach` [m] and
         aligned to `ALIGN` cells, clipped to the map; one cell when nothing is occupied."""
-        rows = np.flatnonzero(occupied.any(axis=1))
-        if rows.size == 0:
-            return 0, 0, 1, 1
-        cols = np.flatnonzero(occupied.any(axis=0))
         if not math.isfinite(reach):
-            return 0, 0, self.shape[0], self.shape[1]
-        m = int(math.ceil(reach / self.resolution)) + 1
-        a = self.ALIGN
-        r0 = max(0, (int(rows[0]) - m) // a * a)
-        c0 = max(0, (int(cols[0]) - m) // a * a)
-        r1 = min(self.shape[0], -(-(int(rows[-1]) + 1 + m) // a) * a)
-        c1 = min(self.shape[1], -(-(int(cols[-1]) + 1 + m) // a) * a)
-        return r0, c0, r1 - r0, c1 - c0
+            return (0, 0, *self.shape) if occupied.any() else (0, 0, 1, 1)
+        window = bounding_box(occupied, margin=int(math.ceil(reach / self.resolution)) + 1, align=self.ALIGN)
+        return window if window is not None else (0, 0, 1, 1)
 
     def same_geometry(self, shape, origin, resolution: float) -> bool:
         """Whether a map of this shape, origin [m] and resolution [m] lies on the same grid."""

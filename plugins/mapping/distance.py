@@ -15,11 +15,27 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
-__all__ = ["distance_cells", "distance_to_zero"]
+__all__ = ["bounding_box", "distance_cells", "distance_to_zero"]
 
 #: Above this distance [cells] OpenCV's one-ulp noise could move d**2 by half an integer
 #: (relative 1.2e-7 x d**2 >= 0.25 near d = 1440): such grids go to scipy's exact transform.
 _ROUNDING_SAFE_CELLS = 1400.0
+
+
+def bounding_box(mask: np.ndarray, margin: int = 0, align: int = 1) -> tuple[int, int, int, int] | None:
+    """(row0, col0, rows, cols): the bounding box of the True cells of the 2D `mask`, grown by
+    `margin` cells, its edges moved out to multiples of `align`, clipped to the mask; None when
+    no cell is True. The windows the plugins work on (a map is mostly unknown) come from here."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    h, w = mask.shape
+    r0 = max(0, (int(rows[0]) - margin) // align * align)
+    c0 = max(0, (int(cols[0]) - margin) // align * align)
+    r1 = min(h, -(-(int(rows[-1]) + 1 + margin) // align) * align)
+    c1 = min(w, -(-(int(cols[-1]) + 1 + margin) // align) * align)
+    return r0, c0, r1 - r0, c1 - c0
 
 
 def distance_to_zero(src: np.ndarray) -> np.ndarray:
@@ -51,14 +67,11 @@ def distance_cells(targets: np.ndarray) -> np.ndarray:
     # and the box grown by one cell holds the nearest target of every cell inside: clamping
     # a farther target onto the ring around the box only brings it nearer. So a map that is
     # mostly unknown (an obstacle to a planner) costs only its known part.
-    rows = np.flatnonzero(~targets.all(axis=1))
     out = np.zeros(targets.shape, dtype=np.float32)
-    if rows.size == 0:
+    window = bounding_box(~targets, margin=1)
+    if window is None:
         return out
-    cols = np.flatnonzero(~targets.all(axis=0))
-    h, w = targets.shape
-    r0, r1 = max(int(rows[0]) - 1, 0), min(int(rows[-1]) + 2, h)
-    c0, c1 = max(int(cols[0]) - 1, 0), min(int(cols[-1]) + 2, w)
-    box = targets[r0:r1, c0:c1]
-    out[r0:r1, c0:c1] = distance_to_zero(np.where(box, np.uint8(0), np.uint8(1)))
+    r0, c0, h, w = window
+    box = targets[r0:r0 + h, c0:c0 + w]
+    out[r0:r0 + h, c0:c0 + w] = distance_to_zero(np.where(box, np.uint8(0), np.uint8(1)))
     return out

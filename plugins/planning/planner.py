@@ -43,6 +43,7 @@ import cv2
 import numpy as np
 
 from hal.messages import Pose2D
+from plugins.mapping.distance import bounding_box
 
 from .astar import MAX_EXTRA, collinear_indices, path_rows_cols, shortcut_indices, workspace
 from .distance import distance_cells, obstacle_mask
@@ -339,15 +340,10 @@ def _free_window(obstacle: np.ndarray) -> tuple[int, int, int, int]:
     """(row0, col0, rows, cols): the bounding box of the non-obstacle cells grown by one cell,
     clipped to the map; the whole map when that saves little."""
     h, w = obstacle.shape
-    rows = np.flatnonzero(~obstacle.all(axis=1))
-    if rows.size == 0:
+    window = bounding_box(~obstacle, margin=1)
+    if window is None or window[2] * window[3] > 0.5 * h * w:
         return 0, 0, h, w
-    cols = np.flatnonzero(~obstacle.all(axis=0))
-    r0, r1 = max(int(rows[0]) - 1, 0), min(int(rows[-1]) + 2, h)
-    c0, c1 = max(int(cols[0]) - 1, 0), min(int(cols[-1]) + 2, w)
-    if (r1 - r0) * (c1 - c0) > 0.5 * h * w:
-        return 0, 0, h, w
-    return r0, c0, r1 - r0, c1 - c0
+    return window
 
 
 def plan(cells, origin, resolution: float, start, goal, robot_radius: float = 0.1,
