@@ -57,8 +57,9 @@ class FindFrontier(Leaf):
         goals = reachable_goals(grid.cells, grid.origin, grid.resolution, frontiers, (pose.x, pose.y),
                                 clearance=self.params["clearance"], max_distance=self.params["max_goal_distance"],
                                 avoid=banned, avoid_radius=radius)
-        candidates = [(f, g) for f, g, _ in goals if self._worth_a_view(grid, f)
-                      and all(math.hypot(g[0] - b[0], g[1] - b[1]) > radius for b in banned)]
+        # (reachable_goals already keeps every goal `radius` away from the places tried.)
+        worth = self._worth_a_view(grid, [f for f, _, _ in goals])
+        candidates = [(f, g) for (f, g, _), ok in zip(goals, worth) if ok]
         if not candidates:
             self.feedback_message = (f"no reachable frontier left ({len(frontiers)} frontiers, {len(goals)} with a "
                                      f"reachable view point, {len(banned)} places tried)")
@@ -75,19 +76,19 @@ class FindFrontier(Leaf):
                        size_m=round(float(best.size_m), 3), candidates=len(candidates))
         return Status.SUCCESS
 
-    def _worth_a_view(self, grid, frontier) -> bool:
-        """Whether to (still) go and look at `frontier`: not yet seen from `views` view points,
-        and a second look only when more than `pocket_area` of unknown space lies behind it."""
+    def _worth_a_view(self, grid, frontiers) -> list[bool]:
+        """For each frontier, whether to (still) go and look at it: not yet seen from `views`
+        view points, and a second look only when more than `pocket_area` of unknown space lies
+        behind it."""
         # A frontier is the one seen before while it keeps a cell of it: one the view revealed
         # nothing of keeps them all, one it pushed back is a new frontier.
-        cells = _cell_set(frontier)
-        seen = sum(1 for v in self.ctx.blackboard.get(VIEWS_KEY, []) if not cells.isdisjoint(v))
-        if seen == 0:
-            return True
-        if seen >= self.params["views"]:
-            return False
-        (area,) = hidden_area(grid.cells, grid.resolution, [frontier])
-        return area > self.params["pocket_area"]
+        views = self.ctx.blackboard.get(VIEWS_KEY, [])
+        cells = [_cell_set(f) for f in frontiers]
+        seen = [sum(1 for v in views if not c.isdisjoint(v)) for c in cells]
+        again = [f for f, n in zip(frontiers, seen) if 0 < n < self.params["views"]]
+        areas = iter(hidden_area(grid.cells, grid.resolution, again) if again else [])
+        return [n == 0 or (n < self.params["views"] and next(areas) > self.params["pocket_area"])
+                for n in seen]
 
 
 def _cell_set(frontier) -> frozenset:
