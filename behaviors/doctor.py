@@ -222,13 +222,18 @@ def _holders(port: str) -> list[str]:
     return out
 
 
+def _port(port: str | None, find) -> tuple[str | None, str, tuple]:
+    """(path, how it was found, notes): the given port, or what `find()` (a port finder of the
+    mbot backend) chooses."""
+    if port:
+        return port, "given", ()
+    choice = find()
+    return choice.path, choice.how, tuple(choice.notes)
+
+
 def check_pico_port(port: str | None) -> tuple[Check, str | None]:
     from hal.backends.mbot import find_pico_port
-    if port:
-        path, how, notes = port, "given", ()
-    else:
-        choice = find_pico_port()
-        path, how, notes = choice.path, choice.how, choice.notes
+    path, how, notes = _port(port, find_pico_port)
     if path is None:
         return Check("pico_port", "fail", "no MBot found: " + "; ".join(notes)), None
     if not os.path.exists(path):
@@ -310,11 +315,7 @@ def check_lidar(port: str | None, scan_seconds: float = 1.0) -> tuple[Check, boo
     from hal.mbot.rplidar import Rplidar, RplidarError, RplidarHealthError
     if port == "none":
         return Check("lidar", "skip", "--lidar-port none"), False
-    if port:
-        path, how, notes = port, "given", ()
-    else:
-        choice = find_lidar_port()
-        path, how, notes = choice.path, choice.how, choice.notes
+    path, how, notes = _port(port, find_lidar_port)
     if path is None:
         return Check("lidar", "warn", "no lidar found: " + "; ".join(notes)), False
     if not os.path.exists(path):
