@@ -73,7 +73,6 @@ class FindCrate(DrivingLeaf):
     round towards its heading: the tag, if on that side, shows within a fraction of the turn."""
 
     def initialise(self) -> None:
-        self._start = None
         self._turned = 0.0
         self._last_theta = None
         self._direction = 1.0
