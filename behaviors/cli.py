@@ -269,27 +269,55 @@ def cmd_schema(args) -> int:
 
 
 # --- botlab replay -------------------------------------------------------------------------------
+def _channel_list(values: list[str] | None) -> list[str] | None:
+    names = [n for v in values or () for n in v.split(",") if n]
+    return names or None
+
+
 def cmd_replay(args) -> int:
-    from .replay import replay
-    summary = replay(args.log, args.out, slam=args.slam, map_path=args.map, particles=args.particles,
-                     robot=args.robot, truth_channel=args.truth_channel, progress=False if args.json else None)
+    from .replay import ReplayError, replay
+    if args.particles < 1:
+        raise UsageError(f"--particles {args.particles}: must be at least 1")
+    if args.seed < 0:
+        raise UsageError(f"--seed {args.seed}: must be a non-negative integer")
+    if not Path(args.log).is_file():
+        raise UsageError(f"{args.log}: no such log file")
+    try:
+        summary = replay(args.log, args.out, slam=args.slam, map_path=args.map, particles=args.particles,
+                         robot=args.robot, truth_channel=args.truth_channel, seed=args.seed,
+                         progress=False if args.json else None, channels=_channel_list(args.channels),
+                         ignore=_channel_list(args.ignore))
+    except ReplayError as e:
+        raise UsageError(str(e)) from None
     ls = summary["log_summary"]
     warnings = ls.get("warnings", {})
+
     def count(v):
         return v.get("decoded", v.get("events")) if isinstance(v, dict) else v
 
     lines = [f"{args.log}: " + ", ".join(f"{ch} {count(v)}" for ch, v in ls.get("channels", {}).items())]
+    roles = {k: v for k, v in summary["roles"].items() if v}
+    lines.append(f"  {summary['generation']} messages, robot {summary['profile']}; read "
+                 + ", ".join(f"{k} from {v}" for k, v in roles.items()))
+    for w in summary["clock_warnings"]:
+        lines.append(f"  clock: {w}")
     if any(warnings.values()) if isinstance(warnings, dict) else warnings:
         lines.append(f"  skipped: {warnings}")
-    if "note" in summary:
-        lines.append(f"  {summary['note']}")
+    for p in summary.get("problems", ()):
+        lines.append(f"  cannot replay: {p}")
+    if "reference" in summary:
+        r = summary["reference"]
+        lines.append(f"  reference: {r['channel']} ({r['kind']})")
     if "ate" in summary:
         a = summary["ate"]
         lines.append(f"  {summary['slam']}: trajectory error RMS {a['rms']:.4f} m, mean {a['mean']:.4f}, "
                      f"median {a['median']:.4f}, std {a['std']:.4f}, min {a['min']:.4f}, max {a['max']:.4f}")
-    lines.append(f"  wrote {Path(args.out) / 'summary.json'}")
+    if "ate_dead_reckoning" in summary:
+        lines.append(f"  dead reckoning: trajectory error RMS {summary['ate_dead_reckoning']['rms']:.4f} m")
+    lines.append(f"  {summary['scans']} scans in {summary['wall_time_s']:.2f} s wall "
+                 f"({summary['cpu_time_s']:.2f} s CPU); wrote {Path(args.out) / 'summary.json'}")
     emit(args, summary, "\n".join(lines))
-    return EXIT_OK
+    return EXIT_FAILED if summary.get("problems") else EXIT_OK
 
 
 # --- botlab astar-test ---------------------------------------------------------------------------
@@ -437,8 +465,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--slam", default="full", choices=["full", "mapping", "localization", "none"])
     p.add_argument("--map", default=None, help=".map file (localization)")
     p.add_argument("--particles", type=int, default=1000)
-    p.add_argument("--robot", default=None, help="robot profile: mbot_classic or maebot (default: from the log)")
-    p.add_argument("--truth-channel", default=None, help="reference pose channel (default GROUND_TRUTH_POSE)")
+    p.add_argument("--robot", default=None,
+                   help="robot profile: mbot_classic, maebot or maebot_eecs467 (default: from the log)")
+    p.add_argument("--truth-channel", default=None,
+                   help="reference pose channel (default: GROUND_TRUTH_POSE, TRUE_POSE, MAEBOT_POSE, a "
+                        "motion-capture channel, then SLAM_POSE: the first the log has)")
+    p.add_argument("--channels", action="append", default=None, metavar="A,B",
+                   help="read only these channels (repeatable)")
+    p.add_argument("--ignore", action="append", default=None, metavar="CHANNEL",
+                   help="leave this channel out, as if the log did not have it (repeatable)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the particle filter (default 0)")
     p.add_argument("--out", default="runs/replay")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_replay)

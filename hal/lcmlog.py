@@ -56,6 +56,8 @@ from .messages import Encoders, Imu, LidarScan, MotorPwm, MotorVelocity, Pose2D,
 log = logging.getLogger(__name__)
 
 SYNC = 0xEDA1DA01
+#: What lcm publishes on LCM_SELF_TEST when a process opens it (not a typed message).
+LCM_SELF_TEST = b"lcm self test"
 SYNC_BYTES = b"\xed\xa1\xda\x01"
 _HEADER = struct.Struct(">Iqqii")          # sync, event number, timestamp, channel len, data len
 HEADER_SIZE = _HEADER.size                 # 28
@@ -561,10 +563,32 @@ LCM_SOURCES = {
             float left_wheel_speed; float right_wheel_speed;
         }
     """,
+    # 2014-2015 EECS 467 Maebot: the course tree's lcmtypes/ (daranday/eecs467proj3; the feedback
+    # and sensor types as in hymanc/botlab), checked against the fingerprints of a W15 log.
+    "eecs467_2014": """
+        struct maebot_laser_scan_t {
+            int64_t utime; int32_t num_ranges;
+            float ranges[num_ranges]; float thetas[num_ranges];
+            int64_t times[num_ranges]; float intensities[num_ranges];
+        }
+        struct maebot_pose_t { int64_t utime; float x; float y; float theta; }
+        struct maebot_motor_feedback_t {
+            int64_t utime; int32_t encoder_left_ticks; int32_t encoder_right_ticks;
+            int32_t motor_current_left; int32_t motor_current_right;
+            float motor_left_commanded_speed; float motor_right_commanded_speed;
+            float motor_left_actual_speed; float motor_right_actual_speed;
+        }
+        struct maebot_sensor_data_t {
+            int64_t utime; int16_t accel[3]; int16_t gyro[3]; int64_t gyro_int[3];
+            int32_t line_sensors[3]; int32_t range; boolean user_button_pressed; boolean power_button_pressed;
+        }
+        struct maebot_motor_command_t { int64_t utime; float motor_left_speed; float motor_right_speed; }
+        struct maebot_velocity_command_t { int64_t utime; float linear_velocity; float angular_velocity; }
+    """,
 }
 
 #: Generations, newest first: the order short type names resolve in.
-GENERATIONS = ("mbot_lcm_msgs", "botlab2019", "maebot2018")
+GENERATIONS = ("mbot_lcm_msgs", "botlab2019", "maebot2018", "eecs467_2014")
 
 #: Types whose fingerprint the formats reference gives but whose fields it does not
 #: (`joy_t`: "see lcmtypes"); the reader names them in its warnings instead of "unknown".
@@ -596,6 +620,29 @@ def get_type(name: "str | StructType") -> StructType:
     short = sorted({t.name for t in TYPES.values()} | set(TYPES))
     hint = difflib.get_close_matches(name, short, n=1)
     raise LcmError(f"unknown LCM type '{name}'" + (f" (did you mean '{hint[0]}'?)" if hint else ""))
+
+
+def detect_generation(channel_fingerprints: dict[str, "set[int] | Iterable[int]"]) -> str:
+    """The message generation a log was written in, from its channels and the fingerprints each
+    carried: the generation whose own types (fingerprints no other generation has) appear most,
+    then whose own channel names (in `CHANNELS`, carried only by that generation's types) appear
+    most; ties and logs with no such evidence (a lidar and a pose only) resolve to the newest."""
+    def score(gen: str) -> tuple[int, int]:
+        own_types = 0
+        own_names = 0
+        for channel, fps in channel_fingerprints.items():
+            for fp in fps:
+                owners = {t.package for t in TYPES_BY_FINGERPRINT.get(fp, ())}
+                if owners == {gen}:
+                    own_types += 1
+            names = CHANNELS.get(channel, ())
+            if names and all(n.split(".")[0] == gen for n in names):
+                own_names += 1
+        return own_types, own_names
+
+    scores = {gen: score(gen) for gen in GENERATIONS}
+    best = max(scores.values())
+    return next(gen for gen in GENERATIONS if scores[gen] == best)
 
 
 def type_names_for(fingerprint: int) -> list[str]:
@@ -663,21 +710,38 @@ CHANNELS: dict[str, tuple[str, ...]] = {
     "MAEBOT_ENCODERS": ("maebot2018.maebot_encoders_t",),
     "MAEBOT_IMU": ("maebot2018.maebot_imu_t",),
     "RPLIDAR_LASER": ("maebot2018.rplidar_laser_t",),
+    # 2014-2015 EECS 467 Maebot
+    "MAEBOT_LASER_SCAN": ("eecs467_2014.maebot_laser_scan_t",),
+    "MAEBOT_POSE": ("eecs467_2014.maebot_pose_t",),
+    "MAEBOT_MOTOR_FEEDBACK": ("eecs467_2014.maebot_motor_feedback_t",),
+    "MAEBOT_SENSOR_DATA": ("eecs467_2014.maebot_sensor_data_t",),
+    "MAEBOT_MOTOR_COMMAND": ("eecs467_2014.maebot_motor_command_t",),
+    "MAEBOT_VELOCITY_COMMAND": ("eecs467_2014.maebot_velocity_command_t",),
 }
 
 
-def resolve(channel: str | None, fingerprint: int, channels: dict | None = None) -> StructType | None:
+def resolve(channel: str | None, fingerprint: int, channels: dict | None = None,
+            generation: str | None = None) -> StructType | None:
     """The type of an event from its channel and fingerprint (None when they do not agree).
-    Without a channel, the newest type with the fingerprint."""
+    Without a channel (or on a channel not in the table), the newest type with the fingerprint.
+
+    Several generations share layouts (lidar_t = rplidar_laser_t, pose2D_t = pose_xyt_t): with
+    `generation` (a package name of GENERATIONS), a type of that generation with the same
+    fingerprint is preferred, so a 2017 log's LIDAR is `botlab2019.lidar_t`, with that
+    generation's conventions (see `to_hal`)."""
     table = CHANNELS if channels is None else channels
-    if channel is None:
-        found = TYPES_BY_FINGERPRINT.get(fingerprint)
-        return found[0] if found else None
-    for name in table.get(channel, ()):
-        t = get_type(name)
-        if t.fingerprint == fingerprint:
-            return t
-    return None
+    names = table.get(channel, ()) if channel is not None else ()
+    found = [t for t in (get_type(n) for n in names) if t.fingerprint == fingerprint]
+    if not found and (channel is None or channel not in table):
+        found = list(TYPES_BY_FINGERPRINT.get(fingerprint, ()))
+    if not found:
+        return None
+    if generation is not None and found[0].package != generation:
+        same = [t for t in found if t.package == generation] or \
+               [t for t in TYPES_BY_FINGERPRINT.get(fingerprint, ()) if t.package == generation]
+        if same:
+            return same[0]
+    return found[0]
 
 
 # =========================================================================================
@@ -724,11 +788,60 @@ _TO_HAL = {
     # raw sensor units as logged
     "maebot2018.maebot_imu_t": lambda v: Imu(int(v["utime"]), _t(v["raw_angular_velocity"]),
                                              _t(v["raw_acceleration"]), angles_rpy=_t(v["raw_orientation"])),
+    # 2014 EECS 467: encoder totals (deltas filled in by the replay backend); the motor command is
+    # a duty per wheel; the IMU's raw counts have no documented scale and are not converted.
+    "eecs467_2014.maebot_pose_t": _pose,
+    "eecs467_2014.maebot_motor_feedback_t": lambda v: Encoders(
+        int(v["utime"]), (int(v["encoder_left_ticks"]), int(v["encoder_right_ticks"]), 0), (0, 0, 0), 0),
+    "eecs467_2014.maebot_motor_command_t": lambda v: MotorPwm(
+        int(v["utime"]), (float(v["motor_left_speed"]), float(v["motor_right_speed"]), 0.0)),
+    "eecs467_2014.maebot_velocity_command_t": lambda v: Twist2D(
+        int(v["utime"]), float(v["linear_velocity"]), 0.0, float(v["angular_velocity"])),
     "mbot_lcm_msgs.mbot_motor_pwm_t": lambda v: MotorPwm(int(v["utime"]), _t(v["pwm"])),
     "mbot_lcm_msgs.mbot_motor_vel_t": lambda v: MotorVelocity(int(v["utime"]), _t(v["velocity"])),
 }
-_TO_HAL["botlab2019.lidar_t"] = _TO_HAL["mbot_lcm_msgs.lidar_t"]
-_TO_HAL["maebot2018.rplidar_laser_t"] = _TO_HAL["mbot_lcm_msgs.lidar_t"]
+
+
+def _clockwise_scan(v: dict) -> LidarScan:
+    """A scan whose `thetas` are the sensor's clockwise angles (every generation before F23: the
+    course code places a ray at pose.theta - thetas[n]) as a counter-clockwise LidarScan, rays
+    in increasing theta in [0, 2 pi) as the HAL contract has them (each ray keeps its time)."""
+    th = np.remainder(-np.asarray(v["thetas"], dtype=np.float64), 2.0 * np.pi)
+    th[th >= 2.0 * np.pi] = 0.0                 # -tiny wraps to 2 pi in float
+    order = np.argsort(th, kind="stable")
+    return LidarScan(int(v["utime"]), np.asarray(v["ranges"])[order], th[order].astype(np.float32),
+                     np.asarray(v["times"])[order], np.asarray(v["intensities"])[order])
+
+
+#: Scan types whose thetas are clockwise: the 2017-2023 botlab lidar_t (saptadeb/botLab,
+#: src/slam/moving_laser_scan.cpp: `rayPose.theta - scan.thetas[n]`), the 2015-2018 Maebot's
+#: rplidar_laser_t (tsnowak/rob550-botlab, the same), the 2014-2015 EECS 467 maebot_laser_scan_t
+#: (its driver publishes the RPLidar's raw clockwise angle). F23 on (mbot_lcm_msgs) the driver
+#: publishes 2 pi - angle: counter-clockwise.
+CLOCKWISE_SCAN_TYPES = ("botlab2019.lidar_t", "maebot2018.rplidar_laser_t", "eecs467_2014.maebot_laser_scan_t")
+for _name in CLOCKWISE_SCAN_TYPES:
+    _TO_HAL[_name] = _clockwise_scan
+
+
+#: qualified type name -> the hal.messages class `to_hal` makes of it
+HAL_CLASS_OF: dict[str, type] = {
+    **dict.fromkeys(("mbot_lcm_msgs.pose2D_t", "botlab2019.pose_xyt_t", "botlab2019.odometry_t",
+                     "maebot2018.pose_xyt_t", "maebot2018.odometry_t", "eecs467_2014.maebot_pose_t"), Pose2D),
+    **dict.fromkeys(("mbot_lcm_msgs.twist2D_t", "botlab2019.mbot_motor_command_t",
+                     "eecs467_2014.maebot_velocity_command_t"), Twist2D),
+    **dict.fromkeys(("mbot_lcm_msgs.lidar_t",) + CLOCKWISE_SCAN_TYPES, LidarScan),
+    **dict.fromkeys(("mbot_lcm_msgs.mbot_encoders_t", "botlab2019.mbot_encoder_t", "maebot2018.maebot_encoders_t",
+                     "eecs467_2014.maebot_motor_feedback_t"), Encoders),
+    **dict.fromkeys(("mbot_lcm_msgs.mbot_imu_t", "botlab2019.mbot_imu_t", "maebot2018.maebot_imu_t"), Imu),
+    **dict.fromkeys(("mbot_lcm_msgs.mbot_motor_pwm_t", "eecs467_2014.maebot_motor_command_t"), MotorPwm),
+    "mbot_lcm_msgs.mbot_motor_vel_t": MotorVelocity,
+}
+assert set(HAL_CLASS_OF) == set(_TO_HAL), "every converted type has its class"
+
+
+def hal_class(type: "str | StructType") -> type | None:
+    """The hal.messages class a type converts to (None when it has none)."""
+    return HAL_CLASS_OF.get(get_type(type).qualified_name)
 
 
 def to_hal(type: "str | StructType", value: dict):
@@ -836,7 +949,7 @@ class Message:
 
 @dataclass(frozen=True)
 class LogWarning:
-    kind: str           # resync, bad_header, truncated, short_payload, unknown_channel,
+    kind: str           # resync, bad_header, bad_length, truncated, short_payload, unknown_channel,
                         # unknown_fingerprint, wrong_type, decode_error
     offset: int
     message: str
@@ -850,6 +963,9 @@ class LogReader:
     """Read an LCM event log: `events()` (framing only), `messages()` (decoded), `summary()`.
 
     `channels`: extra or replacement channel -> type entries, e.g. {"MY_POSE": "pose2D_t"}.
+    A channel in neither table is decoded by its fingerprint alone (`by_fingerprint` names them).
+    `generation`: the message generation the log was written in (see `resolve`; None: the
+    channel table's first type that fits, newest generation first).
     Counters (`warnings`, `warning_counts`, `skipped_bytes`) describe the latest pass; each call
     of events()/messages() starts a new pass. Nothing raises on bad data; see the module doc.
     """
@@ -857,8 +973,14 @@ class LogReader:
     #: warnings beyond this many per kind are counted, not stored nor logged
     KEEP_WARNINGS = 50
 
-    def __init__(self, path, channels: dict[str, "str | Iterable[str]"] | None = None):
+    def __init__(self, path, channels: dict[str, "str | Iterable[str]"] | None = None,
+                 generation: str | None = None):
         self.path = Path(path)
+        if generation is not None and generation not in GENERATIONS:
+            hint = difflib.get_close_matches(str(generation), GENERATIONS, n=1)
+            raise LcmError(f"unknown message generation '{generation}'"
+                           + (f" (did you mean '{hint[0]}'?)" if hint else f"; generations: {', '.join(GENERATIONS)}"))
+        self.generation = generation
         self.channels = dict(CHANNELS)
         for ch, types in (channels or {}).items():
             names = (types,) if isinstance(types, (str, StructType)) else tuple(types)
@@ -868,6 +990,8 @@ class LogReader:
     def _reset(self) -> None:
         self.warnings: list[LogWarning] = []
         self.warning_counts: Counter = Counter()
+        self.by_fingerprint: set[str] = set()
+        self.self_tests = 0
         self.skipped_bytes = 0
         self.size = 0
 
@@ -963,6 +1087,17 @@ class LogReader:
                     return
                 continue
             num, ts, channel, dstart, end = ok
+            if end + 4 <= size and buf[end:end + 4] != SYNC_BYTES:
+                # No sync word where this event says it ends: when another event starts inside
+                # the span it claims, its length is damaged (a flipped bit would swallow the
+                # events behind it); resync there instead of trusting it.
+                nxt = self._next_sync(buf, pos + 1, size)
+                if 0 <= nxt < end:
+                    self.skipped_bytes += nxt - pos
+                    self._warn("bad_length", pos, f"event {num} on {channel} claims {end - pos} bytes but the "
+                                                  f"next event starts {nxt - pos} bytes in: skipped to it")
+                    pos = nxt
+                    continue
             yield Event(num, ts, channel, bytes(buf[dstart:end]), pos)
             pos = end
 
@@ -973,6 +1108,7 @@ class LogReader:
         wanted = None if channels is None else set(channels)
         self.channel_events: Counter = Counter()
         self.channel_types: dict[str, set[str]] = {}
+        self.channel_fingerprints: dict[str, set[int]] = {}
         for ev in self.events():
             self.channel_events[ev.channel] += 1
             if wanted is not None and ev.channel not in wanted:
@@ -984,6 +1120,9 @@ class LogReader:
     __iter__ = messages
 
     def _decode_event(self, ev: Event) -> Message | None:
+        if ev.channel == "LCM_SELF_TEST" and ev.data == LCM_SELF_TEST:
+            self.self_tests += 1            # lcm's own loopback check when a process starts: no message
+            return None
         fp = ev.fingerprint
         if fp is None:
             self._warn("short_payload", ev.offset, f"event {ev.number} on {ev.channel}: payload of "
@@ -991,13 +1130,18 @@ class LogReader:
             return None
         known = type_names_for(fp)
         self.channel_types.setdefault(ev.channel, set()).update(known or [f"unknown {fp:016x}"])
+        self.channel_fingerprints.setdefault(ev.channel, set()).add(fp)
         expected = self.channels.get(ev.channel)
-        if expected is None:
+        if expected is None and not TYPES_BY_FINGERPRINT.get(fp):
             what = " = ".join(known) if known else "an unknown type"
             self._warn("unknown_channel", ev.offset, f"event {ev.number}: unknown channel '{ev.channel}' "
                                                      f"(fingerprint {fp:016x}, {what}); skipped", ev.channel)
             return None
-        t = resolve(ev.channel, fp, self.channels)
+        # A channel nobody documented (OPTITRACK_CHANNEL, a team's own names) is decoded by
+        # its fingerprint alone.
+        t = resolve(ev.channel, fp, self.channels, self.generation)
+        if expected is None:
+            self.by_fingerprint.add(ev.channel)
         if t is None:
             if known:
                 self._warn("wrong_type", ev.offset, f"event {ev.number} on {ev.channel} carries "
@@ -1054,6 +1198,8 @@ class LogReader:
             "decoded": decoded,
             "channels": channels,
             "types": dict(sorted(types.items())),
+            "generation": self.generation or detect_generation(self.channel_fingerprints),
+            "by_fingerprint": sorted(self.by_fingerprint),
             "first_utime": first_ut,
             "last_utime": last_ut,
             "duration_s": round((last_ut - first_ut) / 1e6, 6) if decoded else 0.0,
@@ -1153,5 +1299,5 @@ def read_log(path, channels: Iterable[str] | None = None) -> list[Message]:
 
 __all__ = ["CHANNELS", "DecodeError", "EncodeError", "Event", "Field", "GENERATIONS", "HAL_TYPES", "LCM_SOURCES",
            "LcmError", "LogReader", "LogWarning", "LogWriter", "Message", "StructType", "TYPES",
-           "TYPES_BY_FINGERPRINT", "UNDECODABLE_FINGERPRINTS", "decode", "encode", "from_hal", "get_type",
-           "parse_lcm", "read_log", "resolve", "to_hal", "type_names_for"]
+           "TYPES_BY_FINGERPRINT", "UNDECODABLE_FINGERPRINTS", "decode", "detect_generation", "encode",
+           "from_hal", "get_type", "hal_class", "parse_lcm", "read_log", "resolve", "to_hal", "type_names_for"]

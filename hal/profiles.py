@@ -6,6 +6,12 @@ Figures from `shared/reference/botlab_data_formats.md` section (g):
 |----------------|--------------------------|--------------------------|-----------|--------------------|
 | `mbot_classic` | radius 0.04185 m         | 0.07786 m                | 3744      | left +, right -    |
 | `maebot`       | circumference 0.100528 m | 0.04 m (track 0.08 m)    | 1200      | both +             |
+| `maebot_eecs467` | diameter 0.032 m       | 0.04 m (track 0.08 m)    | 480       | both +             |
+
+The EECS 467 Maebot (W14-W15) is the same chassis with a 16-count encoder on a 30:1 gearbox
+(hymanc/botlab `src/botlab/odometry.c`: WHEEL_DIAMETER 0.032, TICKS_PER_REVOLUTION 16 x
+GEAR_RATIO 30, WHEEL_BASELINE 0.080; the same figures in the students' EECS 467 code). Its lidar
+sits at the robot's centre, as every course's code assumes (no offset constant exists).
 
     profile = get_profile("maebot")
     odo = EncoderOdometry(profile)
@@ -82,7 +88,21 @@ MAEBOT = RobotProfile(
     encoder_channel="MAEBOT_ENCODERS",
 )
 
-PROFILES: dict[str, RobotProfile] = {p.name: p for p in (MBOT_CLASSIC, MAEBOT)}
+MAEBOT_EECS467 = RobotProfile(
+    name="maebot_eecs467",
+    description="EECS 467 Maebot (2014-2015): wheel diameter 0.032 m, wheelbase 0.08 m, 16 x 30 = 480 ticks/rev",
+    wheel_radius=0.016,
+    base_radius=0.04,
+    ticks_per_rev=480.0,
+    encoder_polarity=(1, 1),
+    encoder_channel="MAEBOT_MOTOR_FEEDBACK",
+)
+
+PROFILES: dict[str, RobotProfile] = {p.name: p for p in (MBOT_CLASSIC, MAEBOT, MAEBOT_EECS467)}
+
+#: The robot that recorded each message generation's logs (hal.lcmlog.GENERATIONS).
+GENERATION_PROFILES = {"mbot_lcm_msgs": MBOT_CLASSIC, "botlab2019": MBOT_CLASSIC, "maebot2018": MAEBOT,
+                       "eecs467_2014": MAEBOT_EECS467}
 
 
 def get_profile(name: "str | RobotProfile") -> RobotProfile:
@@ -97,10 +117,15 @@ def get_profile(name: "str | RobotProfile") -> RobotProfile:
     raise HalError(f"unknown robot profile '{name}'{suggestion}; profiles: {', '.join(sorted(PROFILES))}")
 
 
-def profile_for(channels: Iterable[str], types: Iterable[str] = ()) -> RobotProfile:
-    """The profile that recorded a log with these channels / (qualified) type names: the Maebot
-    when its channels or types appear, else the MBot Classic."""
+def profile_for(channels: Iterable[str], types: Iterable[str] = (), generation: str | None = None) -> RobotProfile:
+    """The profile that recorded a log: the one of its message `generation` when given, else from
+    its channels / (qualified) type names: the EECS 467 Maebot for its types, the 2015-2018
+    Maebot for its channels or types, else the MBot Classic."""
+    if generation in GENERATION_PROFILES:
+        return GENERATION_PROFILES[generation]
     channels, types = set(channels), set(types)
+    if any(t.startswith("eecs467_2014.") for t in types):
+        return MAEBOT_EECS467
     if any(c.startswith("MAEBOT_") or c == "RPLIDAR_LASER" for c in channels) or \
             any(t.startswith("maebot2018.") for t in types):
         return MAEBOT

@@ -1,33 +1,42 @@
 """The `replay` backend: an LCM event log behind the Robot contract, read-only.
 
     hal.connect("replay", log="drive_maze.log")                  # as fast as possible
-    hal.connect("replay", log="convex.log", robot="maebot", rate=1.0, truth_channel="SLAM_POSE")
+    hal.connect("replay", log="convex.log", rate=1.0, truth_channel="SLAM_POSE")
 
 Options:
   log            path of the LCM log (required)
-  robot          None (chosen from the log's channels/types), "mbot_classic" or "maebot": the
-                 geometry used to compute odometry from encoders (see `hal.profiles`)
+  robot          None (the robot of the log's message generation), "mbot_classic", "maebot" or
+                 "maebot_eecs467": the geometry that turns encoder ticks into odometry (`hal.profiles`)
   rate           None: as fast as the caller steps; 1.0: paced to real time; 2.0: twice as fast
   start, end     replay window [s] from the log's first message (end None = to the end)
   dt             control period [s] (default 0.02)
-  truth_channel  the channel `ground_truth()` reads (default GROUND_TRUTH_POSE, else TRUE_POSE,
-                 when the log has one; SLAM_POSE only when named here)
-  channels       extra channel -> LCM type entries for the reader, e.g. {"MY_POSE": "pose2D_t"}
+  truth_channel  the channel `ground_truth()` reads (default: the first of `TRUTH_CHANNELS` the log
+                 has, then a motion-capture channel, then SLAM_POSE; see `reference_channel`)
+  channels       read only these channels (names; None = all)
+  ignore         leave these channels out (names), as if the log did not have them
+  channel_types  extra channel -> LCM type entries for the reader, e.g. {"MY_POSE": "pose2D_t"}
+  generation     the log's message generation (`hal.lcmlog.GENERATIONS`; default: detected)
 
-Time is the messages' own `utime` (the formats reference: event timestamps are the logger's
-receive time, and may be a replay's); a message without one (or with utime <= 0) takes the
-event timestamp shifted by the utime-timestamp offset of the message before it. Messages are
-replayed in utime order. `clock.now()` is seconds since the first replayed message's utime
-(the earliest one of the channels read), starting at `start`; each `step()` advances it by `dt`
-and makes current every message whose utime falls in the period. Messages before `start` only
-set the latest readings.
+Which channel is which (`channel`): by the HAL message its type converts to, preferring the
+course's names: the scan is the LidarScan channel (LIDAR, RPLIDAR_LASER, MAEBOT_LASER_SCAN, else the
+busiest), odometry a Pose2D channel named for odometry (MBOT_ODOMETRY, ODOMETRY), encoders and IMU
+their types' channels, velocity MBOT_VEL. Channels nobody documented are decoded by fingerprint.
 
-Readings: scan/scans (LIDAR, RPLIDAR_LASER), odometry (MBOT_ODOMETRY, ODOMETRY), velocity
-(MBOT_VEL), encoders (MBOT_ENCODERS, MAEBOT_ENCODERS), imu (MBOT_IMU, MAEBOT_IMU); camera and
-forklift are always None. When the log has encoders but no odometry channel, odometry is
-dead-reckoned from the encoders with the robot profile, as the MBot firmware does (Euler
-integration of the encoder body velocity), starting at (0, 0, 0); without MBOT_VEL, velocity is
-that encoder body velocity. Maebot encoders (totals only) get their deltas from consecutive
+Time: every channel is put on one clock first (`hal.logclock`): a channel on another machine's
+clock is shifted onto the others', a frozen or meaningless utime is re-timed from its event
+timestamps, a stray message's utime likewise; `clock_plan` holds what was done and `warnings()`
+says it, a line per channel. Then messages are replayed in utime order. `clock.now()` is seconds
+since the first replayed message (starting at `start`); each `step()` advances it by `dt` and
+makes current every message whose utime falls in the period. A gap of more than `MAX_GAP_S`
+without any message is jumped over (the clock moves to just before the next message), so a log
+that is silent for days replays in its messages' time, not step by step. Messages before `start`
+only set the latest readings.
+
+Readings: scan/scans, odometry, velocity, encoders, imu; camera and forklift are always None.
+When the log has encoders but no odometry channel, odometry is dead-reckoned from the encoders
+with the robot profile, as the MBot firmware does (Euler integration of the encoder body
+velocity), starting at (0, 0, 0); without MBOT_VEL, velocity is that encoder body velocity.
+Encoders that carry totals only (the Maebots, the 2019 botlab) get their deltas from consecutive
 readings; `encoders()` keeps the log's raw counts (see the profile's `encoder_polarity`).
 
 Commands (drive, stop, set_motor_pwm, set_wheel_velocity, set_forklift, reset_odometry) are
@@ -43,22 +52,38 @@ from __future__ import annotations
 
 import bisect
 import difflib
+import logging
+import re
 import time
+from collections import Counter
 from pathlib import Path
 
-from ..lcmlog import LogReader, Message, to_hal
+from ..lcmlog import GENERATIONS, LcmError, LogReader, Message, hal_class, to_hal
+from ..logclock import ClockPlan, plan_clocks
 from ..messages import CameraFrame, Encoders, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D, wrap_angle
 from ..profiles import EncoderOdometry, RobotProfile, get_profile, profile_for
 from ..robot import Clock, HalError, NotConnectedError, NotSupportedError, Robot
 
-OPTIONS = ("log", "robot", "rate", "start", "end", "dt", "truth_channel", "channels")
+log = logging.getLogger(__name__)
 
-SCAN_CHANNELS = ("LIDAR", "RPLIDAR_LASER")
+OPTIONS = ("log", "robot", "rate", "start", "end", "dt", "truth_channel", "channels", "ignore", "channel_types",
+           "generation")
+
+SCAN_CHANNELS = ("LIDAR", "RPLIDAR_LASER", "MAEBOT_LASER_SCAN")
 ODOMETRY_CHANNELS = ("MBOT_ODOMETRY", "ODOMETRY")
 VELOCITY_CHANNELS = ("MBOT_VEL",)
-ENCODER_CHANNELS = ("MBOT_ENCODERS", "MAEBOT_ENCODERS")
+ENCODER_CHANNELS = ("MBOT_ENCODERS", "MAEBOT_ENCODERS", "MAEBOT_MOTOR_FEEDBACK")
 IMU_CHANNELS = ("MBOT_IMU", "MAEBOT_IMU")
-TRUTH_CHANNELS = ("GROUND_TRUTH_POSE", "TRUE_POSE")
+#: Reference poses, best first: the sim's truth, the course's TRUE_POSE (motion capture or the
+#: staff's), the 2014 EECS 467 staff pose; then motion-capture channels by name; SLAM_POSE last.
+TRUTH_CHANNELS = ("GROUND_TRUTH_POSE", "TRUE_POSE", "MAEBOT_POSE")
+MOTION_CAPTURE = re.compile(r"OPTITRACK|MOCAP|VICON|MOTION_?CAPTURE|GROUND_?TRUTH|TRUTH", re.I)
+SLAM_POSE = "SLAM_POSE"
+#: Channels whose name says they are resets or commands, never a reading of the robot.
+NOT_READINGS = re.compile(r"RESET|CMD|COMMAND|REQUEST|TARGET|GOAL", re.I)
+
+#: Longest stretch of log time [s] without any message that is replayed step by step.
+MAX_GAP_S = 1.0
 
 
 class ReplayClock(Clock):
@@ -69,6 +94,18 @@ class ReplayClock(Clock):
 
     def now(self) -> float:
         return self.t
+
+
+def reference_channel(poses: dict[str, int]) -> str | None:
+    """The reference-pose channel among `poses` (channel -> messages), as `truth_channel`
+    defaults: `TRUTH_CHANNELS` in order, then motion-capture names, then SLAM_POSE."""
+    for name in TRUTH_CHANNELS:
+        if poses.get(name):
+            return name
+    mocap = sorted((n for n, k in poses.items() if k and MOTION_CAPTURE.search(n)), key=lambda n: (-poses[n], n))
+    if mocap:
+        return mocap[0]
+    return SLAM_POSE if poses.get(SLAM_POSE) else None
 
 
 class ReplayRobot(Robot):
@@ -87,26 +124,30 @@ class ReplayRobot(Robot):
         self.log_path = Path(options["log"])
         self.profile_name = options.get("robot")
         self.profile: RobotProfile | None = get_profile(self.profile_name) if self.profile_name else None
-        self.rate = options.get("rate")
-        if self.rate is not None:
-            self.rate = float(self.rate)
-            if not self.rate > 0:
-                raise HalError(f"replay option rate must be > 0 (or None), got {self.rate}")
-        self.start = float(options.get("start", 0.0) or 0.0)
-        self.end = options.get("end")
-        self.end = None if self.end is None else float(self.end)
+        self.rate = _optional_positive(options.get("rate"), "rate")
+        self.start = _finite(options.get("start", 0.0) or 0.0, "start")
+        self.end = None if options.get("end") is None else _finite(options["end"], "end")
         if self.start < 0 or (self.end is not None and self.end < self.start):
             raise HalError(f"replay window start={self.start}, end={self.end} is not 0 <= start <= end")
-        self.dt = float(options.get("dt", 0.02))
+        self.dt = _finite(options.get("dt", 0.02), "dt")
         if not 0 < self.dt <= 1.0:
             raise HalError(f"replay option dt must be in (0, 1] s, got {self.dt}")
         self.truth_option = options.get("truth_channel")
-        self.extra_channels = options.get("channels")
+        self.only = _names(options.get("channels"), "channels")
+        self.ignore = _names(options.get("ignore"), "ignore") or set()
+        self.channel_types = options.get("channel_types")
+        self.generation = options.get("generation")
+        if self.generation is not None and self.generation not in GENERATIONS:
+            hint = difflib.get_close_matches(str(self.generation), GENERATIONS, n=1)
+            raise HalError(f"replay option generation '{self.generation}' is not one of {', '.join(GENERATIONS)}"
+                           + (f" (did you mean '{hint[0]}'?)" if hint else ""))
         self.commands: list[tuple[float, str, tuple]] = []
         self._clock = ReplayClock()
         self._connected = False
         self._closed = False
         self.log_summary: dict | None = None
+        self.clock_plan: ClockPlan | None = None
+        self.gaps_skipped: list[float] = []
 
     # --- lifecycle ------------------------------------------------------------------------
     def connect(self) -> None:
@@ -114,31 +155,20 @@ class ReplayRobot(Robot):
             raise NotConnectedError("this replay robot was closed; connect a new one")
         if not self.log_path.is_file():
             raise HalError(f"replay: log file {self.log_path} not found")
-        reader = LogReader(self.log_path, channels=self.extra_channels)
-        summary = reader.summary()
-        present = {ch for ch, c in summary["channels"].items() if c["decoded"]}
+        try:
+            first = LogReader(self.log_path, channels=self.channel_types)
+            summary = first.summary()
+            if self.generation is None:
+                self.generation = summary["generation"]
+            reader = LogReader(self.log_path, channels=self.channel_types, generation=self.generation)
+            loaded = self._load(reader, summary)
+        except LcmError as e:
+            raise HalError(f"replay: {self.log_path.name}: {e}") from None
         self.log_summary = summary
         self.warnings = summary["warnings"]
-        if self.truth_option is not None:
-            if self.truth_option not in present:
-                raise HalError(f"replay: truth_channel '{self.truth_option}' has no decodable messages in "
-                               f"{self.log_path.name} (channels: {', '.join(sorted(present)) or 'none'})")
-            self.truth_channel = self.truth_option
-        else:
-            self.truth_channel = next((c for c in TRUTH_CHANNELS if c in present), None)
         if self.profile is None:
-            self.profile = profile_for(present, summary["types"])
-
-        def first(cands):
-            return next((c for c in cands if c in present), None)
-
-        self.channel = {"scan": first(SCAN_CHANNELS), "odometry": first(ODOMETRY_CHANNELS),
-                        "velocity": first(VELOCITY_CHANNELS), "encoders": first(ENCODER_CHANNELS),
-                        "imu": first(IMU_CHANNELS), "truth": self.truth_channel}
-        self.odometry_from_encoders = self.channel["odometry"] is None and self.channel["encoders"] is not None
-        self.velocity_from_encoders = self.channel["velocity"] is None and self.channel["encoders"] is not None
-        wanted = {c for c in self.channel.values() if c is not None}
-        self._queue = self._load(reader, wanted)
+            self.profile = profile_for(self.present, summary["types"], self.generation)
+        self._queue = loaded
         self._utimes = [u for u, _, _ in self._queue]
         self.t0 = self._queue[0][0] if self._queue else 0
         self._latest: dict[str, object] = {}
@@ -151,19 +181,70 @@ class ReplayRobot(Robot):
         self._wall_start = time.monotonic()
         self._connected = True
 
-    def _load(self, reader: LogReader, wanted: set[str]) -> list[tuple[int, int, Message]]:
-        """(utime, file order, message) of the channels read, sorted by utime."""
+    def _load(self, reader: LogReader, summary: dict) -> list[tuple[int, int, Message]]:
+        """The messages of the channels read, put on one clock, as (utime, file order, message)
+        sorted by utime. The clock plan looks at every channel that is not left out."""
+        counts = Counter({ch: c["decoded"] for ch, c in summary["channels"].items() if self._reads(ch)})
+        classes = {ch: hal_class(summary["channels"][ch]["type"]) for ch in counts if counts[ch]}
+        self.present = {ch for ch, n in counts.items() if n}
+        self.channel_counts = dict(counts)
+        self.channel = self._choose_channels(counts, classes)
+        wanted = {c for c in self.channel.values() if c is not None}
+        kept: list[tuple[int, Message]] = []
+        samples: dict[str, list[tuple[int, int]]] = {}
+        for msg in reader.messages():
+            ch = msg.channel
+            if not self._reads(ch):
+                continue
+            own = samples.setdefault(ch, []) if not msg.utime_from_event else None
+            if ch in wanted:
+                kept.append((-1 if own is None else len(own), msg))
+            if own is not None:
+                own.append((msg.timestamp, msg.utime))
+        self.clock_plan = plan = plan_clocks(samples)
+        for line in plan.warnings():
+            log.warning("%s: %s", self.log_path.name, line)
         out = []
-        offset = None                       # utime - timestamp of the last message with a utime
-        for i, msg in enumerate(reader.messages(wanted)):
-            ut = msg.utime
-            if msg.utime_from_event:
-                ut = msg.timestamp + (offset or 0)
-            else:
-                offset = msg.utime - msg.timestamp
-            out.append((ut, i, msg))
+        for order, (i, msg) in enumerate(kept):
+            ut = plan.retime(msg.channel, msg.timestamp, None if i < 0 else msg.utime, None if i < 0 else i)
+            out.append((ut, order, msg))
         out.sort(key=lambda e: (e[0], e[1]))
         return out
+
+    def _reads(self, channel: str) -> bool:
+        return channel not in self.ignore and (self.only is None or channel in self.only)
+
+    def _choose_channels(self, counts: Counter, classes: dict[str, type]) -> dict[str, str | None]:
+        def of(cls, preferred=(), named=None):
+            found = [c for c in counts if classes.get(c) is cls and not NOT_READINGS.search(c)]
+            for name in preferred:
+                if name in found:
+                    return name
+            if named is not None:
+                found = [c for c in found if named(c)]
+            return max(found, key=lambda c: (counts[c], c)) if found else None
+
+        poses = {c: counts[c] for c in counts if classes.get(c) is Pose2D}
+        if self.truth_option is not None:
+            if not poses.get(self.truth_option):
+                raise HalError(f"replay: truth_channel '{self.truth_option}' has no decodable pose messages in "
+                               f"{self.log_path.name} (pose channels: {', '.join(sorted(poses)) or 'none'})")
+            truth = self.truth_option
+        else:
+            truth = reference_channel(poses)
+        self.truth_channel = truth
+        odometry = of(Pose2D, ODOMETRY_CHANNELS, named=lambda c: "ODOM" in c.upper())
+        return {"scan": of(LidarScan, SCAN_CHANNELS), "odometry": odometry,
+                "velocity": next((c for c in VELOCITY_CHANNELS if counts.get(c)), None),
+                "encoders": of(Encoders, ENCODER_CHANNELS), "imu": of(Imu, IMU_CHANNELS), "truth": truth}
+
+    @property
+    def odometry_from_encoders(self) -> bool:
+        return self.channel["odometry"] is None and self.channel["encoders"] is not None
+
+    @property
+    def velocity_from_encoders(self) -> bool:
+        return self.channel["velocity"] is None and self.channel["encoders"] is not None
 
     def close(self) -> None:
         self._connected = False
@@ -186,7 +267,7 @@ class ReplayRobot(Robot):
         p = self.profile or get_profile("mbot_classic")
         extras = {"log": str(self.log_path), "profile": p.name, "rate": self.rate}
         if self.log_summary is not None:
-            extras.update(channels=dict(self.channel), truth_channel=self.truth_channel,
+            extras.update(channels=dict(self.channel), truth_channel=self.truth_channel, generation=self.generation,
                           duration_s=self.log_summary["duration_s"], warnings=self.log_summary["warning_count"])
         return RobotInfo(backend="replay", period=self.dt, realtime=self.rate is not None,
                          wheel_radius=p.wheel_radius, base_radius=p.base_radius, ticks_per_rev=p.ticks_per_rev,
@@ -202,8 +283,16 @@ class ReplayRobot(Robot):
             return True
         return self._index >= len(self._queue)
 
+    @property
+    def duration(self) -> float:
+        """Log seconds from the first to the last replayed message."""
+        if not getattr(self, "_queue", None):
+            return 0.0
+        return (self._queue[-1][0] - self.t0) / 1e6
+
     def step(self) -> None:
         self._require()
+        self._skip_gap()
         self._clock.t += self.dt
         now = self._clock.t
         if self.end is not None:
@@ -213,6 +302,17 @@ class ReplayRobot(Robot):
             lag = (self._clock.t - self.start) / self.rate - (time.monotonic() - self._wall_start)
             if lag > 0:
                 time.sleep(lag)
+
+    def _skip_gap(self) -> None:
+        """Jump over a silence longer than MAX_GAP_S: the clock moves to one period before the
+        next message (and the real-time pacing, if any, starts afresh there)."""
+        if self._index >= len(self._queue):
+            return
+        next_t = (self._utimes[self._index] - self.t0) / 1e6
+        if next_t - self._clock.t > MAX_GAP_S:
+            self.gaps_skipped.append(next_t - self._clock.t)
+            self._clock.t = next_t - self.dt
+            self._wall_start = time.monotonic() - (self._clock.t - self.start) / (self.rate or 1.0)
 
     def _deliver_until(self, utime: int, keep_scans: bool) -> None:
         stop = bisect.bisect_right(self._utimes, utime, lo=self._index)
@@ -320,18 +420,53 @@ class ReplayRobot(Robot):
         self._require()
         if self.truth_channel is None:
             raise NotSupportedError(
-                f"the replayed log {self.log_path.name} has no ground-truth channel "
-                f"({' or '.join(TRUTH_CHANNELS)}); pass truth_channel='SLAM_POSE' to use SLAM's poses")
+                f"the replayed log {self.log_path.name} has no reference pose channel "
+                f"({', '.join(TRUTH_CHANNELS)}, a motion-capture channel or {SLAM_POSE}); pass truth_channel= "
+                f"to name one")
         return self._latest.get("truth")
 
     # --- replay-only extras ---------------------------------------------------------------
     def summary(self) -> dict:
-        """The log's summary (counts per channel/type, span, warnings) and the replay position."""
+        """The log's summary (counts per channel/type, span, warnings), the channel chosen for
+        each reading, the clock plan and the replay position."""
         self._require()
-        return {**self.log_summary, "profile": self.profile.name, "clock_s": round(self._clock.t, 6),
-                "replayed": self._index, "total": len(self._queue), "finished": self.finished,
-                "commands": len(self.commands)}
+        return {**self.log_summary, "profile": self.profile.name, "generation": self.generation,
+                "roles": dict(self.channel), "truth_channel": self.truth_channel,
+                "ignored": sorted(self.ignore), "clock": self.clock_plan.as_dict(),
+                "clock_warnings": self.clock_plan.warnings(), "gaps_skipped": len(self.gaps_skipped),
+                "clock_s": round(self._clock.t, 6), "replayed": self._index, "total": len(self._queue),
+                "finished": self.finished, "commands": len(self.commands)}
 
 
 def _wrap32(d: int) -> int:
     return ((d + 2**31) % 2**32) - 2**31
+
+
+def _finite(value, name: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise HalError(f"replay option {name} must be a number, got {value!r}") from None
+    if v != v or v in (float("inf"), float("-inf")):
+        raise HalError(f"replay option {name} must be finite, got {value!r}")
+    return v
+
+
+def _optional_positive(value, name: str) -> float | None:
+    if value is None:
+        return None
+    v = _finite(value, name)
+    if not v > 0:
+        raise HalError(f"replay option {name} must be > 0 (or None), got {v}")
+    return v
+
+
+def _names(value, name: str) -> set[str] | None:
+    if value is None:
+        return None
+    if isinstance(value, str):
+        value = [v for v in value.split(",") if v]
+    try:
+        return {str(v) for v in value}
+    except TypeError:
+        raise HalError(f"replay option {name} must be channel names, got {value!r}") from None

@@ -149,13 +149,28 @@ class Slam:
             end = (p.x, p.y, p.theta)
         pose = Pose2D(scan.utime, *end)
         if self.mapper is not None:
-            t0 = int(scan.times[0]) if len(scan.times) else scan.utime
-            odom_start = self.history.at(t0)
-            start = compose(end, relative(odom_end, odom_start))
-            self.mapper.update(scan, Pose2D(t0, *start), pose)
+            self.mapper.update(scan, *self._ray_span(scan, pose, odom_end))
         self._pose, self._odom_at_pose = pose, odom_end
         self.scans += 1
         return pose
+
+    def _ray_span(self, scan: LidarScan, pose: Pose2D, odom_end: Pose2D) -> tuple[Pose2D, Pose2D]:
+        """Map-frame poses at the first and the last ray of `scan`, from the posterior `pose` at
+        `scan.utime` moved by the odometry. Real drivers stamp rays slightly after the scan's
+        utime (2017-2023 botlab logs: 0.3-2 ms) or at the revolution's start (2015), so the
+        span is taken from the rays' own times, whichever side of utime they fall."""
+        times = scan.times
+        if not len(times):
+            return pose, pose
+
+        def at(utime: int) -> Pose2D:
+            if utime == pose.utime:
+                return pose
+            moved = compose(pose, relative(odom_end, self.history.at(utime)))
+            return Pose2D(utime, *moved)
+
+        first, last = int(np.min(times)), int(np.max(times))
+        return at(min(first, pose.utime)), at(max(last, pose.utime))
 
     # --- results ----------------------------------------------------------------------------
     def pose_at(self, odometry_now: Pose2D) -> Pose2D:

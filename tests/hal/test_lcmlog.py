@@ -487,31 +487,34 @@ def test_one_corrupted_event_is_lost_and_everything_else_is_read(sim_log, tmp_pa
     assert len(list(reader)) == total - 1 and reader.warning_counts == {"resync": 1}
 
 
-def test_unknown_channels_fingerprints_and_bad_payloads_are_skipped_and_counted(tmp_path):
+def test_undocumented_channels_decode_by_fingerprint_and_bad_payloads_are_skipped_and_counted(tmp_path):
     path = tmp_path / "mixed.log"
     pose = get_type("pose2D_t")
     with LogWriter(path) as w:
         w.write("MBOT_ODOMETRY", Pose2D(1, 0.0, 0.0, 0.0))
-        w.write_event("MYSTERY", pose.encode({"utime": 2, "x": 0.0, "y": 0.0, "theta": 0.0}), 2)   # unknown channel
+        w.write_event("MYSTERY", pose.encode({"utime": 2, "x": 0.0, "y": 0.0, "theta": 0.0}), 2)   # undocumented name
         w.write_event("MBOT_ODOMETRY", struct.pack(">Qq", 0x0123456789ABCDEF, 3), 3)  # unknown fingerprint
         w.write("MBOT_VEL", Pose2D(4, 0.0, 0.0, 0.0))             # a pose on a twist channel
         w.write_event("MBOT_ODOMETRY", pose.encode({"utime": 5, "x": 0, "y": 0, "theta": 0})[:-2], 5)  # short
         w.write_event("MBOT_ODOMETRY", b"\x01\x02", 6)            # no fingerprint at all
         w.write_event("JOYSTICK", struct.pack(">Q", 0x823AB9F4BE9F4706), 7)
+        w.write_event("LCM_SELF_TEST", b"lcm self test", 7)       # lcm's loopback check: not a message
         w.write("MBOT_ODOMETRY", Pose2D(8, 1.0, 0.0, 0.0))
     reader = LogReader(path)
     msgs = list(reader)
-    assert [m.utime for m in msgs] == [1, 8]
-    assert reader.warning_counts == {"unknown_channel": 2, "unknown_fingerprint": 1, "wrong_type": 1,
+    assert [(m.channel, m.utime) for m in msgs] == [("MBOT_ODOMETRY", 1), ("MYSTERY", 2), ("MBOT_ODOMETRY", 8)]
+    assert msgs[1].type.name == "pose2D_t" and msgs[1].to_hal() == Pose2D(2, 0.0, 0.0, 0.0)
+    assert reader.warning_counts == {"unknown_channel": 1, "unknown_fingerprint": 1, "wrong_type": 1,
                                      "decode_error": 1, "short_payload": 1}
     summary = reader.summary()
-    assert summary["channels"]["MYSTERY"]["events"] == 1 and summary["channels"]["MYSTERY"]["decoded"] == 0
-    assert "mbot_lcm_msgs.pose2D_t" in summary["channels"]["MYSTERY"]["fingerprint_types"]
+    assert summary["channels"]["MYSTERY"]["events"] == 1 and summary["channels"]["MYSTERY"]["decoded"] == 1
+    assert summary["by_fingerprint"] == ["MYSTERY"]
     assert summary["channels"]["MBOT_ODOMETRY"]["events"] == 5
-    assert summary["warning_count"] == 6 and summary["events"] == 8 and summary["decoded"] == 2
+    assert summary["warning_count"] == 5 and summary["events"] == 9 and summary["decoded"] == 3
     assert any("joy_t" in m for m in summary["warning_messages"])
-    # the same channel becomes readable once declared
-    assert len(list(LogReader(path, channels={"MYSTERY": "pose2D_t"}))) == 3
+    # a declared type wins over the fingerprint's newest
+    declared = list(LogReader(path, channels={"MYSTERY": "botlab2019.pose_xyt_t"}))
+    assert declared[1].type.qualified_name == "botlab2019.pose_xyt_t"
 
 
 def test_random_garbage_never_stops_the_reader(tmp_path, sim_log):

@@ -82,9 +82,9 @@ def test_without_a_truth_channel_ground_truth_is_not_supported(tmp_path):
     record_sim_run(path, steps=20, readings=["odometry", "scans"])
     with connect_replay(log=path) as robot:
         robot.step()
-        with pytest.raises(hal.NotSupportedError, match="no ground-truth channel.*truth_channel="):
+        with pytest.raises(hal.NotSupportedError, match="no reference pose channel.*truth_channel="):
             robot.ground_truth()
-    with pytest.raises(hal.HalError, match="truth_channel 'SLAM_POSE' has no decodable messages"):
+    with pytest.raises(hal.HalError, match="truth_channel .SLAM_POSE. has no decodable pose messages"):
         connect_replay(log=path, truth_channel="SLAM_POSE")
     with connect_replay(log=path, truth_channel="MBOT_ODOMETRY") as robot:  # any pose channel, when named
         robot.step()
