@@ -41,6 +41,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import logging
+import math
 import mmap
 import re
 import struct
@@ -783,8 +784,11 @@ _TO_HAL = {
                                                        (int(v["left_ticks_total"]), int(v["right_ticks_total"]), 0),
                                                        (0, 0, 0), 0),
     "mbot_lcm_msgs.mbot_imu_t": _to_imu_new,
-    "botlab2019.mbot_imu_t": lambda v: Imu(int(v["utime"]), _t(v["gyro"]), _t(v["accel"]), _t(v["mag"]),
-                                           _t(v["tb_angles"]), temp=float(v["temp"])),
+    # The 2017-2021 MBot (BeagleBone Blue) logs its gyro in degrees/s (its mbot_state_t says so;
+    # in the 2017 logs the z rate integrates to TRUE_POSE's turns in degrees: 108 vs 117, 267
+    # vs 261): converted to rad/s. tb_angles are radians.
+    "botlab2019.mbot_imu_t": lambda v: Imu(int(v["utime"]), tuple(math.radians(float(g)) for g in v["gyro"]),
+                                           _t(v["accel"]), _t(v["mag"]), _t(v["tb_angles"]), temp=float(v["temp"])),
     # raw sensor units as logged
     "maebot2018.maebot_imu_t": lambda v: Imu(int(v["utime"]), _t(v["raw_angular_velocity"]),
                                              _t(v["raw_acceleration"]), angles_rpy=_t(v["raw_orientation"])),
@@ -885,8 +889,8 @@ def from_hal(message, type: "str | StructType | None" = None) -> tuple[StructTyp
         v = {"utime": int(message.utime), "left_ticks_total": message.ticks[0],
              "right_ticks_total": message.ticks[1]}
     elif isinstance(message, Imu) and t.qualified_name == "botlab2019.mbot_imu_t":
-        v = {"utime": int(message.utime), "gyro": message.gyro, "accel": message.accel, "mag": message.mag,
-             "tb_angles": message.angles_rpy, "temp": message.temp}
+        v = {"utime": int(message.utime), "gyro": tuple(math.degrees(g) for g in message.gyro),    # deg/s
+             "accel": message.accel, "mag": message.mag, "tb_angles": message.angles_rpy, "temp": message.temp}
     else:
         v = {f.name: getattr(message, f.name) for f in dataclasses.fields(message)}
         missing = [f.name for f in t.fields if f.name not in v]

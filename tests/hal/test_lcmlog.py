@@ -487,6 +487,20 @@ def test_one_corrupted_event_is_lost_and_everything_else_is_read(sim_log, tmp_pa
     assert len(list(reader)) == total - 1 and reader.warning_counts == {"resync": 1}
 
 
+def test_a_flipped_length_byte_loses_one_event_not_the_events_it_claims(sim_log, tmp_path):
+    path, seen = sim_log
+    data = bytearray(path.read_bytes())
+    total = sum(seen["counts"].values())
+    offsets = _offsets(path)
+    k = 300
+    data[offsets[k] + 26] ^= 0x10                         # the payload length: +4096 bytes, inside the file
+    bad = tmp_path / "long.log"
+    bad.write_bytes(bytes(data))
+    reader = LogReader(bad)
+    assert len(list(reader)) == total - 1
+    assert reader.warning_counts == {"bad_length": 1}
+
+
 def test_undocumented_channels_decode_by_fingerprint_and_bad_payloads_are_skipped_and_counted(tmp_path):
     path = tmp_path / "mixed.log"
     pose = get_type("pose2D_t")
