@@ -30,6 +30,10 @@ delivery looks like) is re-timed from its event timestamp (counted as `retimed`)
 When the event timestamps themselves do not advance (a log written without them), there is
 nothing to compare with: every channel is `kept`, and `ClockPlan.usable` is False.
 
+Sensor channels of one robot can sit on two machines' clocks a fraction of a second apart (the
+2017 MBot's odometry came from its BeagleBone, 0.3 s behind the lidar's Raspberry Pi):
+`align_sensors` shifts them onto the lidar's clock, judged at their fastest deliveries.
+
     plan = plan_clocks({"LIDAR": [(ts, utime), ...], "TRUE_POSE": [...]})
     for line in plan.warnings():
         print(line)
@@ -156,19 +160,66 @@ def plan_clocks(samples: dict[str, list[tuple[int, int]]], tolerance_us: int = T
     return plan
 
 
+#: Sensor channels whose clocks differ by more than this [us] at their fastest deliveries are
+#: on different machines' clocks (a 2017 MBot's odometry ran 0.3 s behind its lidar); below
+#: it, the difference is the delivery delay's.
+FINE_US = 100_000
+
+
+def align_sensors(plan: ClockPlan, latest: dict[str, list[tuple[int, int]]], anchor: str,
+                  fine_us: int = FINE_US) -> ClockPlan:
+    """Put the sensor channels of `latest` on the `anchor` channel's clock (the lidar's), to
+    within their delivery delays. `latest`: channel -> [(event timestamp [us], the latest
+    moment [us] the message describes: its utime, or a scan's last ray)] in file order.
+
+    A message is received after the moment it describes, so the largest `moment - timestamp`
+    (robustly: the 99th percentile) is a channel's clock offset plus its shortest delivery
+    delay. Channels whose figure differs from the anchor's by more than `fine_us` are shifted
+    by the difference. Changes `plan` in place and returns it."""
+    base = plan.channels.get(anchor)
+    if not plan.usable or base is None or base.action == FROM_TIMESTAMPS or anchor not in latest:
+        return plan
+
+    def fastest(name: str) -> int | None:
+        c = plan.channels[name]
+        pairs = [(t, m) for i, (t, m) in enumerate(latest[name]) if i not in plan._outliers.get(name, ())]
+        if not pairs:
+            return None
+        a = np.asarray(pairs, dtype=np.float64)
+        return int(np.percentile(a[:, 1] + c.shift_us - a[:, 0], 99))
+
+    ref = fastest(anchor)
+    for name in latest:
+        c = plan.channels.get(name)
+        if name == anchor or c is None or c.action == FROM_TIMESTAMPS or ref is None:
+            continue
+        own = fastest(name)
+        if own is None or abs(ref - own) <= fine_us:
+            continue
+        shift = ref - own
+        why = (f"its clock runs {abs(shift) / 1e6:.3f} s {'behind' if shift > 0 else 'ahead of'} the clock of "
+               f"{anchor} (at their fastest deliveries); shifted by {shift / 1e6:+.6f} s onto it")
+        reason = why if c.action == KEPT and not c.retimed else f"{c.reason}; {why}"
+        plan.channels[name] = ChannelClock(name, c.messages, SHIFTED, c.offset_us, c.shift_us + shift, c.retimed,
+                                           reason)
+    return plan
+
+
 def _timestamps_advance(samples: dict[str, list[tuple[int, int]]]) -> bool:
     ts = [t for pairs in samples.values() for t, _ in pairs]
     return len(ts) >= 2 and max(ts) > min(ts)
 
 
 def _channel_stats(pairs: list[tuple[int, int]], tolerance_us: int, max_delay_us: int) -> dict:
-    a = np.asarray(pairs, dtype=np.int64)
+    # float64: a damaged log's utimes may sit anywhere in int64, where a difference overflows
+    # (integers stay exact up to 2^53 us, 285 years)
+    a = np.asarray(pairs, dtype=np.float64)
     n = len(a)
     ts, ut = a[:, 0], a[:, 1]
     d = ut - ts
     offset = int(np.median(d))
     if n >= 3 and np.all(ut == ut[0]):
-        return {"n": n, "clock": False, "offset": offset, "why": f"its utime is frozen at {int(ut[0])}"}
+        return {"n": n, "clock": False, "offset": offset, "why": f"its utime is frozen at {pairs[0][1]}"}
     stray = (d - offset > tolerance_us) | (offset - d > max_delay_us)
     if n >= 3 and stray.sum() * 2 > n:
         return {"n": n, "clock": False, "offset": offset,

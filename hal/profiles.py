@@ -7,6 +7,14 @@ Figures from `shared/reference/botlab_data_formats.md` section (g):
 | `mbot_classic` | radius 0.04185 m         | 0.07786 m                | 3744      | left +, right -    |
 | `maebot`       | circumference 0.100528 m | 0.04 m (track 0.08 m)    | 1200      | both +             |
 | `maebot_eecs467` | diameter 0.032 m       | 0.04 m (track 0.08 m)    | 480       | both +             |
+| `mbot_bbb`     | diameter 0.08 m          | 0.075 m (track 0.15 m)   | 1632      | both +             |
+
+The 2017-2021 MBot ran on a BeagleBone Blue: 48-count encoders on 34:1 motors, 80 mm wheels,
+0.15 m track (the course's `mbot_defs.h`, as in RazorInk/OmniDrive-BotLab src/mbot/mbot_defs.h);
+its logs (`mbot_encoder_t`) count both wheels up when driving forward, and their ODOMETRY channel
+is these ticks integrated with these figures (2017-12-08 log: 2.513 m from the ticks, 2.518 m
+logged). W22-W23 robots logged the same message types from a Pico: give `--robot mbot_classic`
+for those when they carry no odometry channel.
 
 The EECS 467 Maebot (W14-W15) is the same chassis with a 16-count encoder on a 30:1 gearbox
 (hymanc/botlab `src/botlab/odometry.c`: WHEEL_DIAMETER 0.032, TICKS_PER_REVOLUTION 16 x
@@ -98,10 +106,21 @@ MAEBOT_EECS467 = RobotProfile(
     encoder_channel="MAEBOT_MOTOR_FEEDBACK",
 )
 
-PROFILES: dict[str, RobotProfile] = {p.name: p for p in (MBOT_CLASSIC, MAEBOT, MAEBOT_EECS467)}
+MBOT_BBB = RobotProfile(
+    name="mbot_bbb",
+    description="MBot on the BeagleBone Blue (2017-2021): wheel diameter 0.08 m, track 0.15 m, 48 x 34 = 1632 "
+                "ticks/rev",
+    wheel_radius=0.04,
+    base_radius=0.075,
+    ticks_per_rev=1632.0,
+    encoder_polarity=(1, 1),
+    encoder_channel="MBOT_ENCODERS",
+)
+
+PROFILES: dict[str, RobotProfile] = {p.name: p for p in (MBOT_CLASSIC, MBOT_BBB, MAEBOT, MAEBOT_EECS467)}
 
 #: The robot that recorded each message generation's logs (hal.lcmlog.GENERATIONS).
-GENERATION_PROFILES = {"mbot_lcm_msgs": MBOT_CLASSIC, "botlab2019": MBOT_CLASSIC, "maebot2018": MAEBOT,
+GENERATION_PROFILES = {"mbot_lcm_msgs": MBOT_CLASSIC, "botlab2019": MBOT_BBB, "maebot2018": MAEBOT,
                        "eecs467_2014": MAEBOT_EECS467}
 
 

@@ -51,6 +51,7 @@ command motion, which a log cannot obey.
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import difflib
 import logging
 import re
@@ -58,8 +59,10 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
+
 from ..lcmlog import GENERATIONS, LcmError, LogReader, Message, hal_class, to_hal
-from ..logclock import ClockPlan, plan_clocks
+from ..logclock import ClockPlan, align_sensors, plan_clocks
 from ..messages import CameraFrame, Encoders, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D, wrap_angle
 from ..profiles import EncoderOdometry, RobotProfile, get_profile, profile_for
 from ..robot import Clock, HalError, NotConnectedError, NotSupportedError, Robot
@@ -84,6 +87,10 @@ NOT_READINGS = re.compile(r"RESET|CMD|COMMAND|REQUEST|TARGET|GOAL", re.I)
 
 #: Longest stretch of log time [s] without any message that is replayed step by step.
 MAX_GAP_S = 1.0
+
+#: The readings measured on the robot: their channels are aligned on the lidar's clock.
+SENSOR_ROLES = ("scan", "odometry", "velocity", "encoders", "imu")
+
 
 
 class ReplayClock(Clock):
@@ -169,7 +176,7 @@ class ReplayRobot(Robot):
         if self.profile is None:
             self.profile = profile_for(self.present, summary["types"], self.generation)
         self._queue = loaded
-        self._utimes = [u for u, _, _ in self._queue]
+        self._utimes = [u for u, _, _, _ in self._queue]
         self.t0 = self._queue[0][0] if self._queue else 0
         self._latest: dict[str, object] = {}
         self._new_scans: list[LidarScan] = []
@@ -181,17 +188,20 @@ class ReplayRobot(Robot):
         self._wall_start = time.monotonic()
         self._connected = True
 
-    def _load(self, reader: LogReader, summary: dict) -> list[tuple[int, int, Message]]:
-        """The messages of the channels read, put on one clock, as (utime, file order, message)
-        sorted by utime. The clock plan looks at every channel that is not left out."""
+    def _load(self, reader: LogReader, summary: dict) -> list[tuple[int, int, Message, int]]:
+        """The messages of the channels read, put on one clock, as (utime, file order, message,
+        shift [us] of its time fields) sorted by utime. The clock plan looks at every channel
+        that is not left out; the sensor channels are then aligned on the lidar's clock."""
         counts = Counter({ch: c["decoded"] for ch, c in summary["channels"].items() if self._reads(ch)})
         classes = {ch: hal_class(summary["channels"][ch]["type"]) for ch in counts if counts[ch]}
         self.present = {ch for ch, n in counts.items() if n}
         self.channel_counts = dict(counts)
         self.channel = self._choose_channels(counts, classes)
         wanted = {c for c in self.channel.values() if c is not None}
+        sensors = {self.channel[r] for r in SENSOR_ROLES if self.channel[r] is not None}
         kept: list[tuple[int, Message]] = []
         samples: dict[str, list[tuple[int, int]]] = {}
+        latest: dict[str, list[tuple[int, int]]] = {}
         for msg in reader.messages():
             ch = msg.channel
             if not self._reads(ch):
@@ -201,13 +211,17 @@ class ReplayRobot(Robot):
                 kept.append((-1 if own is None else len(own), msg))
             if own is not None:
                 own.append((msg.timestamp, msg.utime))
+                if ch in sensors:
+                    latest.setdefault(ch, []).append((msg.timestamp, _latest_moment(msg)))
         self.clock_plan = plan = plan_clocks(samples)
+        if self.channel["scan"] is not None:
+            align_sensors(plan, latest, self.channel["scan"])
         for line in plan.warnings():
             log.warning("%s: %s", self.log_path.name, line)
         out = []
         for order, (i, msg) in enumerate(kept):
             ut = plan.retime(msg.channel, msg.timestamp, None if i < 0 else msg.utime, None if i < 0 else i)
-            out.append((ut, order, msg))
+            out.append((ut, order, msg, ut - msg.utime))
         out.sort(key=lambda e: (e[0], e[1]))
         return out
 
@@ -317,13 +331,15 @@ class ReplayRobot(Robot):
     def _deliver_until(self, utime: int, keep_scans: bool) -> None:
         stop = bisect.bisect_right(self._utimes, utime, lo=self._index)
         self._new_scans = []
-        for _, _, msg in self._queue[self._index:stop]:
-            self._apply(msg, keep_scans)
+        for _, _, msg, shift in self._queue[self._index:stop]:
+            self._apply(msg, keep_scans, shift)
         self._index = max(self._index, stop)
 
-    def _apply(self, msg: Message, keep_scans: bool) -> None:
+    def _apply(self, msg: Message, keep_scans: bool, shift: int = 0) -> None:
         ch = msg.channel
         value = to_hal(msg.type, msg.value)
+        if shift and value is not None:
+            value = _shifted(value, shift)
         if ch == self.channel["scan"]:
             self._latest["scan"] = value
             if keep_scans:
@@ -436,6 +452,22 @@ class ReplayRobot(Robot):
                 "clock_warnings": self.clock_plan.warnings(), "gaps_skipped": len(self.gaps_skipped),
                 "clock_s": round(self._clock.t, 6), "replayed": self._index, "total": len(self._queue),
                 "finished": self.finished, "commands": len(self.commands)}
+
+
+def _latest_moment(msg: Message) -> int:
+    """The latest moment [us] a message describes: its utime, or a scan's last ray time."""
+    times = msg.value.get("times")
+    if times is not None and len(times) and hal_class(msg.type) is LidarScan:
+        return max(msg.utime, int(np.max(times)))
+    return msg.utime
+
+
+def _shifted(value, shift: int):
+    """A HAL message with its time fields moved by `shift` [us] (onto the log's one clock)."""
+    if isinstance(value, LidarScan):
+        return LidarScan(value.utime + shift, value.ranges, value.thetas, np.asarray(value.times) + shift,
+                         value.intensities)
+    return dataclasses.replace(value, utime=value.utime + shift)
 
 
 def _wrap32(d: int) -> int:
