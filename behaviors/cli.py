@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -19,6 +20,7 @@ from pathlib import Path
 import yaml
 
 import hal
+import hal.profiles
 
 from .scripted_drive import scripted_drive
 
@@ -280,11 +282,15 @@ def cmd_replay(args) -> int:
         raise UsageError(f"--particles {args.particles}: must be at least 1")
     if args.seed < 0:
         raise UsageError(f"--seed {args.seed}: must be a non-negative integer")
+    for name in ("k1", "k2"):
+        value = getattr(args, name)
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise UsageError(f"--{name} {value}: must be a finite number >= 0")
     if not Path(args.log).is_file():
         raise UsageError(f"{args.log}: no such log file")
     try:
         summary = replay(args.log, args.out, slam=args.slam, map_path=args.map, particles=args.particles,
-                         robot=args.robot, truth_channel=args.truth_channel, seed=args.seed,
+                         robot=args.robot, truth_channel=args.truth_channel, seed=args.seed, k1=args.k1, k2=args.k2,
                          progress=False if args.json else None, channels=_channel_list(args.channels),
                          ignore=_channel_list(args.ignore))
     except ReplayError as e:
@@ -314,6 +320,9 @@ def cmd_replay(args) -> int:
                      f"median {a['median']:.4f}, std {a['std']:.4f}, min {a['min']:.4f}, max {a['max']:.4f}")
     if "ate_dead_reckoning" in summary:
         lines.append(f"  dead reckoning: trajectory error RMS {summary['ate_dead_reckoning']['rms']:.4f} m")
+    if "ate" in summary:
+        lines.append("  (errors after the rigid alignment that best fits the reference, as report Table V; "
+                     "ate_unaligned in the JSON)")
     lines.append(f"  {summary['scans']} scans in {summary['wall_time_s']:.2f} s wall "
                  f"({summary['cpu_time_s']:.2f} s CPU); wrote {Path(args.out) / 'summary.json'}")
     emit(args, summary, "\n".join(lines))
@@ -397,6 +406,11 @@ def cmd_bench(args) -> int:
     if args.target == "viewer":
         from .viewer.bench import cmd_bench_viewer
         return cmd_bench_viewer(args)
+    if args.target == "replay":
+        from .bench_replay import bench_replay
+        payload, human = bench_replay(args.data)
+        emit(args, payload, human)
+        return EXIT_OK if payload["meets_targets"] else EXIT_FAILED
     from .bench import run_bench
     payload, human = run_bench(args.target, args)
     emit(args, payload, human)
@@ -465,8 +479,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--slam", default="full", choices=["full", "mapping", "localization", "none"])
     p.add_argument("--map", default=None, help=".map file (localization)")
     p.add_argument("--particles", type=int, default=1000)
-    p.add_argument("--robot", default=None,
-                   help="robot profile: mbot_classic, maebot or maebot_eecs467 (default: from the log)")
+    p.add_argument("--robot", default=None, help=f"robot profile: {', '.join(sorted(hal.profiles.PROFILES))} "
+                                                 "(default: the one of the log's message generation)")
     p.add_argument("--truth-channel", default=None,
                    help="reference pose channel (default: GROUND_TRUTH_POSE, TRUE_POSE, MAEBOT_POSE, a "
                         "motion-capture channel, then SLAM_POSE: the first the log has)")
@@ -475,6 +489,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ignore", action="append", default=None, metavar="CHANNEL",
                    help="leave this channel out, as if the log did not have it (repeatable)")
     p.add_argument("--seed", type=int, default=0, help="seed of the particle filter (default 0)")
+    p.add_argument("--k1", type=float, default=None,
+                   help="action model rotational noise [rad^2/rad] (default 0.05, set for real robots' odometry)")
+    p.add_argument("--k2", type=float, default=None, help="action model translational noise [m^2/m] (default 0.025)")
     p.add_argument("--out", default="runs/replay")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_replay)
@@ -523,13 +540,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_check_backend)
 
     p = sub.add_parser("bench", help="benchmarks that print their figures (JSON with --json)")
-    p.add_argument("target", choices=["sim", "runner", "slam", "planning", "vision", "compete", "serial", "viewer"],
+    p.add_argument("target", choices=["sim", "runner", "slam", "planning", "replay", "vision", "compete", "serial",
+                                      "viewer"],
                    help="what to measure")
     p.add_argument("--mission", default=None, help="bench viewer: the mission (default missions/maze_explore.yaml)")
     p.add_argument("--quick", action="store_true", help="bench vision: a 72-frame sweep and smaller scene and clutter sets (~12 s)")
     p.add_argument("--backend", action="append", choices=["apriltag", "opencv"], help="bench vision: backends")
     p.add_argument("--seed", type=int, default=0, help="bench vision: seed of the sweep")
-    p.add_argument("--data", default=None, help="bench planning: folder of the course's A* grids (default ../shared/data/botlab/astar)")
+    p.add_argument("--data", default=None, help="bench planning: folder of the course's A* grids (default "
+                   "../shared/data/botlab/astar); bench replay: folder of LCM logs (default ../shared/data/lcm/real)")
     p.add_argument("--duration", type=float, default=60.0, help="sim seconds per measurement (default 60)")
     p.add_argument("--world", default="drive_maze", help="(bench compete: default maze:rows=2,cols=2)")
     p.add_argument("--episodes", type=int, default=100, help="bench compete: maze episodes per worker count (default 100)")

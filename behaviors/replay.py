@@ -40,15 +40,26 @@ REFERENCE_KINDS = {"GROUND_TRUTH_POSE": "the simulator's truth",
                    "SLAM_POSE": "the SLAM pose the robot published at the time (the students' own)"}
 
 
+#: Action-model noise for real robots' odometry (k1 [rad^2/rad], k2 [m^2/m]). The odometry of
+#: the course's robots over- or under-turns by up to 45 % (the 2017 MBot's ODOMETRY turned 2.96
+#: rad where its motion capture saw 2.04), far beyond the simulator's 1 % slip that the missions'
+#: 0.0005 / 0.001 are set for. Chosen on two real logs (botlab2017 12-08, maebot2015) among the
+#: report's and the students' values; the other logs were measured with it untouched
+#: (docs/slam.md).
+REAL_K1, REAL_K2 = 0.05, 0.025
+
+
 class ReplayError(Exception):
     """Bad input to a replay (a missing map for localization, an unknown channel option)."""
 
 
 def replay(log: str | Path, out: str | Path, slam: str = "full", map_path: str | None = None,
            particles: int = 1000, robot: str | None = None, truth_channel: str | None = None,
-           k1: float = 0.0005, k2: float = 0.001, seed: int = 0, progress: bool | None = None,
+           k1: float | None = None, k2: float | None = None, seed: int = 0, progress: bool | None = None,
            channels: list[str] | None = None, ignore: list[str] | None = None) -> dict:
     """Replay `log` with SLAM mode `slam` (full | mapping | localization | none); see the module doc."""
+    k1 = REAL_K1 if k1 is None else k1
+    k2 = REAL_K2 if k2 is None else k2
     if slam == "localization" and not map_path:
         raise ReplayError("--slam localization needs the map to localize in: --map FILE.map")
     out = Path(out)
@@ -129,11 +140,17 @@ def replay(log: str | Path, out: str | Path, slam: str = "full", map_path: str |
         summary["trajectory_csv"] = str(out / "trajectory.csv")
     err = None
     if ref and len(shown):
+        # As the report's Table V and evo's `ape --align`: the estimate is compared after the rigid
+        # motion that best fits it to the reference (whose frame, for a motion-capture or another
+        # SLAM's pose, is not the robot's start); the figures without it are kept beside.
         ref_a = np.array(ref)
-        err = absolute_trajectory_error(shown, ref_a, max_dt=1e-6)
+        err = absolute_trajectory_error(shown, ref_a, max_dt=1e-6, align=True)
         summary["ate"] = err.as_dict()
+        summary["ate_unaligned"] = absolute_trajectory_error(shown, ref_a, max_dt=1e-6).as_dict()
         if mode is not None and dead:
-            summary["ate_dead_reckoning"] = absolute_trajectory_error(np.array(dead), ref_a, max_dt=1e-6).as_dict()
+            dead_a = np.array(dead)
+            summary["ate_dead_reckoning"] = absolute_trajectory_error(dead_a, ref_a, max_dt=1e-6, align=True).as_dict()
+            summary["ate_dead_reckoning_unaligned"] = absolute_trajectory_error(dead_a, ref_a, max_dt=1e-6).as_dict()
     if len(shown):
         trajectory_plot(out / "trajectory.png", shown[:, 1:3], np.array(ref)[:, 1:3] if ref else None,
                         errors=None if err is None else err.errors, times=None if err is None else err.times,

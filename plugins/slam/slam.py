@@ -25,6 +25,10 @@ from plugins.mapping import Mapper, OccupancyGrid
 
 MODES = ("full", "localization", "mapping")
 
+#: Shorter returns are not ranges [m]: the RPLidar A1 measures from 0.15 m, and real logs hold
+#: 0.01 m returns when the robot touches something (the course code drops rays below 0.15 m).
+MIN_RANGE = 0.15
+
 
 def compose(a: Pose2D | tuple, b: tuple) -> tuple[float, float, float]:
     """a ⊕ b for planar poses (x [m], y [m], theta [rad])."""
@@ -80,6 +84,8 @@ class Slam:
     localize in (default: the course's 20 m x 20 m at 0.025 m); particles; rng (numpy
     Generator: every random draw); hit_odds, miss_odds, map_range [m] (mapper, course 3 / 2 /
     5 m); k1, k2 (action model, report defaults); beam_stride, sigma_hit [m] (sensor model);
+    min_range [m]: shorter returns are ignored by the sensor model and the mapper (default 0.15,
+    the RPLidar's minimum);
     init_std (x [m], y [m], theta [rad]) of the particles around the start pose; global_start:
     spread the particles over the map's free space instead (unknown start, localization only).
     """
@@ -88,20 +94,21 @@ class Slam:
                  rng: np.random.Generator, hit_odds: int = 3, miss_odds: int = 2, map_range: float = 5.0,
                  k1: float | None = None, k2: float | None = None, beam_stride: int = 1,
                  sigma_hit: float = 0.075, init_std=(0.01, 0.01, 0.01), global_start: bool = False,
-                 refresh_versions: int = 5):
+                 refresh_versions: int = 5, min_range: float = MIN_RANGE):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
         if mode == "localization" and grid is None:
             raise ValueError("localization mode needs a map (grid)")
         self.mode = mode
         self.grid = grid if grid is not None else OccupancyGrid()
-        self.mapper = Mapper(self.grid, hit_odds=hit_odds, miss_odds=miss_odds, max_range=map_range) \
-            if mode != "localization" else None
+        self.mapper = Mapper(self.grid, hit_odds=hit_odds, miss_odds=miss_odds, max_range=map_range,
+                             min_range=min_range) if mode != "localization" else None
         self.filter = None
         if mode != "mapping":
             action = ActionModel() if k1 is None and k2 is None else ActionModel(
                 **{k: v for k, v in (("k1", k1), ("k2", k2)) if v is not None})
-            sensor = SensorModel(beam_stride=beam_stride, sigma_hit=sigma_hit, refresh_versions=refresh_versions)
+            sensor = SensorModel(beam_stride=beam_stride, sigma_hit=sigma_hit, refresh_versions=refresh_versions,
+                                 min_range=min_range)
             # On a map still being built, beams ending in unexplored space look like a poor fit:
             # recovery by random injection would keep scattering particles, so full SLAM runs
             # without it; localization on a finished map keeps it (kidnapped-robot recovery).
