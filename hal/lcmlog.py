@@ -16,10 +16,16 @@ and cross-checked against the `lcm` wheel in the tests.
 
 Types are declared in LCM's own syntax (`LCM_SOURCES`, one string per generation) and parsed
 into `StructType`s; fingerprints are computed from those declarations with lcm-gen's algorithm.
-Generations: `mbot_lcm_msgs` (F23-W25), `botlab2019` (2019-2021, saptadeb/botLab, no package),
-`maebot2018` (2018, tsnowak/rob550-botlab). Several types share a fingerprint (pose2D_t =
-pose_xyt_t = 2019 odometry_t; lidar_t = rplidar_laser_t), so the reader resolves an event's type
-from its fingerprint AND its channel (`CHANNELS`).
+Generations: `mbot_lcm_msgs` (F23-W25), `botlab2019` (2017-2023, saptadeb/botLab, no package),
+`maebot2018` (2015-2018 Maebot, tsnowak/rob550-botlab), `eecs467_2014` (the 2014-2015 EECS 467
+Maebot). Several types share a fingerprint (pose2D_t = pose_xyt_t = 2019 odometry_t; lidar_t =
+rplidar_laser_t), so the reader resolves an event's type from its fingerprint AND its channel
+(`CHANNELS`), preferring the log's generation (`detect_generation`) when told it. A channel in no
+table is decoded by its fingerprint alone.
+
+Conventions that differ by generation are applied in `to_hal`: before F23 a scan's `thetas` are
+the sensor's clockwise angles (`CLOCKWISE_SCAN_TYPES`: mirrored into the HAL's counter-clockwise,
+increasing scan); the 2017-2021 MBot's gyro is in degrees per second.
 
 Decoded values are plain dicts: integers and floats as Python numbers, booleans as bool, strings
 as str, numeric arrays as numpy arrays (native byte order, LCM's element type), nested structs as
@@ -30,10 +36,12 @@ Reader robustness (never stops on bad input; every skip is a counted warning, se
 `LogReader.warning_counts`): a bad sync word resyncs at the next `ED A1 DA 01` (skipped bytes are
 counted); an implausible header (channel length outside 1..999, negative payload length, a
 channel name that is not printable text, or an event running past the end of the file while a
-valid event follows) is treated the same way; a truncated last event is dropped; an unknown
-channel, an unknown fingerprint, a fingerprint that is not a type the channel carries, and a
-payload that does not decode (short, trailing bytes, negative array size, bad string) each skip
-that one event.
+valid event follows) is treated the same way; so is an event not followed by a sync word while
+another event starts inside the span it claims (a damaged length, `bad_length`); a truncated
+last event is dropped; an unknown fingerprint (on any channel), a fingerprint that is not a type
+the channel carries, and a payload that does not decode (short, trailing bytes, negative array
+size, bad string) each skip that one event. `LCM_SELF_TEST` events (lcm's loopback check) are
+not messages and are passed over.
 """
 
 from __future__ import annotations

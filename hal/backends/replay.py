@@ -32,6 +32,10 @@ without any message is jumped over (the clock moves to just before the next mess
 that is silent for days replays in its messages' time, not step by step. Messages before `start`
 only set the latest readings.
 
+Scans keep their rays' logged times: the 2015 Maebot's are the sample times; the 2017-2023
+botlab driver stamped every ray after the revolution (saptadeb/botLab
+src/mbot/rplidar_driver.cpp), so its rays count as taken at the scan's time.
+
 Readings: scan/scans, odometry, velocity, encoders, imu; camera and forklift are always None.
 When the log has encoders but no odometry channel, odometry is dead-reckoned from the encoders
 with the robot profile, as the MBot firmware does (Euler integration of the encoder body
