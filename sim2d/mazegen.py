@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import WorldError
-from .specs import parse_spec, spec_string
+from .specs import draw_ranges, parse_spec, spec_string
 from .world import Pose, World, bounds_of, polygon_edges, thick_segment
 
 __all__ = ["MAZE_SPEC_KEYS", "MazeLayout", "generate_maze", "maze_from_spec", "maze_layout", "maze_spec"]
@@ -207,13 +207,15 @@ def maze_spec(**params) -> str:
 
 def maze_from_spec(text: str) -> World:
     """Build the maze a spec names: `maze` (all defaults) or `maze:key=value,key=value,...` with
-    keys seed, rows, cols, cell [m], wall_thickness [m], loops, start_row, start_col.
+    keys seed, rows, cols, cell [m], wall_thickness [m], loops, start_row, start_col; a value may
+    be a range lo..hi, drawn from the seed (`sim2d.specs`).
 
     Raises `WorldError` with a one-line message that starts with the spec, for example
     `maze:sed=3: unknown key 'sed' (did you mean 'seed'?); keys: seed, rows, ...`.
     """
     text = str(text).strip()
     params = parse_spec(text, "maze", DEFAULTS, _INT_KEYS, "maze:seed=7,rows=5,cols=5")
+    params = draw_ranges(params, params.get("seed", DEFAULTS["seed"]), _INT_KEYS)
     values = {**DEFAULTS, **params}
     start_cell = (values.pop("start_row"), values.pop("start_col"))
     try:
