@@ -222,6 +222,15 @@ def register(registry: Registry) -> None:
         doc="Carry the crate over the stack (or the floor place) and lower it until it rests; appends it "
             "to the stack."))
 
+    add(NodeSpec("stack_complete", "leaf", forklift.StackComplete, (
+        Param("count", "int", None, "", "crates the arena holds, when known (null: until the search is over)",
+              minimum=1),
+        Param("place", "pose", "stack", "m, rad", "the stack's place: crates standing there are in the stack")),
+        reads={"crates": "/crates"}, optional_reads={"stack": "/stack", "carried": "/carried",
+                                                     "exhausted": "/search_exhausted"},
+        doc="Condition: SUCCESS when every crate known is in the stack and all `count` of them are (or the "
+            "search for more is over)."))
+
     add(NodeSpec("track_crates", "leaf", vision.TrackCrates, (
         Param("family", "str", "tag36h11", "", "AprilTag family", choices=("tag36h11", "tag25h9", "tag16h5")),
         Param("backend", "str", "apriltag", "", "detector", choices=("apriltag", "opencv")),
@@ -236,7 +245,8 @@ def register(registry: Registry) -> None:
 
     add(NodeSpec("find_crate", "leaf", vision.FindCrate, (
         Param("tag_id", "int", -1, "", "the crate's tag id; -1: the nearest crate seen", minimum=-1),
-        Param("turn_rate", "float", 0.5, "rad/s", "search turn rate", minimum=0.05, maximum=3.0)),
+        Param("turn_rate", "float", 0.5, "rad/s", "search turn rate", minimum=0.05, maximum=3.0),
+        Param("place", "pose", "stack", "m, rad", "the stack's place: crates standing there are in the stack")),
         reads={"crates": "/crates", "pose": "/pose"}, optional_reads={"skip": "/stack", "face": "/face"},
         writes={"target": "/target_crate"},
         doc="Turn on the spot until a crate (not on the stack) is known; write its id. FAILURE after a "
@@ -247,7 +257,8 @@ def register(registry: Registry) -> None:
         Param("max_extent", "float", 0.35, "m", "largest obstacle that may be a crate", minimum=0.05),
         Param("explained_radius", "float", 0.25, "m", "an obstacle this close to a known crate is that crate",
               minimum=0.0)),
-        reads={"map": "/map", "pose": "/pose", "crates": "/crates"}, writes={"goal": "/lookout"},
+        reads={"map": "/map", "pose": "/pose", "crates": "/crates"},
+        writes={"goal": "/lookout", "exhausted": "/search_exhausted"},
         doc="Pick a lidar-mapped obstacle no crate estimate explains and a side of it not looked at yet; "
             "write the pose to look from. FAILURE when nothing is left to look at."))
     add(NodeSpec("crate_approach", "leaf", vision.CrateApproach, (
@@ -256,9 +267,14 @@ def register(registry: Registry) -> None:
         Param("distance", "float", 0.40, "m", "how far in front of the pallet face / short of the place pose",
               minimum=0.0, maximum=2.0),
         Param("place", "pose", "stack", "m, rad", "where the stack starts (a place or [x, y])"),
-        Param("crate_size", "float", 0.15, "m", "side of the crates", minimum=0.01)),
+        Param("crate_size", "float", 0.15, "m", "side of the crates", minimum=0.01),
+        Param("robot_radius", "float", 0.13, "m", "clearance the pose must keep from obstacles on the map "
+                                                  "(the path planner's)", minimum=0.0),
+        Param("min_distance", "float", 0.25, "m", "nearest the pose may move towards the crate or stack",
+              minimum=0.0)),
         reads={"crates": "/crates", "pose": "/pose", "target": "/target_crate", "stack": "/stack",
                "carried": "/carried"},
+        optional_reads={"map": "/map"},
         writes={"goal": "/approach"},
         doc="Write the pose in front of the target crate (or the stack) to plan a path to."))
     add(NodeSpec("align_to_tag", "leaf", vision.AlignToTag, (

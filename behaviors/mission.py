@@ -130,6 +130,8 @@ def check_value(param: Param, value) -> tuple[Any, str | None]:
     want = PARAM_TYPES[t]
     if t == "any":
         return value, None
+    if value is None and param.default is None:
+        return None, None                        # a parameter whose default is null may be given as null
     if t == "float":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return None, f"expected {want}, got {_type_name(value)}"

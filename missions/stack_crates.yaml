@@ -6,11 +6,13 @@ description: >
   obstacle on the lidar map that no crate explains: a tag shows on one side only), plan a path to the front of its pallet on the map the
   lidar builds, align on the tag, drive the fork in and lift (a lift that comes up empty backs
   off and tries again), carry it to the stack, set it down on top, back off. Crates stand at
-  seeded random places: run it on other arenas with --world crates:seed=N,crates=K
-  (and --set crates=K).
+  seeded random places: run it on other arenas with --world crates:seed=N,crates=K. It ends
+  when every crate it knows of is in the stack and it has looked everywhere a crate could hide
+  (or, with --set crates=K, as soon as the K crates the arena holds are in the stack). A crate
+  already standing at the stack place is the stack's base.
 robot: {backend: sim, world: "crates:seed=1,crates=3", seed: 1, camera_rate: 5.0}
 parameters:
-  crates: {default: 3, doc: "how many crates to stack"}
+  crates: {default: null, doc: "how many crates the arena holds, when known (null: look until nothing is left to look at)"}
   speed: {default: 0.2, unit: m/s}
   radius: {default: 0.13, unit: m, doc: "clearance of planned paths (robot radius 0.1 m + margin)"}
 plugins:
@@ -29,12 +31,12 @@ subtrees:
                 name: LookAround
                 memory: true
                 children:
+                  - crate_lookout: {}                    # FAILURE: nothing left to look at
                   - force_success:                       # on the way a tag may show up anyway
                       child:
                         sequence:
                           memory: true
                           children:
-                            - crate_lookout: {}
                             - plan_path: {robot_radius: $radius, remap: {goal: /lookout}}
                             - follow_plan: {robot_radius: $radius, max_speed: $speed, tolerance: 0.08}
                   - find_crate: {remap: {face: /lookout}}        # the short way round to the obstacle first
@@ -51,7 +53,7 @@ subtrees:
                 memory: true
                 children:
                   - lower_fork: {}
-                  - crate_approach: {of: target, distance: 0.35}
+                  - crate_approach: {of: target, distance: 0.35, robot_radius: $radius}
                   - plan_path: {robot_radius: $radius, remap: {goal: /approach}}
                   - follow_plan: {robot_radius: $radius, max_speed: $speed, tolerance: 0.08}
                   - align_to_tag: {standoff: 0.2}
@@ -76,7 +78,7 @@ subtrees:
                 name: Place
                 memory: true
                 children:
-                  - crate_approach: {of: stack, distance: 0.3}
+                  - crate_approach: {of: stack, distance: 0.3, robot_radius: $radius}
                   - plan_path: {robot_radius: $radius, remap: {goal: /approach}}
                   - follow_plan: {robot_radius: $radius, max_speed: $speed, tolerance: 0.08}
                   - place_on: {}
@@ -106,9 +108,15 @@ tree:
           memory: true
           children:
             - wait: {name: FirstLook, duration: 1.0}
-            - repeat:
-                times: $crates
-                child: {subtree: {ref: stack_one}}
+            - retry:                                     # one crate per attempt, until the stack is complete
+                attempts: 30
+                child:
+                  selector:
+                    name: StackAll
+                    memory: true
+                    children:
+                      - stack_complete: {count: $crates}
+                      - force_failure: {child: {subtree: {ref: stack_one}}}
             - stop: {}
 expect:
   status: SUCCESS

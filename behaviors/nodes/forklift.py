@@ -157,11 +157,67 @@ class _LazyPlace:
         return self._value
 
 
+#: A crate whose estimate stands this close [m] to the stack place is part of the stack: the
+#: course's own set-up has its bottom crate there from the start.
+AT_PLACE_M = 0.10
+
+
+def stacked_ids(leaf: Leaf, place, stack_role: str = "stack") -> list[int]:
+    """The crates in the stack, bottom first as far as known: those the mission placed (role
+    `stack_role`), after those it found standing at the stack `place` (within AT_PLACE_M; a
+    world without that place has none). The carried crate (role `carried`, where the leaf has
+    it) is never one of them."""
+    stack = list(leaf.read(stack_role) or [])
+    crates = leaf.read("crates") or {}
+    carried = (leaf.read("carried") or {}).get("id") if "carried" in leaf.keys else None
+    from .motion import MissionSetupError
+    try:
+        p = place.get() if isinstance(place, _LazyPlace) else place
+    except MissionSetupError:           # no such place in this world: only the role counts
+        p = None
+    found = []
+    if p is not None:
+        found = sorted((k for k, c in crates.items()
+                        if k not in stack and k != carried and math.hypot(c.x - p[0], c.y - p[1]) <= AT_PLACE_M),
+                       key=lambda k: crates[k].last_seen)
+    return found + [k for k in stack if k != carried]
+
+
+class StackComplete(Leaf):
+    """Condition: SUCCESS when every crate known (role `crates`) is in the stack (see
+    `stacked_ids`), the stack holds one at least, and either `count` crates are in it or, with
+    `count` null (the arena's crate count unknown), the search is over (role `exhausted`: the
+    lookout found nothing left to look at). FAILURE otherwise, saying what is missing."""
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        self.place = _LazyPlace(self)
+
+    def update(self) -> Status:
+        crates = self.read("crates") or {}
+        stack = stacked_ids(self, self.place)
+        carried = (self.read("carried") or {}).get("id")
+        loose = sorted(k for k in crates if k not in stack)
+        count = self.params["count"]
+        if not stack:
+            return self.fail("no crate in the stack yet")
+        if loose:
+            return self.fail(f"crate{'s' if len(loose) > 1 else ''} {', '.join(map(str, loose))} not in the stack"
+                             + (" (carried)" if loose == [carried] else ""))
+        if count is not None:
+            if len(stack) < count:
+                return self.fail(f"{len(stack)} of {count} crates in the stack")
+        elif not self.read("exhausted"):
+            return self.fail(f"{len(stack)} crates in the stack; still looking for others")
+        self.feedback_message = f"every crate known is in the stack: {stack}"
+        return Status.SUCCESS
+
+
 def stack_target(leaf: Leaf, place):
     """Where the next crate goes: (x, y, theta) of the stack's top crate estimate — the crate in
     the stack seen last — or, with an empty stack, the `place` (theta: the direction from the
     place to the robot, so the robot need not drive around it). None when unknown."""
-    stack = leaf.read("stack") or []
+    stack = stacked_ids(leaf, place)
     crates = leaf.read("crates") or {}
     known = [crates[k] for k in stack if k in crates]
     if stack:
@@ -209,8 +265,7 @@ class PlaceOn(DrivingLeaf):
             d_end_crit=p["tolerance"], angle_end_crit=p["angle_tolerance"],
             limits=MotionLimits(max_vx=p["max_speed"], max_wz=1.2)))
         carried = self.read("carried")
-        stack = self.read("stack") or []
-        self._level = len(stack)
+        self._level = len(stacked_ids(self, self.place))
         self._carried = carried
         cfg = self.robot.forklift_config
         try:
@@ -222,7 +277,7 @@ class PlaceOn(DrivingLeaf):
             self._error = str(e)
 
     def _target(self):
-        if self._fixed_target is None and not (self.read("stack") or []):
+        if self._fixed_target is None and not stacked_ids(self, self.place):
             self._fixed_target = stack_target(self, self.place)   # the floor place: decide once
         return self._fixed_target or stack_target(self, self.place)
 

@@ -66,11 +66,19 @@ def _standoff(crate, distance: float, crate_size: float):
 
 
 class FindCrate(DrivingLeaf):
-    """Turn on the spot until a crate (`tag_id`, or any when -1) is on role `crates` and not on
-    role `skip` (the stack, by default); write its id to role `target` (the nearest of those
-    known). FAILURE after a full turn (plus a margin) without one. When role `face` holds a
-    pose (a lookout's, which faces the obstacle to look at), the turn starts the short way
-    round towards its heading: the tag, if on that side, shows within a fraction of the turn."""
+    """Turn on the spot until a crate (`tag_id`, or any when -1) is on role `crates` and not in
+    the stack (role `skip`, default /stack, and the crates standing at the stack `place`);
+    write its id to role `target`: of those known, one chosen the fewest times before (a crate
+    whose pick failed waits for the others), the nearest among them. FAILURE after a full turn
+    (plus a margin) without one. When role `face` holds a pose (a lookout's, which faces the
+    obstacle to look at), the turn starts the short way round towards its heading: the tag, if
+    on that side, shows within a fraction of the turn."""
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        from .forklift import _LazyPlace
+        self.place = _LazyPlace(self)
+        self._chosen: dict[int, int] = {}
 
     def initialise(self) -> None:
         self._turned = 0.0
@@ -83,14 +91,21 @@ class FindCrate(DrivingLeaf):
                 self._direction = -1.0
 
     def update(self) -> Status:
+        from .forklift import stacked_ids
         crates = self.read("crates") or {}
         want = self.params["tag_id"]
-        skip = set(self.read("skip") or [])             # crates already stacked
+        skip = set(stacked_ids(self, self.place, stack_role="skip"))    # crates already stacked
         known = [k for k in crates if (want < 0 or k == want) and k not in skip]
         if known:
             self.robot.stop()
             pose = self.read("pose")
-            pick = min(known, key=lambda k: math.hypot(crates[k].x - pose.x, crates[k].y - pose.y)) if pose else known[0]
+
+            def preference(k):
+                near = math.hypot(crates[k].x - pose.x, crates[k].y - pose.y) if pose else 0.0
+                return (self._chosen.get(k, 0), near, k)
+
+            pick = min(known, key=preference)
+            self._chosen[pick] = self._chosen.get(pick, 0) + 1
             self.write("target", int(pick))
             self.feedback_message = f"crate {pick} found"
             return Status.SUCCESS
@@ -143,10 +158,19 @@ class AlignToTag(DrivingLeaf):
 from .forklift import _LazyPlace  # noqa: E402  (shared with place_on)
 
 
+#: How far the approach pose may move along its line [m] when `distance` is inside an obstacle's
+#: clearance (a neighbouring crate, a wall): farther out first, then nearer.
+APPROACH_SHIFTS = (0.05, 0.10, 0.15, 0.20, 0.25, 0.30, -0.05, -0.10)
+
+
 class CrateApproach(Leaf):
     """Write on role `goal` the pose to plan a path to before the final approach: `distance` [m]
     in front of the target crate's pallet face (`of: target`), or of the stack's top crate —
-    the floor `place` while the stack is empty — with the carried crate (`of: stack`)."""
+    the floor `place` while the stack is empty — with the carried crate (`of: stack`). When
+    that pose lies within `robot_radius` of an obstacle on the map (another crate stands in
+    front of the pallet, a wall is near), the pose moves along the same line, farther out or
+    nearer (`APPROACH_SHIFTS`, never nearer than `min_distance`), to the first one clear of
+    them: the final straight approach is on that line whichever point of it the path ends."""
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
@@ -160,7 +184,9 @@ class CrateApproach(Leaf):
             crates, target = self.read("crates") or {}, self.read("target")
             if target not in crates:
                 return self.fail(f"no estimate of the target crate {target}")
-            goal = _standoff(crates[target], self.params["distance"], self.params["crate_size"])
+
+            def at(d):
+                return _standoff(crates[target], d, self.params["crate_size"])
         else:
             from .motion import MissionSetupError
             try:
@@ -169,10 +195,43 @@ class CrateApproach(Leaf):
                 return self.fail(str(e))
             if target is None:
                 return self.fail("the stack's crates have no estimate")
-            goal = place_pose(target, carried_offset(self.read("carried")), self.params["distance"])
+            offset = carried_offset(self.read("carried"))
+
+            def at(d):
+                return place_pose(target, offset, d)
+        d0 = self.params["distance"]
+        goal, moved = self._clear_of_obstacles(at, d0)
         self.write("goal", Pose2D(0 if pose is None else pose.utime, *goal))
-        self.feedback_message = f"approach ({goal[0]:.2f}, {goal[1]:.2f}, {goal[2]:.2f})"
+        self.feedback_message = f"approach ({goal[0]:.2f}, {goal[1]:.2f}, {goal[2]:.2f})" + (
+            f", {moved:+.2f} m along the line: {d0:g} m is within {self.params['robot_radius']:g} m of an obstacle"
+            if moved else "")
         return Status.SUCCESS
+
+    def _clear_of_obstacles(self, at, d0: float):
+        """(the pose at distance d0 or the first shift of it whose cell is farther than
+        robot_radius from every obstacle of the map, the shift [m]); d0 itself without a map
+        or when no shift is clear (the planner then says why)."""
+        grid = self.read("map")
+        first = at(d0)
+        if grid is None:
+            return first, 0.0
+        from plugins.planning import obstacle_distance
+        if getattr(self, "_dist_version", None) != (id(grid), grid.version):
+            self._dist = obstacle_distance(grid.cells, grid.resolution)
+            self._dist_version = (id(grid), grid.version)
+        radius, h, w = self.params["robot_radius"], *self._dist.shape
+
+        def clear(p) -> bool:
+            ix, iy = grid.world_to_cell(p[0], p[1])
+            return 0 <= ix < w and 0 <= iy < h and float(self._dist[iy, ix]) > radius
+
+        if clear(first):
+            return first, 0.0
+        for shift in APPROACH_SHIFTS:
+            d = d0 + shift
+            if d >= self.params["min_distance"] and clear(at(d)):
+                return at(d), shift
+        return first, 0.0
 
 
 class CrateLookout(Leaf):
@@ -241,9 +300,11 @@ class CrateLookout(Leaf):
             if spot is None:
                 continue
             x, y, th = spot
+            self.write("exhausted", False)
             self.write("goal", Pose2D(pose.utime, x, y, th))
             self.ctx.event(self.path, "lookout", obstacle=[round(b.x, 3), round(b.y, 3)], side=tried - 1,
                            goal=[round(x, 3), round(y, 3)])
             self.feedback_message = f"look at the obstacle at ({b.x:.2f}, {b.y:.2f}) from ({x:.2f}, {y:.2f})"
             return Status.SUCCESS
+        self.write("exhausted", True)
         return self.fail(f"nothing left to look at ({len(blobs)} unexplained obstacles, every side tried)")

@@ -9,7 +9,7 @@ description: >
   A crate still on the fork at the end does not count. The arenas: generated crate arenas
   (`crates:crates=3`, a new layout per seed: crates, their headings and the start drawn from it),
   and the course's own set-up, two crates, the second 0.2 m beyond the first
-  (`--worlds sim2d/events/arenas/course_stack.yaml --set crates=2` for missions/stack_crates.yaml).
+  (`--worlds sim2d/events/arenas/course_stack.yaml`; its second crate is the stack's base).
 mission: missions/stack_crates.yaml
 arenas: ["crates:crates=3"]
 time_limit_s: 400

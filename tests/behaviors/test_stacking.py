@@ -4,8 +4,12 @@ crate on another one; the top-down picture shows the stack."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from behaviors.mission import load_mission
 from behaviors.runner import run_mission
+
+ROOT = Path(__file__).resolve().parents[2]
 
 WORLD = """\
 world: two_crates
@@ -114,10 +118,88 @@ def test_find_crate_turns_the_short_way_round_to_the_lookouts_heading():
             ctx.blackboard.set("/pose", Pose2D(0, 0.0, 0.0, 0.0))
             if face_theta is not None:
                 ctx.blackboard.set("/lookout", Pose2D(0, 0.5, 0.5, face_theta))
-            node = FindCrate(NodeBuild("find", "find_crate", {"tag_id": -1, "turn_rate": 0.5}, keys, [], "find"))
+            node = FindCrate(NodeBuild("find", "find_crate", {"tag_id": -1, "turn_rate": 0.5, "place": "stack"}, keys,
+                                       [], "find"))
             node.setup(context=ctx)
             for _ in range(25):
                 node.tick_once()
                 robot.step()
             turned = math.remainder(robot.inner.sim.true_pose()[2], 2 * math.pi)
             assert turned * sign > 0.2, (face_theta, turned)
+
+
+def _stack_leaf(leaf_cls, params, places, crates, **roles):
+    """A stacking leaf on a blackboard holding `crates` (id -> (x, y)) and `roles`, in a context
+    whose world has `places`."""
+    from types import SimpleNamespace
+
+    from behaviors.nodes.base import NodeBuild, RunContext
+    keys = {"crates": "/crates", "stack": "/stack", "carried": "/carried", "exhausted": "/search_exhausted",
+            "pose": "/pose", "target": "/target_crate", "goal": "/approach", "map": "/map"}
+    ctx = RunContext(robot=None, clock=None)
+    ctx.places = places
+    ctx.blackboard.set("/crates", {k: SimpleNamespace(x=x, y=y, theta=0.0, last_seen=float(k))
+                                   for k, (x, y) in crates.items()})
+    for role, value in roles.items():
+        ctx.blackboard.set(keys[role], value)
+    leaf = leaf_cls(NodeBuild("leaf", "leaf", params, keys, [], "leaf"))
+    leaf.setup(context=ctx)
+    return leaf, ctx
+
+
+def test_a_crate_standing_at_the_stack_place_is_the_stack_and_the_stack_is_complete_when_all_are_in_it():
+    from py_trees.common import Status
+
+    from behaviors.nodes.forklift import StackComplete, stacked_ids
+    places = {"stack": (0.7, 0.0, 0.0)}
+    leaf, ctx = _stack_leaf(StackComplete, {"count": None, "place": "stack"}, places, {1: (0.5, 0.0), 2: (0.705, 0.0)})
+    assert stacked_ids(leaf, leaf.place) == [2]                    # the course's crate 2 is the base
+    assert leaf.update() == Status.FAILURE and "crate 1 not in the stack" in leaf.feedback_message
+    ctx.blackboard.set("/stack", [1])                               # crate 1 placed on it
+    assert stacked_ids(leaf, leaf.place) == [2, 1]
+    assert leaf.update() == Status.FAILURE and "still looking" in leaf.feedback_message
+    ctx.blackboard.set("/search_exhausted", True)
+    assert leaf.update() == Status.SUCCESS
+    counted, _ = _stack_leaf(StackComplete, {"count": 3, "place": "stack"}, places, {1: (0.7, 0.0), 2: (0.7, 0.0)})
+    assert counted.update() == Status.FAILURE and "2 of 3 crates" in counted.feedback_message
+    carried, _ = _stack_leaf(StackComplete, {"count": None, "place": "stack"}, places, {1: (0.69, 0.01)},
+                             carried={"id": 1, "offset": [0.165, 0.0, 3.14]})
+    assert stacked_ids(carried, carried.place) == []               # a carried crate is never in the stack
+
+
+def test_the_approach_pose_moves_along_its_line_when_another_crate_blocks_it():
+    import math
+
+    from py_trees.common import Status
+
+    from behaviors.nodes.vision import CrateApproach
+    from hal.messages import Pose2D
+    from plugins.mapping import OccupancyGrid
+    grid = OccupancyGrid(width=160, height=160, resolution=0.025, origin=(-2.0, -2.0))
+    grid.cells[:] = -50
+    # crate 1 at the origin, pallet towards +x; another crate stands 0.425 m in front of it, where
+    # the approach pose at 0.35 m from the pallet face would be
+    for cx in (0.0, 0.6):
+        ix, iy = grid.world_to_cell(cx, 0.0)
+        grid.cells[iy - 3:iy + 4, ix - 3:ix + 4] = 100
+    params = {"of": "target", "distance": 0.35, "place": "stack", "crate_size": 0.15, "robot_radius": 0.13,
+              "min_distance": 0.25}
+    leaf, ctx = _stack_leaf(CrateApproach, params, {}, {1: (0.0, 0.0)}, target=1, map=grid,
+                            pose=Pose2D(0, 1.5, 1.5, 0.0))
+    assert leaf.update() == Status.SUCCESS
+    goal = ctx.blackboard.get("/approach")
+    assert abs(goal.y) < 1e-9 and math.isclose(goal.theta, math.pi)      # still on the pallet's line, facing it
+    assert 0.075 + 0.25 <= goal.x <= 0.6 - 0.075 - 0.13                 # between the crates, clear of both
+    assert "along the line" in leaf.feedback_message
+    free, fctx = _stack_leaf(CrateApproach, params, {}, {1: (0.0, 0.0)}, target=1, pose=Pose2D(0, 1.5, 1.5, 0.0))
+    assert free.update() == Status.SUCCESS and math.isclose(fctx.blackboard.get("/approach").x, 0.425)
+
+
+def test_the_courses_set_up_stacks_the_first_crate_on_the_one_already_at_the_stack_place(tmp_path):
+    from behaviors.mission import load_mission
+    from behaviors.runner import run_mission
+    mission = load_mission(ROOT / "missions" / "stack_crates.yaml")
+    summary = run_mission(mission, tmp_path, view=False,
+                          robot_options={"world": str(ROOT / "sim2d" / "events" / "arenas" / "course_stack.yaml")})
+    assert summary["status"] == "SUCCESS", summary.get("reason")
+    assert summary["stack"]["crates"] == [2, 1] and summary["stack"]["distance_to_place_m"] < 0.05

@@ -1,0 +1,194 @@
+"""The robustness matrix: the three events over the space they define, run with `botlab compete`
+and written up in docs/robustness.md (`make robustness`; long, not part of CI).
+
+    python tools/robustness.py run --tag after                     # every cell of tools/robustness_matrix.yaml
+    python tools/robustness.py run --tag before --seeds-per-cell 10 --only stack
+    python tools/robustness.py report --tag after --beside before --doc docs/robustness.md
+
+`run` puts each cell's batch in runs/robustness/TAG/EVENT/CELL (resumable: a cell that is done is
+skipped by `botlab compete` itself). `report` reads the batches: per cell the success rate with its
+95 % Wilson interval, and the failure groups, each with its first cause (the last reason a leaf
+of the tree gave before the run ended, from the episode's trace) and the episodes' seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from behaviors.compete.table import read_results  # noqa: E402
+from behaviors.report import wilson  # noqa: E402
+
+MATRIX = ROOT / "tools" / "robustness_matrix.yaml"
+RUNS = ROOT / "runs" / "robustness"
+
+
+def load_matrix(path: Path = MATRIX) -> dict[str, list[dict]]:
+    return yaml.safe_load(path.read_text())
+
+
+def slug(label: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-")
+
+
+def first_seeds(seeds: str, n: int | None) -> str:
+    lo, _, hi = seeds.partition("-")
+    hi = hi or lo
+    return f"{lo}-{min(int(hi), int(lo) + n - 1)}" if n else seeds
+
+
+def command(event: str, cell: dict, out: Path, seeds_per_cell: int | None, workers: int) -> list[str]:
+    cmd = [sys.executable, "-m", "behaviors.cli", "compete", event, "--worlds", cell["worlds"],
+           "--seeds", first_seeds(str(cell["seeds"]), seeds_per_cell), "--out", str(out), "--workers", str(workers),
+           "--json"]
+    for s in cell.get("set", []):
+        cmd += ["--set", s]
+    return cmd
+
+
+def shown(cmd: list[str]) -> str:
+    """The command as a user types it."""
+    args = cmd[3:]
+    args = [a for a in args if a != "--json"]
+    return "botlab " + " ".join(f'"{a}"' if any(c in a for c in " ,*") else a for a in args)
+
+
+def run(tag: str, only: list[str] | None, seeds_per_cell: int | None, workers: int, runs: Path = RUNS) -> None:
+    matrix = load_matrix()
+    for event, cells in matrix.items():
+        if only and event not in only:
+            continue
+        for cell in cells:
+            out = runs / tag / event / slug(cell["label"])
+            cmd = command(event, cell, out, seeds_per_cell, workers)
+            t0 = time.monotonic()
+            print(f"[{tag}] {event} / {cell['label']}: {shown(cmd)}", file=sys.stderr, flush=True)
+            done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+            if done.returncode == 2:
+                print(done.stderr, file=sys.stderr)
+                raise SystemExit(2)
+            (out / "command.txt").write_text(shown(cmd) + "\n")
+            print(f"    {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
+
+
+def first_cause(episode_dir: Path) -> str | None:
+    """The last reason a leaf gave (trace `why`) before the run ended, as 'leaf: message'."""
+    trace = episode_dir / "trace.jsonl.gz"
+    if not trace.exists():
+        return None
+    last = None
+    with gzip.open(trace, "rt") as fh:
+        for line in fh:
+            why = json.loads(line).get("why")
+            if why:
+                last = why
+    if not last:
+        return None
+    path, message = max(last.items(), key=lambda kv: kv[0].count("/"))
+    return f"{path.rsplit('/', 1)[-1]}: {message}"
+
+
+def cell_stats(folder: Path) -> dict | None:
+    results = read_results(folder)
+    if not results:
+        return None
+    n = len(results)
+    ok = sum(1 for r in results if r.get("success"))
+    lo, hi = wilson(ok, n)
+    groups: dict[str, list[dict]] = {}
+    for r in results:
+        if not r.get("success"):
+            groups.setdefault(r.get("failure") or r.get("status") or "failed", []).append(r)
+    out = []
+    for failure, rs in sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0])):
+        causes = Counter((first_cause(folder / "episodes" / r["id"]) or r.get("reason") or "?") for r in rs)
+        out.append({"failure": failure, "count": len(rs), "seeds": sorted(r["seed"] for r in rs),
+                    "causes": causes.most_common(3)})
+    command_txt = folder / "command.txt"
+    return {"n": n, "successes": ok, "rate": ok / n, "wilson": (lo, hi), "groups": out,
+            "command": command_txt.read_text().strip() if command_txt.exists() else None}
+
+
+def _rate(s: dict | None) -> str:
+    if s is None:
+        return "-"
+    lo, hi = s["wilson"]
+    return f"{s['successes']}/{s['n']} = {100 * s['rate']:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]"
+
+
+def report(tag: str, beside: str | None, doc: Path | None, runs: Path = RUNS, beside_runs: Path | None = None) -> str:
+    matrix = load_matrix()
+    lines = ["# Robustness: the three events across their whole space", "",
+             "Generated by `make robustness` (`python tools/robustness.py run --tag after && python "
+             "tools/robustness.py report ...`) from `tools/robustness_matrix.yaml`; not part of CI (it "
+             "runs for hours on two cores). Success rate per cell with its 95 % Wilson interval; each "
+             "failure group with its first cause (the last reason a leaf of the tree gave before the run "
+             "ended) and the seeds, so any episode replays with the cell's command and `--seeds N`.", ""]
+    for event, cells in matrix.items():
+        lines += [f"## {event}", ""]
+        head = "| cell | after the fixes |" + (" before the fixes |" if beside else "")
+        lines += [head, "|---|---|" + ("---|" if beside else "")]
+        stats = {}
+        for cell in cells:
+            s = cell_stats(runs / tag / event / slug(cell["label"]))
+            b = cell_stats((beside_runs or runs) / beside / event / slug(cell["label"])) if beside else None
+            stats[cell["label"]] = (s, b)
+            lines.append(f"| {cell['label']} | {_rate(s)} |" + (f" {_rate(b)} |" if beside else ""))
+        lines.append("")
+        for cell in cells:
+            s, b = stats[cell["label"]]
+            for name, st in (("after", s), ("before", b)):
+                if st is None:
+                    continue
+                if name == "after" and st["command"]:
+                    lines.append(f"- **{cell['label']}**: `{st['command']}`")
+                for g in st["groups"]:
+                    causes = "; ".join(f"{c} (x{k})" for c, k in g["causes"])
+                    seeds = ", ".join(map(str, g["seeds"][:12])) + (" ..." if len(g["seeds"]) > 12 else "")
+                    lines.append(f"  - {name}: {g['count']} x `{g['failure']}`; first cause: {causes}; seeds {seeds}")
+        lines.append("")
+    text = "\n".join(lines)
+    if doc:
+        doc.write_text(text + "\n")
+    return text
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("--tag", default="after")
+    r.add_argument("--only", action="append", choices=["stack", "maze", "speed_run"])
+    r.add_argument("--seeds-per-cell", type=int, default=None)
+    r.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    r.add_argument("--runs", default=str(RUNS), help="where the batches go (default runs/robustness)")
+    q = sub.add_parser("report")
+    q.add_argument("--tag", default="after")
+    q.add_argument("--beside", default=None, help="a second tag shown beside (the matrix before the fixes)")
+    q.add_argument("--doc", default=None)
+    q.add_argument("--runs", default=str(RUNS))
+    q.add_argument("--beside-runs", default=None, help="where the --beside batches are (default --runs)")
+    args = p.parse_args(argv)
+    if args.cmd == "run":
+        run(args.tag, args.only, args.seeds_per_cell, args.workers, Path(args.runs))
+    else:
+        print(report(args.tag, args.beside, Path(args.doc) if args.doc else None, Path(args.runs),
+                     Path(args.beside_runs) if args.beside_runs else None))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
