@@ -5,7 +5,7 @@ VENV ?= .venv
 PYTHON ?= python3
 BIN := $(VENV)/bin
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench robustness clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -31,6 +31,12 @@ bench: $(VENV)/.installed
 	$(BIN)/botlab bench slam
 	$(BIN)/botlab bench planning
 	$(BIN)/botlab bench vision
+
+# The events across their whole space (tools/robustness_matrix.yaml) into docs/robustness.md.
+# Hours on two cores; not part of CI. A cell already run is skipped (compete resumes).
+robustness: $(VENV)/.installed
+	$(BIN)/python tools/robustness.py run --tag after
+	$(BIN)/python tools/robustness.py report --tag after --beside before --doc docs/robustness.md
 
 clean:
 	rm -rf runs .pytest_cache
