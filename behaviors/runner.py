@@ -516,6 +516,9 @@ def _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves,
             summary["crates"] = sim["crates"]
             summary["dockings"] = sim.get("dockings", 0)
             summary["stack"] = _tallest_stack(sim["crates"], ctx.places.get("stack"))
+            cfg = getattr(robot, "forklift_config", None)
+            if cfg is not None:
+                summary["stack"]["capacity"] = cfg.stack_capacity    # the tallest stack this fork can build
     tracked = bb.get("/crates")
     if isinstance(tracked, dict) and tracked:
         summary["tracked_crates"] = [{"id": int(k), "pose": [round(float(v), 4) for v in c.pose],

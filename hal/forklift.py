@@ -113,6 +113,16 @@ class ForkliftConfig:
         raise ForkliftError(f"no named fork height '{name}'" + (f" (did you mean '{hint[0]}'?)" if hint else "")
                             + f"; names: {', '.join(self.heights)}, stack_K")
 
+    @property
+    def stack_capacity(self) -> int:
+        """The most crates a stack built with this fork holds: the floor crate, and every level
+        k >= 1 whose `stack_k` (k crates + clearance) the fork reaches (3 for the default 0.35 m
+        fork and 0.15 m crates)."""
+        k = 1
+        while (k * self.crate_height + self.stack_clearance) <= self.max_height + 1e-9:
+            k += 1
+        return k
+
     # --- servos -----------------------------------------------------------------------------
     def linkage_angle(self, height: float) -> float:
         """The linkage angle [rad] that puts the fork at `height` [m] (table interpolation)."""

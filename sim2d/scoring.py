@@ -42,7 +42,10 @@ Metrics (units in the names; `None` when the summary does not report the field):
   `stack_height` (crates in the tallest stack whose bottom crate lies within
   `rules.tolerance_m` of the place `rules.target`; anywhere when the world has no such place),
   `crates_stacked` (= stack_height - 1), `crates_total`, `crates_carried` (still on the fork),
-  `stack_offset_m` (that bottom crate's distance from the target).
+  `stack_offset_m` (that bottom crate's distance from the target), `stack_capacity` (the
+  tallest stack the robot's fork can build, from the summary's `stack.capacity`; None when not
+  told), `stack_complete` (1 when the stack holds every crate of the arena, or as many as the
+  fork can stack; else 0).
 * `maze`: `coverage` (fraction of the reachable free space the map knows), `uncovered`
   (1 - coverage), `home_error_m` (true distance from home at the end), `ate_rms_m`,
   `map_precision`.
@@ -75,7 +78,8 @@ KINDS = {
     "speed_run": ("laps", "mapping_lap_s", "timed_lap_s", "checkpoints_total", "checkpoints_reached",
                   "checkpoints_missed", "checkpoint_errors_m", "checkpoint_error_max_m", "checkpoint_error_mean_m",
                   "estimate_error_max_m"),
-    "stack": ("stack_height", "crates_stacked", "crates_total", "crates_carried", "stack_offset_m"),
+    "stack": ("stack_height", "crates_stacked", "crates_total", "crates_carried", "stack_offset_m", "stack_capacity",
+              "stack_complete"),
     "maze": ("coverage", "uncovered", "home_error_m", "ate_rms_m", "map_precision"),
 }
 #: Rules each kind understands, with their defaults.
@@ -504,9 +508,12 @@ def _stack(event: Event, summary: dict, places: dict, checkpoints: int | None) -
         d = math.dist(by_id[base_id]["pose"][:2], target[:2]) if target is not None else 0.0
         if d <= tolerance and (height > best or (height == best and (offset is None or d < offset))):
             best, offset = height, d
+    capacity = (summary.get("stack") or {}).get("capacity")
+    possible = len(crates) if capacity is None else min(len(crates), int(capacity))
     return {"stack_height": best, "crates_stacked": max(best - 1, 0), "crates_total": len(crates),
             "crates_carried": sum(1 for c in crates if c.get("carried")),
-            "stack_offset_m": None if offset is None or target is None else round(offset, 5)}
+            "stack_offset_m": None if offset is None or target is None else round(offset, 5),
+            "stack_capacity": capacity, "stack_complete": int(best > 0 and best >= possible)}
 
 
 def _maze(event: Event, summary: dict, places: dict, checkpoints: int | None) -> dict:

@@ -84,6 +84,10 @@ def run(tag: str, only: list[str] | None, seeds_per_cell: int | None, workers: i
             print(f"    {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
 
 
+#: What decorators and composites say when a child fails: not a cause.
+NOT_A_CAUSE = re.compile(r"forced to|final failure|failed, aborting|\[status: |succeeded \[")
+
+
 def first_cause(episode_dir: Path) -> str | None:
     """The last reason a leaf gave (trace `why`) before the run ended, as 'leaf: message'."""
     trace = episode_dir / "trace.jsonl.gz"
@@ -92,7 +96,7 @@ def first_cause(episode_dir: Path) -> str | None:
     last = None
     with gzip.open(trace, "rt") as fh:
         for line in fh:
-            why = json.loads(line).get("why")
+            why = {p: m for p, m in (json.loads(line).get("why") or {}).items() if not NOT_A_CAUSE.search(str(m))}
             if why:
                 last = why
     if not last:
@@ -139,7 +143,7 @@ def report(tag: str, beside: str | None, doc: Path | None, runs: Path = RUNS, be
              "ended) and the seeds, so any episode replays with the cell's command and `--seeds N`.", ""]
     for event, cells in matrix.items():
         lines += [f"## {event}", ""]
-        head = "| cell | after the fixes |" + (" before the fixes |" if beside else "")
+        head = f"| cell | {tag} |" + (f" {beside} |" if beside else "")
         lines += [head, "|---|---|" + ("---|" if beside else "")]
         stats = {}
         for cell in cells:
@@ -150,10 +154,10 @@ def report(tag: str, beside: str | None, doc: Path | None, runs: Path = RUNS, be
         lines.append("")
         for cell in cells:
             s, b = stats[cell["label"]]
-            for name, st in (("after", s), ("before", b)):
+            for name, st in ((tag, s), (beside, b)):
                 if st is None:
                     continue
-                if name == "after" and st["command"]:
+                if name == tag and st["command"]:
                     lines.append(f"- **{cell['label']}**: `{st['command']}`")
                 for g in st["groups"]:
                     causes = "; ".join(f"{c} (x{k})" for c, k in g["causes"])

@@ -187,7 +187,9 @@ class StackComplete(Leaf):
     """Condition: SUCCESS when every crate known (role `crates`) is in the stack (see
     `stacked_ids`), the stack holds one at least, and either `count` crates are in it or, with
     `count` null (the arena's crate count unknown), the search is over (role `exhausted`: the
-    lookout found nothing left to look at). FAILURE otherwise, saying what is missing."""
+    lookout found nothing left to look at); or when the stack is as tall as the robot's fork can
+    build (`ForkliftConfig.stack_capacity`: the next crate would have to go higher than the fork
+    reaches). FAILURE otherwise, saying what is missing."""
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
@@ -201,6 +203,14 @@ class StackComplete(Leaf):
         count = self.params["count"]
         if not stack:
             return self.fail("no crate in the stack yet")
+        cfg = getattr(self.robot, "forklift_config", None) if self.ctx.robot is not None else None
+        capacity = getattr(cfg, "stack_capacity", None)
+        if capacity is not None and len(stack) >= capacity:
+            self.feedback_message = (f"the stack is as tall as the fork can build: {len(stack)} crates "
+                                     f"(level {len(stack)} would need the fork at "
+                                     f"{len(stack) * cfg.crate_height + cfg.stack_clearance:.2f} m, it reaches "
+                                     f"{cfg.max_height:.2f} m)" + (f"; {len(loose)} left beside it" if loose else ""))
+            return Status.SUCCESS
         if loose:
             return self.fail(f"crate{'s' if len(loose) > 1 else ''} {', '.join(map(str, loose))} not in the stack"
                              + (" (carried)" if loose == [carried] else ""))

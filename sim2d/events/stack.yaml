@@ -19,7 +19,7 @@ rules:
   tolerance_m: 0.10          # its bottom crate's centre within this of the target
 success:
   - "status == SUCCESS"
-  - "stack_height >= 2"
+  - "stack_complete == 1"    # every crate in one stack at the place (or as many as the fork can stack)
 score:
   better: higher
   unit: points

@@ -106,12 +106,23 @@ def test_stack_counts_the_tallest_stack_at_the_target():
     event = load_event("stack")
     summary = {"status": "SUCCESS", "sim_time_s": 100.0, "collisions": 0,
                "crates": [_crate(1, 1.0, 1.0), _crate(2, 1.0, 1.0, 1, 1), _crate(3, 1.0, 1.0, 2, 2),
-                          _crate(4, 0.2, 0.2), _crate(5, 0.2, 0.2, 1, 4)]}
+                          _crate(4, 0.2, 0.2), _crate(5, 0.2, 0.2, 1, 4)],
+               "stack": {"capacity": 3}}                 # the fork stacks 3 high at most
     r = score_run(event, summary, places={"stack": (1.02, 1.0, 0.0)})
     m = r["metrics"]
     assert (m["stack_height"], m["crates_stacked"], m["crates_total"]) == (3, 2, 5)
     assert m["stack_offset_m"] == pytest.approx(0.02)
+    assert m["stack_capacity"] == 3 and m["stack_complete"] == 1          # as tall as the fork can build
     assert r["success"] and r["score"] == pytest.approx(10 * 3 - 0.05 * 100)
+    taller = score_run(event, {**summary, "stack": {"capacity": 5}}, places={"stack": (1.02, 1.0, 0.0)})
+    assert taller["metrics"]["stack_complete"] == 0 and not taller["success"]     # 2 crates left beside it
+
+
+def test_one_crate_at_the_place_is_a_complete_stack_of_one():
+    event = load_event("stack")
+    r = score_run(event, {"status": "SUCCESS", "sim_time_s": 20.0, "collisions": 0, "crates": [_crate(1, 1.0, 1.0)]},
+                  places={"stack": (1.0, 1.0)})
+    assert r["metrics"]["stack_height"] == 1 and r["metrics"]["stack_complete"] == 1 and r["success"]
 
 
 def test_a_stack_away_from_the_target_or_a_crate_on_the_fork_does_not_count():
@@ -121,8 +132,8 @@ def test_a_stack_away_from_the_target_or_a_crate_on_the_fork_does_not_count():
                           _crate(3, 1.0, 1.0), _crate(4, 1.0, 1.0, 0, None, carried=True)]}
     r = score_run(event, summary, places={"stack": (1.0, 1.0)})
     assert r["metrics"]["stack_height"] == 1 and r["metrics"]["crates_carried"] == 1
-    assert r["failures"] == ["stack_height 1, needs >= 2"]
-    assert r["failure"] == "stack_height out of bounds (>= 2)"
+    assert r["failures"] == ["stack_complete 0, needs == 1"]
+    assert r["failure"].startswith("stack_complete")
 
 
 def test_stack_reads_summaries_without_resting_on():
