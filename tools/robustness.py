@@ -60,9 +60,15 @@ def command(event: str, cell: dict, out: Path, seeds_per_cell: int | None, worke
 
 
 def shown(cmd: list[str]) -> str:
-    """The command as a user types it."""
-    args = cmd[3:]
-    args = [a for a in args if a != "--json"]
+    """The command as a user types it (without this machine's --out, --workers and --json)."""
+    args, skip = [], False
+    for a in cmd[3:]:
+        if skip:
+            skip = False
+        elif a in ("--out", "--workers"):
+            skip = True
+        elif a != "--json":
+            args.append(a)
     return "botlab " + " ".join(f'"{a}"' if any(c in a for c in " ,*") else a for a in args)
 
 
@@ -105,10 +111,35 @@ def first_cause(episode_dir: Path) -> str | None:
     return f"{path.rsplit('/', 1)[-1]}: {message}"
 
 
-def cell_stats(folder: Path) -> dict | None:
+def rescored(folder: Path, results: list[dict]) -> list[dict]:
+    """`results` scored again by the event's rules of today, from each episode's summary.json
+    (a batch run under older rules, e.g. the matrix before the fixes, is then compared on the
+    same terms). A summary without the fork's stack capacity gets the default fork's."""
+    from hal.forklift import ForkliftConfig
+    from sim2d.scoring import arena, load_event, score_run
+    batch = json.loads((folder / "batch.json").read_text())
+    event = load_event(batch["event"])
+    out = []
+    for r in results:
+        path = folder / "episodes" / r["id"] / "summary.json"
+        if not path.exists() or r.get("status") == "ERROR":
+            out.append(r)
+            continue
+        summary = json.loads(path.read_text())
+        if "stack" in summary and "capacity" not in summary["stack"]:
+            summary["stack"]["capacity"] = ForkliftConfig().stack_capacity
+        world = arena(r["world"], r["seed"], event.randomize)
+        places = {name: p.as_tuple() for name, p in world.places.items()}
+        out.append({**r, **score_run(event, summary, places=places, checkpoints=len(world.checkpoints))})
+    return out
+
+
+def cell_stats(folder: Path, rescore: bool = False) -> dict | None:
     results = read_results(folder)
     if not results:
         return None
+    if rescore:
+        results = rescored(folder, results)
     n = len(results)
     ok = sum(1 for r in results if r.get("success"))
     lo, hi = wilson(ok, n)
@@ -140,7 +171,9 @@ def report(tag: str, beside: str | None, doc: Path | None, runs: Path = RUNS, be
              "tools/robustness.py report ...`) from `tools/robustness_matrix.yaml`; not part of CI (it "
              "runs for hours on two cores). Success rate per cell with its 95 % Wilson interval; each "
              "failure group with its first cause (the last reason a leaf of the tree gave before the run "
-             "ended) and the seeds, so any episode replays with the cell's command and `--seeds N`.", ""]
+             "ended) and the seeds, so any episode replays with the cell's command and `--seeds N`." +
+             (f" The `{beside}` column is scored again by today's event rules from its episodes' summaries." if beside
+              else ""), ""]
     for event, cells in matrix.items():
         lines += [f"## {event}", ""]
         head = f"| cell | {tag} |" + (f" {beside} |" if beside else "")
@@ -148,7 +181,7 @@ def report(tag: str, beside: str | None, doc: Path | None, runs: Path = RUNS, be
         stats = {}
         for cell in cells:
             s = cell_stats(runs / tag / event / slug(cell["label"]))
-            b = cell_stats((beside_runs or runs) / beside / event / slug(cell["label"])) if beside else None
+            b = cell_stats((beside_runs or runs) / beside / event / slug(cell["label"]), rescore=True) if beside else None
             stats[cell["label"]] = (s, b)
             lines.append(f"| {cell['label']} | {_rate(s)} |" + (f" {_rate(b)} |" if beside else ""))
         lines.append("")
