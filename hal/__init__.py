@@ -6,8 +6,10 @@
         robot.step()
 
 `hal.connect(backend, **options)` builds the backend, wraps it in `SafetyWrapper` and connects
-it. `hal.make(...)` does the same without connecting. Backends load lazily, so importing
-`hal.messages` (all that plugins may use) pulls in no simulator and no serial port.
+it. `hal.make(...)` does the same without connecting. `hal.footprint(backend, **options)` says
+how big the robot is and what clearance its paths keep by default, before anything is built.
+Backends load lazily, so importing `hal.messages` (all that plugins may use) pulls in no
+simulator and no serial port.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from __future__ import annotations
 import difflib
 import importlib
 
-from .messages import Limits
+from .messages import Footprint, Limits
 from .robot import Clock, HalError, NotConnectedError, NotSupportedError, Robot, WallClock
 from .safety import SafetyWrapper
 
@@ -31,15 +33,24 @@ def backend_names() -> list[str]:
     return sorted(BACKENDS)
 
 
-def make(backend: str, limits: Limits | None = None, watchdog: bool | None = None, **options) -> SafetyWrapper:
-    """The backend `backend` built with `options`, inside the safety wrapper, not yet connected."""
+def _backend_class(backend: str) -> type[Robot]:
     if backend not in BACKENDS:
         hint = difflib.get_close_matches(str(backend), BACKENDS, n=1)
         suggestion = f" (did you mean '{hint[0]}'?)" if hint else ""
         raise HalError(f"unknown robot backend '{backend}'{suggestion}; backends: {', '.join(backend_names())}")
     module_name, class_name = BACKENDS[backend].split(":")
-    cls = getattr(importlib.import_module(module_name), class_name)
-    return SafetyWrapper(cls(**options), limits=limits, watchdog=watchdog)
+    return getattr(importlib.import_module(module_name), class_name)
+
+
+def make(backend: str, limits: Limits | None = None, watchdog: bool | None = None, **options) -> SafetyWrapper:
+    """The backend `backend` built with `options`, inside the safety wrapper, not yet connected."""
+    return SafetyWrapper(_backend_class(backend)(**options), limits=limits, watchdog=watchdog)
+
+
+def footprint(backend: str, **options) -> Footprint:
+    """The footprint (body radius, clearance margin [m]) of the robot `backend` drives with
+    `options`, without building or connecting anything (see `Robot.footprint`)."""
+    return _backend_class(backend).footprint(**options)
 
 
 def connect(backend: str, limits: Limits | None = None, watchdog: bool | None = None, **options) -> SafetyWrapper:
@@ -55,5 +66,5 @@ def check_backend(robot: Robot, close: bool = True, raise_on_failure: bool = Tru
     return _check(robot, close=close, raise_on_failure=raise_on_failure)
 
 
-__all__ = ["BACKENDS", "Clock", "HalError", "Limits", "NotConnectedError", "NotSupportedError", "Robot",
-           "SafetyWrapper", "WallClock", "backend_names", "check_backend", "connect", "make"]
+__all__ = ["BACKENDS", "Clock", "Footprint", "HalError", "Limits", "NotConnectedError", "NotSupportedError", "Robot",
+           "SafetyWrapper", "WallClock", "backend_names", "check_backend", "connect", "footprint", "make"]

@@ -45,6 +45,8 @@ def check_connected(robot: Robot) -> None:
     info = robot.info
     assert isinstance(info, RobotInfo), f"info is {type(info).__name__}, not RobotInfo"
     assert info.period > 0, f"info.period must be > 0 s, got {info.period}"
+    assert info.body_radius > 0 and info.clearance_margin >= 0, \
+        f"info: body_radius must be > 0 m and clearance_margin >= 0 m, got {info.body_radius}, {info.clearance_margin}"
 
 
 def check_clock_advances(robot: Robot) -> None:

@@ -144,9 +144,29 @@ class Limits:
 
 
 @dataclass(frozen=True)
+class Footprint:
+    """The robot as an obstacle, for the clearance of its paths: `body_radius` [m], the circle
+    that holds its chassis, and `clearance_margin` [m], what a path keeps beyond that circle by
+    default (what lies between a plan on the SLAM map and the true body: see
+    `hal.profiles.MBOT_CLEARANCE_MARGIN`). `robot` names it in messages."""
+
+    body_radius: float
+    clearance_margin: float
+    robot: str = ""
+
+    @property
+    def clearance(self) -> float:
+        """The default clearance of a path [m]: body radius + clearance margin."""
+        return self.body_radius + self.clearance_margin
+
+
+@dataclass(frozen=True)
 class RobotInfo:
     """What a backend tells about itself: backend name, control period [s], whether it moves in
-    wall time on its own (`realtime`: a real robot, or a paced simulator), geometry [m]."""
+    wall time on its own (`realtime`: a real robot, or a paced simulator), geometry [m]:
+    wheels, half track (`base_radius`), the chassis circle (`body_radius`) and the clearance
+    margin its paths keep beyond it (`clearance_margin`). The defaults are the MBot Classic's
+    (`hal.profiles.MBOT_CLASSIC`)."""
 
     backend: str
     period: float
@@ -154,8 +174,18 @@ class RobotInfo:
     wheel_radius: float = 0.04185
     base_radius: float = 0.07786
     body_radius: float = 0.10
+    clearance_margin: float = 0.06
     ticks_per_rev: float = 3744.0
     extras: dict = field(default_factory=dict)
+
+    @property
+    def footprint(self) -> Footprint:
+        return Footprint(self.body_radius, self.clearance_margin, self.backend)
+
+    @property
+    def clearance(self) -> float:
+        """The default clearance of the robot's paths [m]: body radius + clearance margin."""
+        return self.body_radius + self.clearance_margin
 
 
 def wrap_angle(theta: float) -> float:

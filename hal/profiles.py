@@ -24,6 +24,12 @@ sits at the robot's centre, as every course's code assumes (no offset constant e
     profile = get_profile("maebot")
     odo = EncoderOdometry(profile)
     vx, wz = odo.update(delta_left, delta_right, dt)     # raw tick changes, seconds
+
+A profile that drives (the MBot Classic) also has a footprint (`hal.messages.Footprint`): the
+chassis circle, 0.10 m in radius (sim2d's `MBotParams.body_radius`, the circle the simulator
+collides), and the clearance margin its paths keep beyond it by default,
+`MBOT_CLEARANCE_MARGIN` (below). The planning and exploration nodes' clearances default to
+their sum, 0.16 m. The older robots' profiles only replay logs and have no footprint.
 """
 
 from __future__ import annotations
@@ -33,7 +39,24 @@ import math
 from dataclasses import dataclass
 from typing import Iterable
 
+from .messages import Footprint
 from .robot import HalError
+
+#: The clearance a path of the MBot Classic keeps beyond its 0.10 m chassis circle by default
+#: [m]: what lies between a plan on the SLAM map and the robot's true body, on the 0.025 m
+#: course grid, measured in sim on generated 5 x 5 mazes (docs/planning.md, "Clearance"):
+#:
+#: * the map's cells: the planner measures from cell centres, and a wall's face may lie half a
+#:   cell diagonal nearer than the centre of its cell: 0.025 * sqrt(2) / 2 = 0.018 m;
+#: * path tracking: follow_plan's turn-drive-turn counts a corner reached within its tolerance
+#:   (0.05 m) and heads for the next one from there, so it cuts corners (the inside of a turn,
+#:   where a wall's end is): up to 0.03-0.04 m off the path;
+#: * the pose relative to the map (SLAM): about 0.01 m.
+#:
+#: Summed and rounded: 0.06 m. With it, exploring 5 x 5 mazes keeps the body 0.012 m or more
+#: off the walls (seeds 1-10); with 0.03 m the body came within 0.002 m of them, and with none
+#: (a clearance of the body radius) it touched them 8 to 25 times a run.
+MBOT_CLEARANCE_MARGIN = 0.06
 
 
 @dataclass(frozen=True)
@@ -51,6 +74,15 @@ class RobotProfile:
     ticks_per_rev: float             # encoder ticks per wheel revolution
     encoder_polarity: tuple[int, int]
     encoder_channel: str
+    body_radius: float | None = None        # [m] the circle that holds the chassis (None: not known)
+    clearance_margin: float | None = None   # [m] default clearance of its paths beyond body_radius
+
+    @property
+    def footprint(self) -> Footprint | None:
+        """The robot as an obstacle (body radius, clearance margin), or None when not known."""
+        if self.body_radius is None or self.clearance_margin is None:
+            return None
+        return Footprint(self.body_radius, self.clearance_margin, self.name)
 
     @property
     def track(self) -> float:
@@ -84,6 +116,8 @@ MBOT_CLASSIC = RobotProfile(
     ticks_per_rev=3744.0,
     encoder_polarity=(1, -1),
     encoder_channel="MBOT_ENCODERS",
+    body_radius=0.10,
+    clearance_margin=MBOT_CLEARANCE_MARGIN,
 )
 
 MAEBOT = RobotProfile(

@@ -17,7 +17,7 @@ from __future__ import annotations
 import abc
 import time
 
-from .messages import CameraFrame, Encoders, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D
+from .messages import CameraFrame, Encoders, Footprint, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D
 
 
 class HalError(Exception):
@@ -100,6 +100,16 @@ class Robot(abc.ABC):
     @abc.abstractmethod
     def info(self) -> RobotInfo:
         """Backend name, control period and geometry."""
+
+    @classmethod
+    def footprint(cls, **options) -> Footprint:
+        """The footprint (body radius, clearance margin) of the robot this backend drives with
+        these options, known before anything is built or connected: the mission loader resolves
+        the nodes' default clearances and checks the mission's own against it. It must agree
+        with `info.footprint` once connected. Default: the MBot Classic's
+        (`hal.profiles.MBOT_CLASSIC`); a backend that drives another robot overrides it."""
+        from .profiles import MBOT_CLASSIC
+        return MBOT_CLASSIC.footprint
 
     # --- commands -------------------------------------------------------------------------
     @abc.abstractmethod

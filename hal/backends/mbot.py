@@ -96,6 +96,7 @@ from ..messages import (
 )
 from ..mbot import topics
 from ..mbot.protocol import StreamDecoder, encode_for_pico
+from ..profiles import MBOT_CLASSIC
 from ..robot import Clock, HalError, NotConnectedError, NotSupportedError, Robot, WallClock
 
 log = logging.getLogger(__name__)
@@ -665,7 +666,10 @@ class MbotRobot(Robot):
                   "telemetry_hz": self.telemetry_rate(), "log": str(self.log_path) if self.log_path else None}
         if self.servos_option is not None:
             extras["forklift"] = dataclasses.asdict(self.forklift_config)
-        return RobotInfo(backend="mbot", period=self.period, realtime=True, extras=extras)
+        c = MBOT_CLASSIC
+        return RobotInfo(backend="mbot", period=self.period, realtime=True, wheel_radius=c.wheel_radius,
+                         base_radius=c.base_radius, body_radius=c.body_radius, clearance_margin=c.clearance_margin,
+                         ticks_per_rev=c.ticks_per_rev, extras=extras)
 
     # --- the wire -------------------------------------------------------------------------------
     def _send(self, msg: topics.Message) -> bool:

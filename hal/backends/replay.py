@@ -67,8 +67,8 @@ import numpy as np
 
 from ..lcmlog import GENERATIONS, LcmError, LogReader, Message, hal_class, to_hal
 from ..logclock import ClockPlan, align_sensors, plan_clocks
-from ..messages import CameraFrame, Encoders, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D, wrap_angle
-from ..profiles import EncoderOdometry, RobotProfile, get_profile, profile_for
+from ..messages import CameraFrame, Encoders, Footprint, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D, wrap_angle
+from ..profiles import MBOT_CLASSIC, EncoderOdometry, RobotProfile, get_profile, profile_for
 from ..robot import Clock, HalError, NotConnectedError, NotSupportedError, Robot
 
 log = logging.getLogger(__name__)
@@ -280,6 +280,13 @@ class ReplayRobot(Robot):
     def clock(self) -> Clock:
         return self._clock
 
+    @classmethod
+    def footprint(cls, **options) -> Footprint:
+        """The `robot` profile's footprint; the MBot Classic's when the profile has none or is
+        not given (a replayed robot does not move: its planning nodes only plan)."""
+        name = options.get("robot")
+        return (get_profile(name).footprint if name else None) or MBOT_CLASSIC.footprint
+
     @property
     def info(self) -> RobotInfo:
         p = self.profile or get_profile("mbot_classic")
@@ -287,8 +294,10 @@ class ReplayRobot(Robot):
         if self.log_summary is not None:
             extras.update(channels=dict(self.channel), truth_channel=self.truth_channel, generation=self.generation,
                           duration_s=self.log_summary["duration_s"], warnings=self.log_summary["warning_count"])
+        body = p.footprint or MBOT_CLASSIC.footprint     # a log's robot does not move here: any footprint
         return RobotInfo(backend="replay", period=self.dt, realtime=self.rate is not None,
                          wheel_radius=p.wheel_radius, base_radius=p.base_radius, ticks_per_rev=p.ticks_per_rev,
+                         body_radius=body.body_radius, clearance_margin=body.clearance_margin,
                          extras=extras)
 
     # --- time -----------------------------------------------------------------------------

@@ -31,8 +31,9 @@ from sim2d.mbot import MBotParams
 from sim2d.simulator import ImuParams, SimConfig
 
 from ..messages import (
-    CameraFrame, Encoders, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D, wrap_angle,
+    CameraFrame, Encoders, Footprint, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D, wrap_angle,
 )
+from ..profiles import MBOT_CLASSIC
 from ..robot import Clock, HalError, NotConnectedError, Robot
 
 #: With `realtime`, how far [s] the sim may fall behind wall time before pacing starts afresh.
@@ -132,12 +133,20 @@ class SimRobot(Robot):
     def clock(self) -> Clock:
         return self._clock
 
+    @classmethod
+    def footprint(cls, **options) -> Footprint:
+        """The simulated MBot Classic's: sim2d's chassis circle (`robot.body_radius`, 0.10 m
+        unless the `robot` option changes it) and the MBot Classic's clearance margin."""
+        body = _override(MBotParams, MBotParams(), options.get("robot"), "robot").body_radius
+        return Footprint(body, MBOT_CLASSIC.clearance_margin, "mbot_classic (sim)")
+
     @property
     def info(self) -> RobotInfo:
         p = self.config.robot
         return RobotInfo(backend="sim", period=self.config.dt, realtime=self.realtime,
                          wheel_radius=p.wheel_radius, base_radius=p.base_radius,
-                         body_radius=p.body_radius, ticks_per_rev=p.ticks_per_rev,
+                         body_radius=p.body_radius, clearance_margin=MBOT_CLASSIC.clearance_margin,
+                         ticks_per_rev=p.ticks_per_rev,
                          extras={"world": self.sim.world.name if self.sim else None, "seed": self.seed,
                                  "forklift": {"min_height": self.config.forklift.min_height,
                                               "max_height": self.config.forklift.max_height,

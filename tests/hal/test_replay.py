@@ -264,3 +264,11 @@ def test_a_real_velocity_log_replays_its_velocities():
             top = max(top, abs(robot.velocity().vx))
         assert robot.odometry() is None
     assert 0.05 < top < 1.0
+
+
+def test_robot_info_defaults_are_the_mbot_classic_profile():
+    from hal.messages import RobotInfo
+    info, p = RobotInfo(backend="x", period=0.02), MBOT_CLASSIC
+    assert (info.wheel_radius, info.base_radius, info.ticks_per_rev) == (p.wheel_radius, p.base_radius, p.ticks_per_rev)
+    assert info.footprint.clearance == p.footprint.clearance == p.body_radius + p.clearance_margin
+    assert MAEBOT.footprint is None                       # a log's robot whose chassis nobody measured

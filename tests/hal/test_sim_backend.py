@@ -208,3 +208,22 @@ def test_realtime_pacing_goes_on_at_real_speed_after_a_pause():
         assert time.monotonic() - t0 >= 20 * dt
     finally:
         robot.close()
+
+
+def test_the_footprint_is_the_simulated_chassis_plus_the_mbot_classics_clearance_margin():
+    from hal.profiles import MBOT_CLASSIC
+    from sim2d.mbot import MBotParams
+    # Known before anything is built, and the same as the connected robot tells.
+    before = hal.footprint("sim", world="empty")
+    assert before.body_radius == MBotParams().body_radius == MBOT_CLASSIC.body_radius
+    assert before.clearance_margin == MBOT_CLASSIC.clearance_margin > 0
+    with hal.connect("sim", world="empty") as robot:
+        assert (robot.info.body_radius, robot.info.clearance_margin) == (before.body_radius, before.clearance_margin)
+        assert robot.info.clearance == pytest.approx(before.clearance)
+    # A bigger simulated chassis: the footprint follows it, the margin stays.
+    big = hal.footprint("sim", robot={"body_radius": 0.12})
+    assert big.clearance == pytest.approx(0.12 + MBOT_CLASSIC.clearance_margin)
+    with pytest.raises(hal.HalError, match="did you mean 'body_radius'"):
+        hal.footprint("sim", robot={"body_radus": 0.12})
+    # The real MBot and a replayed log drive (or recorded) the same robot.
+    assert hal.footprint("mbot") == hal.footprint("replay") == MBOT_CLASSIC.footprint
