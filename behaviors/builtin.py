@@ -8,7 +8,7 @@ import math
 from plugins.control import Gyrodometry, WheelOdometry
 
 from .nodes import basic, control_flow, explore, forklift, motion, slam, vision
-from .registry import REQUIRED, NodeSpec, Param, PluginSpec, Registry
+from .registry import REQUIRED, ROBOT_CLEARANCE, NodeSpec, Param, PluginSpec, Registry
 
 POSE_IN = {"pose": "/pose"}
 
@@ -156,7 +156,8 @@ def register(registry: Registry) -> None:
 
     add(NodeSpec("find_frontier", "leaf", explore.FindFrontier, (
         Param("min_length", "float", 0.35, "m", "shortest frontier worth visiting (course 0.35)", minimum=0.0),
-        Param("clearance", "float", 0.15, "m", "least obstacle distance of a frontier's goal point", minimum=0.0),
+        Param("clearance", "float", ROBOT_CLEARANCE, "m", "least obstacle distance of a frontier's goal point "
+              "(keep it the planner's robot_radius)", minimum=0.0),
         Param("max_goal_distance", "float", 1.5, "m", "farthest a goal may be from its frontier", minimum=0.0),
         Param("size_weight", "float", 0.25, "m/m", "metres of travel one metre of frontier is worth", minimum=0.0),
         Param("blacklist_radius", "float", 0.25, "m", "a goal this close to a place already tried is skipped",
@@ -174,13 +175,14 @@ def register(registry: Registry) -> None:
         doc="Mark the current frontier goal as tried (reached, or given up after some tries); SUCCESS."))
     add(NodeSpec("plan_path", "leaf", explore.PlanPath, (
         Param("goal", "pose", None, "m", "a place or [x, y]; without it the pose on role goal"),
-        Param("robot_radius", "float", 0.1, "m", "clearance the path keeps from obstacles", minimum=0.0)),
+        Param("robot_radius", "float", ROBOT_CLEARANCE, "m", "clearance the path keeps from obstacles",
+              minimum=0.0)),
         reads={"map": "/map", "pose": "/pose"}, optional_reads={"goal": "/frontier_goal"}, writes={"path": "/path"},
         doc="A* on the current map from the pose to a goal; writes the path, or FAILURE with the reason."))
     add(NodeSpec("follow_plan", "leaf", explore.FollowPlan, (
         Param("replan_period", "float", 2.0, "s", "re-plan to the path's end this often (the map grows)",
               minimum=0.1),
-        Param("robot_radius", "float", 0.1, "m", "clearance of the re-planned path", minimum=0.0),
+        Param("robot_radius", "float", ROBOT_CLEARANCE, "m", "clearance of the re-planned path", minimum=0.0),
         *[p if p.name != "tolerance" else Param("tolerance", "float", 0.05, "m", "waypoint reached within",
                                                 minimum=0.001) for p in MOTION_LIMITS]),
         reads={"map": "/map", "pose": "/pose", "path": "/path"}, writes={"path": "/path"},

@@ -129,6 +129,8 @@ def _flat(nested: dict, prefix: str = "") -> dict:
 def cmd_run(args) -> int:
     from .runner import RunError, run_mission
     mission = _load(args.mission, args.set)
+    for warning in mission.warnings:         # before anything moves
+        print(warning, file=sys.stderr)
     options = {}
     if args.world:
         options["world"] = args.world
@@ -187,20 +189,24 @@ def cmd_run(args) -> int:
 def cmd_validate(args) -> int:
     from .mission import MissionError, load_mission
     failed = 0
-    results = {}
+    results, warnings = {}, {}
     for path in args.files:
         try:
             m = load_mission(path, overrides=_flat(parse_sets(args.set)) if args.set else None)
-            results[path] = []
-            print(f"{path}: ok ({sum(1 for _ in m.nodes())} nodes)", file=sys.stderr)
+            results[path], warnings[path] = [], m.warnings
+            for warning in m.warnings:
+                print(warning, file=sys.stderr)
+            n = len(m.warnings)
+            print(f"{path}: ok ({sum(1 for _ in m.nodes())} nodes"
+                  + (f", {n} warning{'s' if n > 1 else ''})" if n else ")"), file=sys.stderr)
         except MissionError as e:
             failed += 1
-            results[path] = e.problems
-            for problem in e.problems:
-                print(problem, file=sys.stderr)
+            results[path], warnings[path] = e.problems, e.warnings
+            for line in e.problems + e.warnings:
+                print(line, file=sys.stderr)
     if args.json:
-        print(json.dumps({"files": results, "failed": failed}))
-    return EXIT_FAILED if failed else EXIT_OK
+        print(json.dumps({"files": results, "warnings": warnings, "failed": failed}))
+    return EXIT_FAILED if failed else EXIT_OK         # warnings alone do not fail
 
 
 def cmd_tree(args) -> int:
@@ -454,7 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("validate", help="check mission files; print every problem (exit 1 on any)")
+    p = sub.add_parser("validate", help="check mission files; print every problem (exit 1 on any) and warning (exit 0)")
     p.add_argument("files", nargs="+")
     p.add_argument("--set", action="append", metavar="KEY=VALUE")
     p.add_argument("--json", action="store_true")

@@ -27,6 +27,12 @@ A node is a mapping with one key, its type; its value holds the parameters (`nam
 
 Every problem is collected, then reported together, one per line:
 `file:line:col: node path: message`, with a "did you mean" for unknown names.
+
+Warnings are reported the same way (`file:line:col: node path.param: warning: ...`) but do not
+stop the mission: a clearance (a parameter whose default is the robot's, `RobotDefault`) set to
+no more than the robot's body radius. Such defaults are resolved here from the robot the
+mission names (`hal.footprint(backend, **options)`), and again from the connected robot at
+setup.
 """
 
 from __future__ import annotations
@@ -36,8 +42,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import hal
+
 from .nodes.base import NodeBuild
-from .registry import PARAM_TYPES, Param, Registry
+from .registry import PARAM_TYPES, Param, Registry, RobotDefault
 from .yamlsource import LocatedDict, LocatedList, Pos, YamlSourceError, load_located
 
 TOP_KEYS = ("mission", "description", "robot", "parameters", "plugins", "include", "subtrees", "tree",
@@ -51,10 +59,12 @@ RUNNER_KEYS = ("/time", "/odometry", "/velocity", "/encoders", "/imu", "/scan", 
 
 
 class MissionError(Exception):
-    """A mission that does not validate; `problems` holds every problem, one line each."""
+    """A mission that does not validate; `problems` holds every problem, one line each
+    (`warnings`, the warnings found besides them)."""
 
-    def __init__(self, problems: list[str]):
+    def __init__(self, problems: list[str], warnings: list[str] | None = None):
         self.problems = problems
+        self.warnings = list(warnings or [])
         super().__init__("\n".join(problems))
 
 
@@ -69,6 +79,7 @@ class NodeDesc:
     children: list
     pos: Pos
     path: str
+    robot_defaults: dict = field(default_factory=dict)   # param -> RobotDefault it was resolved from
 
 
 @dataclass
@@ -86,6 +97,8 @@ class Mission:
     expect: dict | None
     record: dict
     overrides: dict = field(default_factory=dict)
+    footprint: hal.Footprint | None = None     # the robot's, as the mission names it
+    warnings: list = field(default_factory=list)   # one line each, as the problems
 
     def nodes(self):
         """Every node description, depth first."""
@@ -213,8 +226,10 @@ class Loader:
                 problems.add(doc.pos, "", f"missing required key '{key}'")
         overrides = dict(overrides or {})
         self._incomplete = False
+        self._warnings = _Problems()
         parameters, units = self._parameters(doc, path, problems, overrides)
         robot = self._robot(doc, problems, overrides)
+        self._footprint = self._footprint_of(doc, robot, problems)
         for key in overrides:
             problems.add(None, f"--set {key}", f"no mission parameter or robot option '{key}'"
                                                f"{_suggest(key, list(parameters) + ['robot.' + k for k in robot])}")
@@ -230,13 +245,14 @@ class Loader:
             # Only on a whole tree: a node that failed to load may be the one that writes a key.
             self._check_blackboard(tree, record, problems)
         if problems.items:
-            raise MissionError(problems.items)
+            raise MissionError(problems.items, self._warnings.items)
         name = doc.get("mission")
         if not isinstance(name, str):
-            raise MissionError([f"{doc.where_value('mission')}: mission: expected a name (text)"])
+            raise MissionError([f"{doc.where_value('mission')}: mission: expected a name (text)"], self._warnings.items)
         return Mission(name=name, path=path, description=str(doc.get("description", "")), robot=robot,
                        parameters=parameters, parameter_units=units, plugins=plugins, tree=tree,
-                       expect=expect, record=record, overrides=dict(self._applied))
+                       expect=expect, record=record, overrides=dict(self._applied), footprint=self._footprint,
+                       warnings=list(self._warnings.items))
 
     # --- sections ---------------------------------------------------------------------------
     def _parameters(self, doc, path, problems, overrides):
@@ -294,6 +310,17 @@ class Loader:
                 node[parts[-1]] = overrides.pop(key)
                 self._applied[key] = node[parts[-1]]
         return robot
+
+    def _footprint_of(self, doc, robot, problems) -> hal.Footprint | None:
+        """The footprint of the robot the mission names (backend and options), or None after
+        reporting why it cannot be known."""
+        options = dict(robot)
+        backend = options.pop("backend", "sim")
+        try:
+            return hal.footprint(str(backend), **options)
+        except hal.HalError as e:
+            problems.add(doc.where_value("robot") if "robot" in doc else doc.pos, "robot", str(e))
+            return None
 
     def _plugins(self, doc, problems, parameters):
         out = {}
@@ -427,7 +454,9 @@ class Loader:
             return None
         structural = {"composite": ("children",), "decorator": ("child",), "leaf": ()}[spec.kind]
         extra = structural + (("plugin",) if spec.plugin_kind else ())
-        params = self._params(spec.params, body, COMMON_NODE_KEYS + extra, path, problems, parameters)
+        robot_defaults: dict = {}
+        params = self._params(spec.params, body, COMMON_NODE_KEYS + extra, path, problems, parameters,
+                              robot_defaults)
         keys = self._keys(spec, body, path, problems)
         if spec.plugin_kind:
             self._plugin_ref(spec, body, path, problems, plugins, params)
@@ -458,7 +487,7 @@ class Loader:
                     children.append(child)
         self._dedupe_paths(children)
         return NodeDesc(type=type_name, name=str(name), params=params, keys=keys, children=children, pos=type_pos,
-                        path=path)
+                        path=path, robot_defaults=robot_defaults)
 
     @staticmethod
     def _dedupe_paths(children: list[NodeDesc]) -> None:
@@ -488,7 +517,9 @@ class Loader:
         return self._node(raw, raw_pos, parent_path, problems, parameters, subtrees,
                           plugins, stack + (ref,))
 
-    def _params(self, specs, body, allowed_extra, path, problems, parameters) -> dict:
+    def _params(self, specs, body, allowed_extra, path, problems, parameters, robot_defaults=None) -> dict:
+        """The parameters as given, checked, or their defaults; `robot_defaults` (when given)
+        receives the names whose default came from the robot (`RobotDefault`)."""
         out = {}
         names = [p.name for p in specs]
         misspelt = set()
@@ -502,6 +533,11 @@ class Loader:
             if spec.name not in body:
                 if spec.required and spec.name not in misspelt:   # a misspelling already said it
                     problems.add(body.pos, path, f"missing required parameter '{spec.name}' ({spec.describe()})")
+                elif isinstance(spec.default, RobotDefault):
+                    if self._footprint is not None:
+                        out[spec.name] = spec.default.resolve(self._footprint)
+                        if robot_defaults is not None:
+                            robot_defaults[spec.name] = spec.default
                 else:
                     out[spec.name] = spec.default
                 continue
@@ -514,6 +550,8 @@ class Loader:
             if err:
                 problems.add(body.where_value(spec.name), f"{path}.{spec.name}", err)
                 continue
+            if isinstance(spec.default, RobotDefault):
+                self._check_clearance(spec, value, body, path)
             if spec.type == "path":
                 target = Path(body.where_value(spec.name).file).parent / value
                 if not target.exists():
@@ -522,6 +560,20 @@ class Loader:
                 value = str(target.resolve())
             out[spec.name] = value
         return out
+
+    def _check_clearance(self, spec: Param, value: float, body, path: str) -> None:
+        """Warn when a clearance leaves no room between the robot's body and the walls."""
+        fp = self._footprint
+        if fp is None or value > fp.body_radius:
+            return
+        raw = body[spec.name]
+        via = isinstance(raw, str) and raw.startswith("$")
+        fix = f"give {raw} the value {fp.clearance:g}" if via else f"write {spec.name}: {fp.clearance:g}"
+        self._warnings.add(body.where_value(spec.name), f"{path}.{spec.name}",
+                           f"warning: {value:g} m{f' (from {raw})' if via else ''} is not more than the robot's "
+                           f"radius, {fp.body_radius:g} m ({fp.robot}): its body may touch the walls along such a "
+                           f"path; {fix} (the radius + the clearance margin {fp.clearance_margin:g} m), or leave "
+                           f"{spec.name} out for that default")
 
     def _resolve(self, value, parameters):
         """Replace $name references (also inside lists) by mission parameter values."""
@@ -632,7 +684,8 @@ def build_tree(mission: Mission, registry: Registry | None = None):
         children = [build(c) for c in desc.children]
         spec = registry.nodes[desc.type]
         behaviour = spec.factory(NodeBuild(name=desc.name, type=desc.type, params=dict(desc.params),
-                                           keys=dict(desc.keys), children=children, path=desc.path))
+                                           keys=dict(desc.keys), children=children, path=desc.path,
+                                           robot_defaults=dict(desc.robot_defaults)))
         behaviour.botlab_path = desc.path
         behaviour.botlab_type = desc.type
         by_path[desc.path] = behaviour

@@ -34,6 +34,40 @@ class _Required:
 #: Default of a parameter that a mission must give.
 REQUIRED = _Required()
 
+
+class RobotDefault:
+    """A default that comes from the robot the mission runs on: an attribute of its
+    `hal.Footprint` (what `hal.footprint(backend, **options)` says before the run, and the
+    connected robot's `info.footprint` during it), never a number written here.
+
+    A parameter with such a default is a clearance [m]: the loader warns when a mission sets it
+    to no more than the robot's body radius (the path would let the body touch the walls)."""
+
+    def __init__(self, attribute: str, text: str):
+        self.attribute = attribute
+        self.text = text
+
+    def resolve(self, footprint) -> float:
+        """The value for a robot with this `hal.Footprint`."""
+        return float(getattr(footprint, self.attribute))
+
+    def __repr__(self) -> str:
+        return self.text
+
+    __str__ = __repr__
+
+
+def _robot_clearance() -> RobotDefault:
+    from hal.profiles import MBOT_CLASSIC
+    fp = MBOT_CLASSIC.footprint
+    return RobotDefault("clearance", f"the robot's radius + its clearance margin ({fp.body_radius:g} + "
+                                     f"{fp.clearance_margin:g} = {fp.clearance:g} m on the MBot Classic)")
+
+
+#: Default of a path's clearance: the robot's body radius + its clearance margin
+#: (hal.profiles.MBOT_CLEARANCE_MARGIN: 0.10 + 0.06 = 0.16 m on the MBot Classic).
+ROBOT_CLEARANCE = _robot_clearance()
+
 #: Parameter types a mission can use, and what YAML values they accept.
 PARAM_TYPES = {
     "float": "a number",
@@ -80,7 +114,9 @@ class Param:
         bits = [self.type]
         if self.unit:
             bits.append(self.unit)
-        if not self.required:
+        if isinstance(self.default, RobotDefault):
+            bits.append(f"default {self.default}")
+        elif not self.required:
             bits.append(f"default {self.default!r}")
         if self.minimum is not None or self.maximum is not None:
             bits.append(f"range [{'' if self.minimum is None else self.minimum}, "

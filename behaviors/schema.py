@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from .mission import EXPECT_KEYS
-from .registry import REQUIRED, Registry
+from .registry import REQUIRED, Registry, RobotDefault
 
 _TYPES = {
     "float": {"type": ["number", "string"]},
@@ -34,7 +34,9 @@ def mission_schema(registry: Registry | None = None) -> dict:
             prop["description"] = (p.doc + (f" [{p.unit}]" if p.unit else "")).strip()
             if p.choices:
                 prop["enum"] = list(p.choices)
-            if p.default is not REQUIRED:
+            if isinstance(p.default, RobotDefault):      # the robot's: no fixed number
+                prop["description"] += f" (default: {p.default})"
+            elif p.default is not REQUIRED:
                 prop["default"] = p.default
             else:
                 required.append(p.name)

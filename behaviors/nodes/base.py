@@ -93,6 +93,7 @@ class NodeBuild:
     keys: dict
     children: list
     path: str
+    robot_defaults: dict = field(default_factory=dict)   # param -> RobotDefault, left at the robot's
 
 
 class Leaf(py_trees.behaviour.Behaviour):
@@ -103,11 +104,18 @@ class Leaf(py_trees.behaviour.Behaviour):
         self.params = build.params
         self.keys = build.keys
         self.path = build.path
+        self.robot_defaults = build.robot_defaults
         self.ctx: RunContext | None = None
         self.time_spent = 0.0       # wall seconds spent in update() [s]
 
     def setup(self, **kwargs) -> None:
         self.ctx = kwargs.get("context")
+        robot = getattr(self.ctx, "robot", None)
+        if robot is not None:
+            # Parameters left at the robot's default take the connected robot's figures (the
+            # loader resolved them from the robot the mission names; --backend may differ).
+            for name, default in self.robot_defaults.items():
+                self.params[name] = default.resolve(robot.info.footprint)
 
     def tick(self):
         t0 = time.perf_counter()

@@ -126,7 +126,8 @@ class BlacklistFrontier(Leaf):
 
 
 #: When the robot itself stands inside the clearance (it hugged a wall), plan again with these
-#: fractions of the radius, down to the robot's own body (0.1 m), before giving up.
+#: fractions of the radius, down to the robot's own body radius (`robot.info.body_radius`),
+#: before giving up.
 RADIUS_FALLBACK = (1.0, 0.85, 0.7)
 
 
@@ -137,8 +138,8 @@ def _plan(leaf: Leaf, goal_xy):
     if grid is None or pose is None:
         return None, "no map or pose yet"
     if not hasattr(leaf, "_planners"):
-        r = leaf.params["robot_radius"]
-        leaf._planners = [Planner(robot_radius=max(r * f, min(r, 0.1))) for f in RADIUS_FALLBACK]
+        r, body = leaf.params["robot_radius"], leaf.robot.info.body_radius
+        leaf._planners = [Planner(robot_radius=max(r * f, min(r, body))) for f in RADIUS_FALLBACK]
     result = None
     start = (pose.x, pose.y, pose.theta)
     for planner in leaf._planners:

@@ -189,14 +189,16 @@ class CrateLookout(Leaf):
 
     def _free_spot(self, grid, blob, angle: float, crates):
         """A pose looking at `blob` from about `angle` [rad] whose surroundings (the robot's
-        radius) are not occupied on the map; None if the side has no such spot."""
+        clearance: its radius + clearance margin) are not occupied on the map; None if the side
+        has no such spot."""
         d0 = self.params["distance"]
+        clearance = self.robot.info.clearance
         for d in (d0, d0 - 0.1, d0 + 0.12):
             for da in (0.0, 0.35, -0.35):
                 a = angle + da
                 x, y = blob.x + d * math.cos(a), blob.y + d * math.sin(a)
                 near_crate = any(math.hypot(c.x - x, c.y - y) < 0.3 for c in crates.values())
-                if not near_crate and self._clear(grid, x, y, 0.16):
+                if not near_crate and self._clear(grid, x, y, clearance):
                     return (x, y, math.remainder(a + math.pi, 2 * math.pi))
         return None
 

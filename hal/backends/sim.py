@@ -138,7 +138,7 @@ class SimRobot(Robot):
         """The simulated MBot Classic's: sim2d's chassis circle (`robot.body_radius`, 0.10 m
         unless the `robot` option changes it) and the MBot Classic's clearance margin."""
         body = _override(MBotParams, MBotParams(), options.get("robot"), "robot").body_radius
-        return Footprint(body, MBOT_CLASSIC.clearance_margin, "mbot_classic (sim)")
+        return Footprint(body, MBOT_CLASSIC.clearance_margin, "mbot_classic in sim")
 
     @property
     def info(self) -> RobotInfo:

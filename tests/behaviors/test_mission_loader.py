@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import textwrap
@@ -169,3 +170,77 @@ def test_botlab_validate_prints_every_problem_and_exits_1(tmp_path):
     ok = subprocess.run([sys.executable, "-m", "behaviors.cli", "validate", "missions/square.yaml",
                          "missions/speed_run.yaml"], capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
+
+
+# --- clearances: the robot's by default, a warning when one leaves no room ---------------------------
+PLANNING = """\
+mission: planning
+robot: {backend: sim, world: maze_small, seed: 1ROBOT}
+parameters:
+  radius: {default: 0.2, unit: m}
+plugins:
+  slam: {use: mcl_slam, particles: 100}
+tree:
+  parallel:
+    policy: success_on_one
+    children:
+      - slam: {plugin: slam}
+      - sequence:
+          memory: true
+          children:
+            - find_frontier: {}
+            - plan_path: {PLAN}
+            - follow_plan: {robot_radius: $radius}
+"""
+
+
+def planning_mission(tmp_path, plan="", robot=""):
+    return write(tmp_path, PLANNING.replace("PLAN", plan).replace("ROBOT", robot))
+
+
+def test_clearances_left_out_are_the_robots_radius_plus_its_clearance_margin(tmp_path):
+    from hal.profiles import MBOT_CLASSIC
+    clearance = MBOT_CLASSIC.body_radius + MBOT_CLASSIC.clearance_margin
+    m = load_mission(planning_mission(tmp_path))
+    nodes = {n.type: n for n in m.nodes()}
+    assert nodes["plan_path"].params["robot_radius"] == pytest.approx(clearance) == pytest.approx(0.16)
+    assert nodes["find_frontier"].params["clearance"] == pytest.approx(clearance)
+    assert nodes["follow_plan"].params["robot_radius"] == 0.2                     # given: kept
+    assert m.warnings == []
+    # A bigger simulated chassis: the defaults follow the robot, the margin stays the profile's.
+    big = load_mission(planning_mission(tmp_path, robot=", robot: {body_radius: 0.13}"))
+    plan = next(n for n in big.nodes() if n.type == "plan_path")
+    assert plan.params["robot_radius"] == pytest.approx(0.13 + MBOT_CLASSIC.clearance_margin)
+
+
+def test_a_node_built_without_robot_radius_takes_the_connected_robots_clearance(tmp_path):
+    import hal
+    from behaviors.nodes.base import RunContext
+    from hal.profiles import MBOT_CLASSIC
+    _, by_path = build_tree(load_mission(planning_mission(tmp_path)))
+    plan = next(b for p, b in by_path.items() if p.endswith("plan_path"))
+    with hal.connect("sim", world="maze_small", seed=1) as robot:
+        plan.setup(context=RunContext(robot=robot, clock=robot.clock))
+        assert plan.params["robot_radius"] == pytest.approx(MBOT_CLASSIC.body_radius + MBOT_CLASSIC.clearance_margin)
+    with hal.connect("sim", world="maze_small", seed=1, robot={"body_radius": 0.12}) as robot:
+        plan.setup(context=RunContext(robot=robot, clock=robot.clock))
+        assert plan.params["robot_radius"] == pytest.approx(0.12 + MBOT_CLASSIC.clearance_margin)
+
+
+def test_a_clearance_below_the_robots_radius_is_a_warning_with_its_position(tmp_path):
+    path = planning_mission(tmp_path, plan="robot_radius: 0.05")
+    m = load_mission(path, overrides={"radius": 0.1})                  # 0.1: the body touches, too
+    assert len(m.warnings) == 2, m.warnings
+    plan, follow = m.warnings
+    assert plan.startswith(f"{path}:16:41: parallel/sequence/plan_path.robot_radius: warning: 0.05 m is not more "
+                           "than the robot's radius, 0.1 m")
+    assert "write robot_radius: 0.16 (the radius + the clearance margin 0.06 m)" in plan
+    assert follow.startswith(f"{path}:17:43: parallel/sequence/follow_plan.robot_radius: warning: 0.1 m (from "
+                             "$radius)") and "give $radius the value 0.16" in follow
+    # botlab validate prints them and still exits 0; --json lists them per file.
+    done = subprocess.run([sys.executable, "-m", "behaviors.cli", "validate", str(path), "--json"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert f"{path}:16:41: parallel/sequence/plan_path.robot_radius: warning: 0.05 m" in done.stderr
+    assert f"{path}: ok (6 nodes, 1 warning)" in done.stderr
+    assert json.loads(done.stdout)["warnings"][str(path)][0].startswith(f"{path}:16:41:")
