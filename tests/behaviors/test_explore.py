@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import re
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from behaviors.mission import load_mission
@@ -71,3 +73,79 @@ def test_a_room_hidden_behind_a_wall_end_is_explored_from_a_second_view_point():
                             mission_sha256=file_sha256(mission), world="maze:rows=2,cols=2", seed=1, traces="none"))
     assert r["status"] == "SUCCESS", r["reason"]
     assert r["metrics"]["coverage"] >= 0.95 and r["success"], r["failures"]
+
+
+# --- the default clearance: the robot's, safe in every shipped arena ------------------------------------
+SHIPPED_ARENAS = [p.stem for p in sorted(Path("sim2d/worlds").glob("*.yaml"))] + [
+    "maze", "maze:seed=1,rows=5,cols=5", "maze:seed=10,rows=5,cols=5", "crates:seed=1", "crates:seed=2,crates=5"]
+
+
+def _true_grid(world, res):
+    """Log-odds cells of the world's true walls and crates (occupied 100, free -100) and the origin."""
+    import cv2
+    from sim2d.world import box_polygon, rasterize
+    x0, y0, x1, y1 = world.bounds
+    origin = (x0 - 0.3, y0 - 0.3)
+    shape = (int((y1 - y0 + 0.6) / res) + 1, int((x1 - x0 + 0.6) / res) + 1)
+    occ = rasterize(world, shape, origin, res).astype(np.uint8)
+    for c in world.crates:
+        pts = (box_polygon((c.pose.x, c.pose.y), (c.size, c.size), c.pose.theta) - origin) / res - 0.5
+        cv2.fillPoly(occ, [np.round(pts * 16).astype(np.int32)], 1, shift=4)
+    return np.where(occ > 0, 100, -100).astype(np.int8), origin
+
+
+def _wall_distance(world, points):
+    """Each point's distance [m] to the nearest wall edge of the world."""
+    e = np.asarray(world.edges)
+    a, ab = e[:, :2], e[:, 2:] - e[:, :2]
+    p = np.asarray(points)[:, None, :]
+    t = np.clip(((p - a) * ab).sum(-1) / (ab * ab).sum(-1), 0.0, 1.0)
+    return np.sqrt(((p - (a + t[..., None] * ab)) ** 2).sum(-1)).min(axis=1)
+
+
+@pytest.mark.parametrize("arena", SHIPPED_ARENAS)
+def test_the_default_clearance_reaches_every_place_of_every_shipped_arena_off_the_walls(arena):
+    # plan_path's default, for the robot the sim drives, on the arena's true walls at the SLAM
+    # grid's resolution: every place and checkpoint is reachable from the start (the default
+    # closes no passage), and every path keeps its clearance from the true walls, less the half
+    # cell diagonal the grid cannot see.
+    import hal
+    import sim2d
+    from behaviors.registry import Registry
+    from plugins.planning import Planner
+    res = 0.025
+    footprint = hal.footprint("sim")
+    clearance = Registry.default().nodes["plan_path"].param("robot_radius").default.resolve(footprint)
+    assert clearance == pytest.approx(footprint.body_radius + footprint.clearance_margin)
+    world = sim2d.load_world(arena)
+    cells, origin = _true_grid(world, res)
+    planner = Planner(robot_radius=clearance)
+    targets = {**world.places, **{f"checkpoint {i + 1}": c for i, c in enumerate(world.checkpoints)}}
+    for name, goal in targets.items():
+        plan = planner.plan(cells, origin, res, (world.start.x, world.start.y, world.start.theta), (goal.x, goal.y))
+        assert plan.ok, f"{arena}: no path to {name} with the default clearance {clearance:g} m: {plan.reason}"
+        xy = np.array([(p.x, p.y) for p in plan.poses])
+        dense = np.concatenate([np.linspace(a, b, 20) for a, b in zip(xy, xy[1:])])
+        nearest = _wall_distance(world, dense).min()
+        assert nearest > clearance - res * np.sqrt(2) / 2 > footprint.body_radius, (arena, name, nearest)
+
+
+def test_the_docs_mission_shown_is_the_one_the_maze_test_runs():
+    shown = re.findall(r"```yaml\n(.*?)```", Path("docs/planning.md").read_text(), re.S)[0]
+    assert shown == Path("docs/examples/explore_and_return.yaml").read_text()
+
+
+@pytest.mark.parametrize("seed", [1, 10])
+def test_a_mission_with_default_clearances_explores_a_5x5_maze_without_a_collision(tmp_path, seed):
+    # The docs' example leaves every clearance out. With the old default (0.1 m, the body radius)
+    # the robot touched the walls 8 to 25 times per 5 x 5 maze (seeds 1-5); with the radius + margin
+    # (0.16 m) it keeps 0.01 m or more off them (seed 10 is the closest of seeds 1-10).
+    m = load_mission("docs/examples/explore_and_return.yaml",
+                     overrides={"robot.world": f"maze:seed={seed},rows=5,cols=5"})
+    nodes = [n for n in m.nodes() if n.type in ("find_frontier", "plan_path", "follow_plan")]
+    assert len(nodes) == 5 and all(n.robot_defaults for n in nodes) and not m.warnings
+    s = run_mission(m, tmp_path, view=False)
+    print(f"\nmaze:seed={seed},rows=5,cols=5: {s['status']} in {s['sim_time_s']:.0f} s, {s['collisions']} collisions, "
+          f"coverage {s['coverage']['fraction']:.3f}")
+    assert s["collisions"] == 0
+    assert s["expectations"]["passed"], s["expectations"]["failures"]
