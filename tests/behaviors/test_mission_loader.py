@@ -244,3 +244,7 @@ def test_a_clearance_below_the_robots_radius_is_a_warning_with_its_position(tmp_
     assert f"{path}:16:41: parallel/sequence/plan_path.robot_radius: warning: 0.05 m" in done.stderr
     assert f"{path}: ok (6 nodes, 1 warning)" in done.stderr
     assert json.loads(done.stdout)["warnings"][str(path)][0].startswith(f"{path}:16:41:")
+    # botlab run says them before anything moves (here the mission then fails at once: no map yet).
+    done = subprocess.run([sys.executable, "-m", "behaviors.cli", "run", str(path), "--out", str(tmp_path / "run"),
+                           "--timeout", "1"], capture_output=True, text=True)
+    assert done.stderr.startswith(f"{path}:16:41: parallel/sequence/plan_path.robot_radius: warning: 0.05 m"), done.stderr
