@@ -270,8 +270,8 @@ def register(registry: Registry) -> None:
               minimum=0.0, maximum=2.0),
         Param("place", "pose", "stack", "m, rad", "where the stack starts (a place or [x, y])"),
         Param("crate_size", "float", 0.15, "m", "side of the crates", minimum=0.01),
-        Param("robot_radius", "float", 0.13, "m", "clearance the pose must keep from obstacles on the map "
-                                                  "(the path planner's)", minimum=0.0),
+        Param("robot_radius", "float", ROBOT_CLEARANCE, "m", "clearance the pose must keep from obstacles on the "
+                                                             "map (the path planner's)", minimum=0.0),
         Param("min_distance", "float", 0.25, "m", "nearest the pose may move towards the crate or stack",
               minimum=0.0)),
         reads={"crates": "/crates", "pose": "/pose", "target": "/target_crate", "stack": "/stack",
