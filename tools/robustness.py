@@ -41,7 +41,10 @@ def load_matrix(path: Path = MATRIX) -> dict[str, list[dict]]:
 
 
 def slug(label: str) -> str:
-    return re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-")
+    """A folder name for a cell's label ('calibration +10 %' -> 'calibration-plus10')."""
+    text = re.sub(r"\+(?=\d)", " plus", label.lower())
+    text = re.sub(r"(?<![a-z0-9])-(?=\d)", " minus", text)
+    return re.sub(r"[^a-z0-9]+", "-", text).strip("-")
 
 
 def first_seeds(seeds: str, n: int | None) -> str:
