@@ -4,8 +4,9 @@
     render_run(world, "run.png", true_path=truth, estimated_path=odometry, scan_points=pts)
 
 Colours (BGR): walls dark grey, crates cardboard with their tag id, the true path green, the
-estimated path blue, scan points red, checkpoints orange, the robot a circle with a heading line.
-A 0.5 m scale bar and the title sit at the bottom.
+estimated path blue, scan points red, checkpoints orange, the robot a circle with a heading line,
+collisions bright red discs (outlined white) labelled with their time in seconds. A 0.5 m scale
+bar, the legend and the title sit at the bottom.
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ SCAN = (40, 40, 220)
 CRATE = (90, 150, 200)
 CHECKPOINT = (0, 140, 255)
 ROBOT = (30, 30, 30)
+COLLISION = (0, 0, 255)
+#: Radius of a collision mark [px].
+COLLISION_RADIUS_PX = 6
 
 
 class TopDown:
@@ -120,7 +124,34 @@ class TopDown:
             cv2.putText(img, str(i + 1), (int(c[0]) + 7, int(c[1]) - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
                         CHECKPOINT, 1, cv2.LINE_AA)
 
-    def draw_footer(self, img, title: str) -> None:
+    def draw_collisions(self, img, collisions) -> None:
+        """A red disc at each collision's place (x, y [m]) and its time t [s] beside it, e.g.
+        "3.7s"; labels that would overlap one already drawn move down a line (the same label at
+        the same place, as at a corner that counts two collisions, is drawn once)."""
+        placed: list[tuple[int, int, int, int]] = []
+        drawn: set[tuple[int, int, str]] = set()
+        font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.4
+        for x, y, t in collisions:
+            u, v = (int(c) for c in self.px([[x, y]])[0])
+            cv2.circle(img, (u, v), COLLISION_RADIUS_PX + 1, (255, 255, 255), -1, cv2.LINE_AA)
+            cv2.circle(img, (u, v), COLLISION_RADIUS_PX, COLLISION, -1, cv2.LINE_AA)
+            text = f"{t:.1f}s"
+            if (u, v, text) in drawn:
+                continue
+            drawn.add((u, v, text))
+            (w, h), _ = cv2.getTextSize(text, font, scale, 1)
+            lx, ly = u + COLLISION_RADIUS_PX + 2, v - COLLISION_RADIUS_PX
+            for _ in range(8):
+                box = (lx, ly - h, lx + w, ly + 2)
+                if not any(box[0] < b[2] and b[0] < box[2] and box[1] < b[3] and b[1] < box[3] for b in placed):
+                    break
+                ly += h + 4
+            placed.append(box)
+            cv2.putText(img, text, (lx, ly), font, scale, (255, 255, 255), 3, cv2.LINE_AA)
+            cv2.putText(img, text, (lx, ly), font, scale, COLLISION, 1, cv2.LINE_AA)
+
+    def draw_footer(self, img, title: str, collisions: bool = False) -> None:
+        """The scale bar, the legend (with "collision (t s)" when collisions are marked), the title."""
         y = self.height - self.footer // 2
         bar = int(round(0.5 * self.scale))
         cv2.line(img, (self.margin, y), (self.margin + bar, y), (0, 0, 0), 3)
@@ -131,12 +162,17 @@ class TopDown:
             cv2.line(img, (x, y), (x + 18, y), colour, 3)
             cv2.putText(img, name, (x + 22, y + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
             x += 90
+        if collisions:
+            cv2.circle(img, (x + 9, y), COLLISION_RADIUS_PX, COLLISION, -1, cv2.LINE_AA)
+            cv2.putText(img, "collision (time [s])", (x + 22, y + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1,
+                        cv2.LINE_AA)
+            x += 160
         if title:
             cv2.putText(img, title, (x + 10, y + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
 
 
 def draw_run(view: TopDown, true_path=None, estimated_path=None, crates=None, scan_points=None,
-             robot_pose=None, robot_radius: float = 0.1, title: str = "") -> np.ndarray:
+             robot_pose=None, robot_radius: float = 0.1, title: str = "", collisions=None) -> np.ndarray:
     """The picture of a run as a BGR array (see `render_run`)."""
     img = view.background()
     view.draw_checkpoints(img)
@@ -148,19 +184,24 @@ def draw_run(view: TopDown, true_path=None, estimated_path=None, crates=None, sc
     view.draw_path(img, true_path, TRUE)
     if robot_pose is not None:
         view.draw_robot(img, robot_pose, robot_radius)
-    view.draw_footer(img, title)
+    if collisions:
+        view.draw_collisions(img, collisions)
+    view.draw_footer(img, title, collisions=bool(collisions))
     return img
 
 
 def render_run(world: World, path: str | Path, true_path=None, estimated_path=None, crates=None,
-               scan_points=None, robot_pose=None, robot_radius: float = 0.1, title: str = "") -> Path:
+               scan_points=None, robot_pose=None, robot_radius: float = 0.1, title: str = "",
+               collisions=None) -> Path:
     """Write a top-down PNG of `world` with the run drawn on it; returns the path.
 
-    true_path / estimated_path: (N, 2+) arrays of x, y [m]; scan_points: (M, 2) world points [m].
+    true_path / estimated_path: (N, 2+) arrays of x, y [m]; scan_points: (M, 2) world points [m];
+    collisions: (x [m], y [m], t [s]) of each collision, marked red and labelled with t.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    img = draw_run(TopDown(world), true_path, estimated_path, crates, scan_points, robot_pose, robot_radius, title)
+    img = draw_run(TopDown(world), true_path, estimated_path, crates, scan_points, robot_pose, robot_radius, title,
+                   collisions)
     if not cv2.imwrite(str(path), img):
         raise OSError(f"could not write picture {path}")
     return path

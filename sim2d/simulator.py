@@ -16,6 +16,13 @@ Driving: the wheels' ground speed (after slip) moves a kinematic control body; t
 tied to it by a pivot and a gear joint with bounded forces (the pymunk "tank" technique), so the
 robot stops at a wall, pushes crates, and the wheels keep spinning (and the encoders counting)
 when it is stuck, as on a real floor.
+
+Collisions: `collisions` counts the contacts that began between the robot (its chassis, or the
+crate it carries) and a wall edge or a crate on the floor, a crate touched with the fork in its
+pallet excepted (`dockings`). A contact that lasts counts once, however many steps it lasts; a
+corner where two wall edges meet, touched at once, counts two (one per edge).
+`collision_log` holds one `Collision` per count: when, where the robot was, what it hit, and when
+the contact ended. `stuck_log` holds the periods the robot was stuck (`StuckRule`).
 """
 
 from __future__ import annotations
@@ -48,6 +55,58 @@ class ImuParams:
 
 
 @dataclass(frozen=True)
+class StuckRule:
+    """When the robot is stuck: for at least `min_duration` [s] of sim time in a row, in every
+    control period its wheels turn (the faster wheel's rim speed, as the encoders see it, at least
+    `min_wheel_speed` [m/s]) while its chassis moves at less than `max_ratio` times that speed
+    (the chassis' speed: its centre's plus `base_radius` times its turn rate). Pressed against a
+    wall or a corner, or pushing what does not move, the wheels spin and the odometry runs on
+    while the robot stays where it is."""
+
+    min_wheel_speed: float = 0.05    # [m/s]
+    max_ratio: float = 0.25
+    min_duration: float = 1.0        # [s]
+
+    def validate(self) -> "StuckRule":
+        if not self.min_wheel_speed > 0:
+            raise ConfigError(f"stuck.min_wheel_speed must be > 0 m/s, got {self.min_wheel_speed}")
+        if not 0 < self.max_ratio < 1:
+            raise ConfigError(f"stuck.max_ratio must be in (0, 1), got {self.max_ratio}")
+        if not self.min_duration > 0:
+            raise ConfigError(f"stuck.min_duration must be > 0 s, got {self.min_duration}")
+        return self
+
+
+@dataclass
+class Collision:
+    """One counted collision (see the module docstring): `t` when the contact began [s], `x`, `y`,
+    `theta` the robot's true pose then [m, rad], `hit` "wall" or "crate" (`crate` its tag id),
+    `until` when the contact ended [s] (None while it lasts)."""
+
+    t: float
+    x: float
+    y: float
+    theta: float
+    hit: str
+    crate: int | None = None
+    until: float | None = None
+
+
+@dataclass
+class StuckPeriod:
+    """A period the robot was stuck (`StuckRule`): from `t` [s], at `x`, `y` [m], until `until`
+    [s] (None while it lasts); meanwhile its wheels drove `wheels_m` [m] (rim travel) and its
+    chassis moved `moved_m` [m]."""
+
+    t: float
+    x: float
+    y: float
+    until: float | None = None
+    wheels_m: float = 0.0
+    moved_m: float = 0.0
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """Everything the simulator can be told. Times in seconds."""
 
@@ -60,6 +119,7 @@ class SimConfig:
     lidar_sees_crates: bool = True
     floor_friction: float = 0.6      # crate-floor friction coefficient
     crate_mass: float = 0.3          # [kg]
+    stuck: StuckRule = field(default_factory=StuckRule)
 
     def validate(self) -> "SimConfig":
         if not 0 < self.dt <= 0.2:
@@ -69,6 +129,7 @@ class SimConfig:
         self.robot.validate()
         self.lidar.validate()
         self.forklift.validate()
+        self.stuck.validate()
         return self
 
 
@@ -120,6 +181,11 @@ class Simulator:
         self.time = 0.0
         self.collisions = 0
         self.dockings = 0                   # crate contacts with the fork in its pallet
+        self.collision_log: list[Collision] = []
+        self._open_contacts: dict[tuple[int, int], Collision] = {}
+        self._contact_time = 0.0            # the time at the end of the physics step under way [s]
+        self.stuck_log: list[StuckPeriod] = []
+        self._stuck_run: StuckPeriod | None = None   # the stuck-looking periods in a row so far
         self.distance = 0.0
         self._imu_noise = NormalStream(rng_imu)
         params = self.config.robot
@@ -170,8 +236,8 @@ class Simulator:
         gear.max_bias = 0.0
         gear.max_force = 3.0 * p.mass       # [N m]
         space.add(self.body, shape, self._control, pivot, gear)
-        space.on_collision(ROBOT, WALL, begin=self._count_collision)
-        space.on_collision(ROBOT, CRATE, begin=self._count_crate_contact)
+        space.on_collision(ROBOT, WALL, begin=self._count_collision, separate=self._end_contact)
+        space.on_collision(ROBOT, CRATE, begin=self._count_crate_contact, separate=self._end_contact)
         self.forklift = Forklift(self.config.forklift)
         self._crate_bodies: dict[int, pymunk.Body] = {}
         self._carried_shape: pymunk.Poly | None = None
@@ -205,6 +271,7 @@ class Simulator:
 
     def _count_collision(self, arbiter, space, data) -> None:
         self.collisions += 1
+        self._log_collision(arbiter, "wall", None)
 
     def _count_crate_contact(self, arbiter, space, data) -> None:
         """A touch of a crate counts as a collision unless the robot is docking with it: the
@@ -217,6 +284,26 @@ class Simulator:
             self.dockings += 1
         else:
             self.collisions += 1
+            self._log_collision(arbiter, "crate", tag)
+
+    @staticmethod
+    def _contact_key(arbiter) -> tuple[int, int]:
+        a, b = arbiter.shapes
+        return (id(a), id(b)) if id(a) < id(b) else (id(b), id(a))
+
+    def _log_collision(self, arbiter, hit: str, crate: int | None) -> None:
+        # Called while pymunk steps: the body is already at its pose at the end of the step.
+        pos = self.body.position
+        event = Collision(self._contact_time, pos.x, pos.y, math.remainder(self.body.angle, 2.0 * math.pi),
+                          hit, crate)
+        self.collision_log.append(event)
+        self._open_contacts[self._contact_key(arbiter)] = event
+
+    def _end_contact(self, arbiter, space, data) -> None:
+        """A contact ended (also called when a shape in contact is removed): close its event."""
+        event = self._open_contacts.pop(self._contact_key(arbiter), None)
+        if event is not None:
+            event.until = self._contact_time
 
     # --- commands ---------------------------------------------------------------------------
     def command_body_velocity(self, vx: float, wz: float) -> None:
@@ -257,7 +344,9 @@ class Simulator:
         h = cfg.dt / cfg.substeps
         body, control, drivetrain, forklift = self.body, self._control, self.drivetrain, self.forklift
         pos = body.position
-        px, py = pos.x, pos.y
+        px, py, pth = pos.x, pos.y, body.angle
+        rim, base = cfg.robot.wheel_radius, cfg.robot.base_radius
+        wheels_d = moved_d = 0.0              # this period's wheel (rim) and chassis travel [m]
         for _ in range(cfg.substeps):
             drivetrain.step(h)
             vx, wz = drivetrain.ground_velocity()
@@ -266,21 +355,50 @@ class Simulator:
             th = body.angle + 0.5 * body.angular_velocity * h
             control.velocity = (vx * math.cos(th), vx * math.sin(th))
             control.angular_velocity = wz
+            t_next = self.time + h
+            self._contact_time = t_next
             self._space.step(h)
-            self.time += h
+            self.time = t_next
             pos = body.position
             th = body.angle
-            self.distance += math.hypot(pos.x - px, pos.y - py)
-            px, py = pos.x, pos.y
+            d = math.hypot(pos.x - px, pos.y - py)
+            self.distance += d
+            wl, wr = drivetrain.last_omega
+            wheels_d += rim * max(abs(wl), abs(wr)) * h
+            moved_d += d + base * abs(th - pth)
+            px, py, pth = pos.x, pos.y, th
             self.lidar.record(self.time, px, py, th)
             if forklift.height != forklift.target or forklift.holding is not None:
                 self._sync_crates()
                 for kind, tag in forklift.step(h, (px, py, th)):
                     self._on_fork_event(kind, tag)
         self._crates_dirty = True
+        self._update_stuck(wheels_d, moved_d)
         self._update_encoders_and_odometry()
         self._update_imu(th)
         self._scans.extend(self.lidar.advance(self.time, self._lidar_edges))
+
+    def _update_stuck(self, wheels_d: float, moved_d: float) -> None:
+        """Apply the StuckRule to the period just stepped (wheel and chassis travel [m])."""
+        rule, dt = self.config.stuck, self.config.dt
+        run = self._stuck_run
+        if wheels_d >= rule.min_wheel_speed * dt and moved_d < rule.max_ratio * wheels_d:
+            if run is None:
+                pos = self.body.position
+                run = self._stuck_run = StuckPeriod(self.time - dt, pos.x, pos.y)
+            run.wheels_m += wheels_d
+            run.moved_m += moved_d
+            if self.time - run.t >= rule.min_duration - 1e-9 and (not self.stuck_log or self.stuck_log[-1] is not run):
+                self.stuck_log.append(run)
+        elif run is not None:
+            if self.stuck_log and self.stuck_log[-1] is run:
+                run.until = self.time - dt
+            self._stuck_run = None
+
+    @property
+    def stuck(self) -> bool:
+        """Whether the robot is stuck now (the last entry of `stuck_log` still lasts)."""
+        return bool(self.stuck_log) and self.stuck_log[-1] is self._stuck_run
 
     def _update_encoders_and_odometry(self) -> None:
         ticks = self.drivetrain.ticks()
