@@ -10,9 +10,13 @@ Options:
   substeps     physics steps per period (default 2)
   camera_rate  camera frames per second of sim time; 0 = camera off (default 0)
   realtime     pace steps to wall time (default False: as fast as the CPU allows)
-  robot, lidar, imu, forklift
+  robot, lidar, imu, forklift, stuck
                dicts overriding fields of sim2d's MBotParams, LidarParams, ImuParams,
-               ForkliftParams (for example robot={"slip": 0.1, "speed_noise": 0.0})
+               ForkliftParams, StuckRule (for example robot={"slip": 0.1, "speed_noise": 0.0},
+               stuck={"min_duration": 2.0})
+
+Sim-only extras beside the Robot contract: `summary()`, `collision_events()`, `stuck_periods()`,
+`render_topdown()`, video, `route()`, `places()`, `teleport()`, `true_occupancy()`, ...
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import sim2d
 from sim2d.crates import ForkliftParams
 from sim2d.lidar import LidarParams
 from sim2d.mbot import MBotParams
-from sim2d.simulator import ImuParams, SimConfig
+from sim2d.simulator import ImuParams, SimConfig, StuckRule
 
 from ..messages import (
     CameraFrame, Encoders, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D, wrap_angle,
@@ -37,7 +41,8 @@ from ..robot import Clock, HalError, NotConnectedError, Robot
 
 #: With `realtime`, how far [s] the sim may fall behind wall time before pacing starts afresh.
 MAX_PACE_LAG_S = 0.25
-OPTIONS = ("world", "seed", "dt", "substeps", "camera_rate", "realtime", "robot", "lidar", "imu", "forklift")
+OPTIONS = ("world", "seed", "dt", "substeps", "camera_rate", "realtime", "robot", "lidar", "imu", "forklift",
+           "stuck")
 
 
 class SimClock(Clock):
@@ -86,6 +91,7 @@ class SimRobot(Robot):
             lidar=_override(LidarParams, base.lidar, options.get("lidar"), "lidar"),
             imu=_override(ImuParams, base.imu, options.get("imu"), "imu"),
             forklift=_override(ForkliftParams, base.forklift, options.get("forklift"), "forklift"),
+            stuck=_override(StuckRule, base.stuck, options.get("stuck"), "stuck"),
         )
         self.camera_rate = float(options.get("camera_rate", 0.0))
         if self.camera_rate < 0:
@@ -242,8 +248,27 @@ class SimRobot(Robot):
         return Pose2D(sim.utime, x, y, wrap_angle(th))
 
     # --- sim-only extras ------------------------------------------------------------------
+    def collision_events(self, since: int = 0) -> list[dict]:
+        """The collisions counted so far (`summary()["collisions"]` of them), from the `since`-th
+        on, oldest first: {"t" [s], "x", "y" [m] (the robot's true position), "hit" ("wall" or
+        "crate ID"), "until" [s] (when the contact ended; None while it lasts)}."""
+        return [{"t": round(c.t, 4), "x": round(c.x, 4), "y": round(c.y, 4),
+                 "hit": c.hit if c.crate is None else f"{c.hit} {c.crate}",
+                 "until": None if c.until is None else round(c.until, 4)}
+                for c in self._sim().collision_log[since:]]
+
+    def stuck_periods(self, since: int = 0) -> list[dict]:
+        """The periods the robot was stuck (sim2d's StuckRule), from the `since`-th on: {"t",
+        "until" [s] (None while it lasts), "x", "y" [m] where it stuck, "wheels_m" (the wheels'
+        travel meanwhile), "moved_m" (the robot's)}."""
+        return [{"t": round(p.t, 4), "until": None if p.until is None else round(p.until, 4),
+                 "x": round(p.x, 4), "y": round(p.y, 4), "wheels_m": round(p.wheels_m, 4),
+                 "moved_m": round(p.moved_m, 4)}
+                for p in self._sim().stuck_log[since:]]
+
     def summary(self) -> dict:
-        """Figures of the run so far: sim time [s], distance [m], collisions, crates."""
+        """Figures of the run so far: sim time [s], distance [m], collisions (the count and each
+        one, see `collision_events`), stuck periods, crates."""
         sim = self._sim()
         wall = time.monotonic() - self._wall_start
         return {
@@ -254,6 +279,8 @@ class SimRobot(Robot):
             "real_time_factor": round(sim.time / wall, 2) if wall > 0 else None,
             "distance_m": round(sim.distance, 4),
             "collisions": sim.collisions,
+            "collision_events": self.collision_events(),
+            "stuck": self.stuck_periods(),
             "dockings": sim.dockings,
             "camera_frames": self.camera_frames,
             "true_pose": [round(v, 4) for v in sim.true_pose()],
@@ -265,8 +292,9 @@ class SimRobot(Robot):
         }
 
     def render_topdown(self, path: str | Path, estimated=None, title: str = "") -> Path:
-        """Write a PNG of the world with the true path, the odometry (or `estimated`) path and
-        the last scan; returns the path written."""
+        """Write a PNG of the world with the true path, the odometry (or `estimated`) path, the
+        last scan and a red mark at each collision (labelled with its time); returns the path
+        written."""
         from sim2d.render import render_run
         sim = self._sim()
         est = self.odometry_path if estimated is None else estimated
@@ -279,7 +307,11 @@ class SimRobot(Robot):
             scan_points = np.column_stack([x + r[ok] * np.cos(t + th[ok]), y + r[ok] * np.sin(t + th[ok])])
         return render_run(sim.world, path, true_path=np.array(self.true_path), estimated_path=np.array(est),
                           crates=sim.crates(), scan_points=scan_points, robot_pose=sim.true_pose(),
-                          robot_radius=self.config.robot.body_radius, title=title)
+                          robot_radius=self.config.robot.body_radius, title=title,
+                          collisions=self._collision_marks())
+
+    def _collision_marks(self) -> list[tuple[float, float, float]]:
+        return [(c.x, c.y, c.t) for c in self._sim().collision_log]
 
     def route(self) -> list[tuple[float, float]]:
         """The world's checkpoints in order, as (x, y) [m] (sim-only: a real arena has no file)."""
@@ -304,7 +336,8 @@ class SimRobot(Robot):
             return
         self._video_next += self._video_period
         video.add(true_path=np.array(self.true_path), estimated_path=np.array(self.odometry_path),
-                  crates=sim.crates(), robot_pose=sim.true_pose(), robot_radius=self.config.robot.body_radius)
+                  crates=sim.crates(), robot_pose=sim.true_pose(), robot_radius=self.config.robot.body_radius,
+                  collisions=self._collision_marks())
 
     def stop_video(self) -> None:
         video = getattr(self, "_video", None)
