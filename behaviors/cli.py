@@ -22,6 +22,7 @@ import yaml
 import hal
 import hal.profiles
 
+from .collisions import with_leaves
 from .scripted_drive import scripted_drive
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -75,8 +76,10 @@ def cmd_sim(args) -> int:
         if args.video:
             video = robot.start_video(out / "run.avi", fps=10.0)
         result = scripted_drive(robot, route, timeout=args.timeout, laps=args.laps,
-                                on_step=(lambda r: r.video_frame()) if video else None)
+                                on_step=(lambda r: r.video_frame()) if video else None,
+                                max_collisions=args.max_collisions)
         summary = robot.summary()
+        summary["collision_events"] = with_leaves(summary["collision_events"], result.collision_leaves)
         picture = robot.render_topdown(out / "topdown.png", title=f"{summary['world']} seed {summary['seed']}")
         if video:
             robot.stop_video()
@@ -85,6 +88,7 @@ def cmd_sim(args) -> int:
     summary.update({
         "command": "sim",
         "status": result.status,
+        "reason": result.reason,
         "checkpoints_reached": result.reached,
         "checkpoints_total": result.total,
         "legs": result.legs,
@@ -99,8 +103,9 @@ def cmd_sim(args) -> int:
     human = (f"{summary['world']}: {result.status}, {result.reached}/{result.total} checkpoints in "
              f"{summary['sim_time_s']:.1f} s sim ({summary['real_time_factor']}x real time), "
              f"{summary['distance_m']:.2f} m driven, {summary['collisions']} collisions, "
-             f"odometry error {summary['odometry_error_m']:.3f} m\n"
-             f"  wrote {out / 'summary.json'} and {picture}")
+             f"odometry error {summary['odometry_error_m']:.3f} m"
+             + (f"\n  {result.status}: {result.reason}" if result.reason else "")
+             + f"\n  wrote {out / 'summary.json'} and {picture}")
     emit(args, summary, human)
     return EXIT_OK if result.status == "SUCCESS" else EXIT_FAILED
 
@@ -427,6 +432,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/sim", help="output folder (default runs/sim)")
     p.add_argument("--timeout", type=float, default=300.0, help="give up after this many sim seconds (default 300)")
     p.add_argument("--laps", type=int, default=1, help="drive the route this many times (default 1)")
+    p.add_argument("--max-collisions", type=int, default=0,
+                   help="more collisions than this fail the drive: COLLIDED, exit 1 (default 0)")
     p.add_argument("--camera-rate", type=float, default=0.0, help="render camera frames at this rate [Hz] (default off)")
     p.add_argument("--video", action="store_true", help="also write a top-down video run.avi")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="sim option, e.g. robot.slip=0.1 (repeatable)")

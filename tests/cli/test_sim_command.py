@@ -61,3 +61,54 @@ def test_check_backend_command_passes_on_sim():
     result = botlab("check-backend", "--json")
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)["failed"] == {}
+
+
+def docs_corridor(tmp_path, **replace):
+    """The corridor world of docs/sim2d.md (a crate at the end, a box and a wall end to pass)."""
+    import re
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "sim2d.md").read_text()
+    text = re.search(r'text = """\n(.*?)"""', doc, re.S).group(1)
+    for old, new in replace.items():
+        assert old in text
+        text = text.replace(old, new)
+    path = tmp_path / "corridor.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_sim_on_the_docs_corridor_fails_stuck_on_the_box_not_success(tmp_path):
+    """The robot catches the box's corner on the way home; on odometry alone it used to 'reach'
+    home and report SUCCESS (8 collisions, 1.36 m of odometry error)."""
+    result = botlab("sim", "--world", str(docs_corridor(tmp_path)), "--out", str(tmp_path / "run"), "--json")
+    assert result.returncode == 1, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["status"] == "STUCK" and summary["checkpoints_reached"] == 1
+    assert summary["reason"].startswith("stuck from t=11.34 s at (1.70, 0.09) for 1.00 s: the wheels drove")
+    assert "against a wall since t=11.34 s, during leg 2/2 to checkpoint 2 (0.30, 0.00)" in summary["reason"]
+    assert "8 collisions, the first t=3.72 s at (1.39, 0.00): hit a wall during leg 1/2" in summary["reason"]
+    assert summary["collisions"] == len(summary["collision_events"]) == 8
+    for event in summary["collision_events"]:
+        assert set(event) == {"t", "x", "y", "hit", "leaf", "until"} and event["hit"] == "wall"
+    assert summary["collision_events"][-1]["leaf"] == "leg 2/2 to checkpoint 2 (0.30, 0.00)"
+    assert summary["stuck"][0]["t"] == 11.34 and summary["stuck"][0]["moved_m"] < 0.02
+    assert summary["odometry_error_m"] < 0.5          # stopped when stuck, not driven on for seconds
+    human = botlab("sim", "--world", str(docs_corridor(tmp_path)), "--out", str(tmp_path / "run2"))
+    assert human.returncode == 1 and "corridor: STUCK, 1/2 checkpoints" in human.stdout
+    assert "\n  STUCK: stuck from t=11.34 s" in human.stdout
+
+
+def test_sim_that_brushes_walls_fails_collided_unless_allowed(tmp_path):
+    world = docs_corridor(tmp_path, **{"checkpoints: [goal, home]": "checkpoints: [goal]"})
+    result = botlab("sim", "--world", str(world), "--out", str(tmp_path / "a"), "--json")
+    assert result.returncode == 1
+    summary = json.loads(result.stdout)
+    assert summary["status"] == "COLLIDED" and summary["checkpoints_reached"] == 1 and summary["stuck"] == []
+    assert summary["reason"] == ("6 collisions, the first t=3.72 s at (1.39, 0.00): hit a wall during "
+                                 "leg 1/1 to checkpoint 1 (2.40, 0.00)")
+    assert summary["collisions"] == len(summary["collision_events"]) == 6
+    allowed = botlab("sim", "--world", str(world), "--out", str(tmp_path / "b"), "--json", "--max-collisions", "6")
+    assert allowed.returncode == 0 and json.loads(allowed.stdout)["status"] == "SUCCESS"
+    picture = cv2.imread(str(tmp_path / "a" / "topdown.png"))
+    red = (picture[..., 2] > 200) & (picture[..., 1] < 60) & (picture[..., 0] < 60)
+    assert red.sum() > 6 * 50                          # the marks (the scan's dots are far fewer)
