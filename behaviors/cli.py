@@ -22,7 +22,7 @@ import yaml
 import hal
 import hal.profiles
 
-from .collisions import with_leaves
+from .collisions import first_collision, with_leaves
 from .scripted_drive import scripted_drive
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -156,9 +156,12 @@ def cmd_run(args) -> int:
         if viewer is not None and not args.view_keep:
             viewer.close()
     exp = summary.get("expectations")
+    collided = first_collision(summary) if exp is not None and not exp["passed"] and any(
+        "collision" in f for f in exp["failures"]) else None
     lines = [f"{mission.name}: {summary['status']} in {summary['sim_time_s']:.1f} s sim "
              f"({summary['real_time_factor']}x real time), {summary['ticks']} ticks"
-             + (f" - {summary['reason']}" if summary.get("reason") else "")]
+             + (f" - {summary['reason']}" if summary.get("reason") else "")
+             + (f" - {collided}" if collided else "")]
     if summary.get("pose_error_m") is not None:
         lines.append(f"  pose error {summary['pose_error_m']:.4f} m, heading {summary['heading_error_rad']:.4f} rad"
                      + (f", {summary.get('collisions')} collisions" if "collisions" in summary else ""))

@@ -4,7 +4,7 @@
       status: SUCCESS            # the root's final status
       within: 120                # sim seconds
       final_pose_error: 0.05     # metres between the pose estimate (pose_key, default /pose) and the truth
-      max_collisions: 0
+      max_collisions: 0          # broken: names each collision (time, place, what, leaf)
       checks:                    # expressions over the summary (names are its keys)
         - "poses.gyrodometry.error < 0.5 * poses.encoders.error"
 
@@ -18,6 +18,8 @@ import ast
 import math
 import operator
 from types import SimpleNamespace
+
+from .collisions import describe_collisions, first_collision
 
 _BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
            ast.Pow: operator.pow, ast.Mod: operator.mod}
@@ -92,6 +94,11 @@ def _eval(node, env):
     raise ValueError(f"cannot evaluate {type(node).__name__}")
 
 
+def _names(check: str) -> set[str]:
+    """The summary keys a check reads (its bare names)."""
+    return {n.id for n in ast.walk(ast.parse(check, mode="eval")) if isinstance(n, ast.Name)}
+
+
 def evaluate(expect: dict | None, summary: dict) -> list[str]:
     """Every broken expectation, as a sentence naming the expected and the actual value."""
     if not expect:
@@ -108,8 +115,8 @@ def evaluate(expect: dict | None, summary: dict) -> list[str]:
             failures.append("final_pose_error: no pose error (no ground truth or no pose estimate)")
         elif err > expect["final_pose_error"]:
             failures.append(f"final_pose_error: expected at most {expect['final_pose_error']:g} m, got {err:.4f} m")
-    if "max_collisions" in expect and summary.get("collisions", 0) > expect["max_collisions"]:
-        failures.append(f"max_collisions: expected at most {expect['max_collisions']}, got {summary.get('collisions')}")
+    if "max_collisions" in expect and (summary.get("collisions") or 0) > expect["max_collisions"]:
+        failures.append(f"max_collisions: expected at most {expect['max_collisions']}, got {describe_collisions(summary)}")
     env = _namespace(summary)
     for check in expect.get("checks", []):
         try:
@@ -118,5 +125,6 @@ def evaluate(expect: dict | None, summary: dict) -> list[str]:
             failures.append(f"check {check!r}: cannot evaluate: {e}")
             continue
         if not ok:
-            failures.append(f"check {check!r} is false")
+            collided = first_collision(summary) if _names(check) & {"collisions", "collision_events"} else None
+            failures.append(f"check {check!r} is false" + (f" ({collided})" if collided else ""))
     return failures

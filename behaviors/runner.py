@@ -7,11 +7,13 @@ go to the trace. The run ends when the root succeeds or fails, at the time limit
 
 Output folder:
   summary.json   status, sim/wall time, final estimated and true pose, pose error, per-node time,
-                 recorded poses and their errors, collisions, overrides, expectation results
+                 recorded poses and their errors, collisions (the count, and each one with its
+                 time, place, what it hit and the leaf running: `collision_events`), the periods
+                 the robot was stuck, overrides, expectation results
   trace.jsonl    one line per tick: time, the nodes whose status changed (S, F, R, - for idle),
                  the blackboard keys that changed; every 100th tick (and the first) lists every
                  node ("full": true), so any tick's statuses can be rebuilt (`read_trace`)
-  topdown.png    the world, the true path, the estimate (sim)
+  topdown.png    the world, the true path, the estimate, each collision as a red mark (sim)
   run.avi        with --video (sim)
   view/          what `botlab view` replays beyond the trace (behaviors/viewer/record.py: the
                  walls and tree, the map as it grew); its poses, scan, path, ... ride in the
@@ -36,6 +38,7 @@ from py_trees.common import Status
 
 import hal
 
+from .collisions import with_leaves
 from .expect import evaluate
 from .mission import Mission, build_tree
 from .nodes.base import Blackboard, Leaf, RunContext
@@ -208,6 +211,8 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
         for w in watchers:
             w.start(run_state)
         halting = None                     # (reason, robot time limit) once an observer ended the run
+        collision_events = getattr(robot, "collision_events", None)     # sim-only extra
+        collision_leaves: list = []        # the leaf running at each collision (tree path)
         try:
             while True:
                 if halting is None:
@@ -221,6 +226,12 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
                     status, reason = "ERROR", str(e)
                     break
                 t = robot.clock.now()
+                new = collision_events(len(collision_leaves)) if collision_events is not None else ()
+                if new:
+                    # The step ran on the commands of the last tick: the tip of the tree then was
+                    # the leaf running (py_trees' tip; in a parallel, its last running child's).
+                    tip = root.tip()
+                    collision_leaves += [None if tip is None else getattr(tip, "botlab_path", tip.name)] * len(new)
                 _publish(robot, bb, t, has_truth, writes_pose)
                 if halting is None:
                     tree.tick()
@@ -286,7 +297,8 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
         terminal.show(robot.clock.now(), force=True)
         if recorder is not None:
             recorder.close()
-        summary = _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves, ctx, has_truth)
+        summary = _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves, ctx, has_truth,
+                           collision_leaves)
         if hasattr(robot.inner, "link_report"):
             summary["link"] = robot.link_report()
         if recorder is not None:
@@ -459,7 +471,8 @@ def _failure_reason(root) -> str:
     return reason
 
 
-def _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves, ctx, has_truth) -> dict:
+def _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves, ctx, has_truth,
+             collision_leaves=()) -> dict:
     wall = time.monotonic() - wall0
     sim_time = robot.clock.now()
     est = bb.get(pose_key)
@@ -511,7 +524,9 @@ def _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves,
     if hasattr(robot.inner, "summary"):
         sim = robot.summary()
         summary.update({"world": sim["world"], "seed": sim["seed"], "distance_m": sim["distance_m"],
-                        "collisions": sim["collisions"]})
+                        "collisions": sim["collisions"],
+                        "collision_events": with_leaves(sim.get("collision_events", []), list(collision_leaves)),
+                        "stuck": sim.get("stuck", [])})
         if sim["crates"]:
             summary["crates"] = sim["crates"]
             summary["dockings"] = sim.get("dockings", 0)
