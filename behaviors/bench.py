@@ -29,7 +29,9 @@ def _rtf(world: str, duration: float, camera_rate: float, seed: int = 1) -> dict
         cpu0 = time.process_time()
         laps = 0
         while robot.clock.now() < duration:
-            scripted_drive(robot, route, timeout=duration - robot.clock.now(), progress=False)
+            # The same drive as ever, whatever it hits: this measures speed, not driving.
+            scripted_drive(robot, route, timeout=duration - robot.clock.now(), progress=False,
+                           max_collisions=None, stop_when_stuck=False)
             laps += 1
         wall = time.perf_counter() - wall0
         cpu = time.process_time() - cpu0
