@@ -38,7 +38,7 @@ from py_trees.common import Status
 
 import hal
 
-from .collisions import with_leaves
+from .collisions import describe_stuck, with_leaves
 from .expect import evaluate
 from .mission import Mission, build_tree
 from .nodes.base import Blackboard, Leaf, RunContext
@@ -299,6 +299,14 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
             recorder.close()
         summary = _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves, ctx, has_truth,
                            collision_leaves)
+        if status == "SUCCESS" and summary.get("stuck"):
+            # The tree believed its odometry; the robot did not move: that is no success.
+            status = summary["status"] = "STUCK"
+            periods = summary["stuck"]
+            summary["reason"] = reason = ("the tree succeeded, but the robot was " +
+                                          describe_stuck(periods[0], summary.get("sim_time_s")) +
+                                          (f" (and {len(periods) - 1} more time{'s' if len(periods) > 2 else ''})"
+                                           if len(periods) > 1 else ""))
         if hasattr(robot.inner, "link_report"):
             summary["link"] = robot.link_report()
         if recorder is not None:

@@ -121,3 +121,12 @@ def test_a_corner_s_collisions_are_told_once_and_long_lists_are_cut():
 def test_a_summary_without_events_still_fails_on_the_count():
     """Summaries written before collision_events existed (compete folders, reports) still judge."""
     assert evaluate({"max_collisions": 0}, {"collisions": 2}) == ["max_collisions: expected at most 0, got 2 collisions"]
+
+
+def test_a_run_whose_tree_succeeded_while_its_robot_was_stuck_is_not_a_success(into_the_wall):
+    _, run, summary = into_the_wall
+    # drive_to "arrived" on odometry while the robot pushed on the wall: the tree said SUCCESS
+    assert summary["status"] == "STUCK"
+    assert summary["reason"].startswith("the tree succeeded, but the robot was stuck from t=3.5")
+    assert "the robot moved 0.0" in summary["reason"]
+    assert json.loads((run / "summary.json").read_text())["status"] == "STUCK"
