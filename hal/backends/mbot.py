@@ -793,6 +793,9 @@ class MbotRobot(Robot):
         with self._log_lock:
             if self._log is None:
                 return
+            # Three threads record (reader, commands, lidar), each stamping before it takes the
+            # lock: keep the log's timestamps in file order, as lcm-logger writes them.
+            stamp = max(int(stamp), self._log.last_timestamp)
             if isinstance(value, tuple):
                 self._log.write(channel, value[0], type=value[1], timestamp=stamp)
             else:

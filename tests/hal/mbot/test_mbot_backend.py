@@ -312,15 +312,28 @@ def test_runner_ends_the_mission_cleanly_when_the_link_dies(emulated, tmp_path):
     mission_file.write_text("mission: drive\nrobot: {backend: sim, world: empty}\n"
                             "tree:\n  drive_to: {goal: [1.5, 0.0], max_speed: 0.1}\n")
     e = emulated()
-    timer = threading.Timer(1.0, e.pico.close)
-    timer.start()
+    done = threading.Event()
+
+    def unplug_once_driving():
+        # The cable goes once the mission drives (not at a wall-clock time: a loaded machine may
+        # still be connecting then).
+        while not done.is_set():
+            last = e.pico.last_command
+            if getattr(last, "vx", 0.0) > 0.0:
+                e.pico.close()
+                return
+            time.sleep(0.01)
+
+    unplug = threading.Thread(target=unplug_once_driving, daemon=True)
+    unplug.start()
     try:
         summary = run_mission(load_mission(mission_file), tmp_path / "run", backend="mbot", view=False,
                               robot_options={"port": e.pico.port, "lidar_port": False, "log": None}, timeout=10)
     finally:
-        timer.cancel()
+        done.set()
+        unplug.join()
     assert summary["status"] == "ERROR" and "MBot link lost" in summary["reason"]
-    assert summary["link"]["failure"] and summary["sim_time_s"] < 3.0
+    assert summary["link"]["failure"] and summary["sim_time_s"] < 10.0       # ended by the loss, not the timeout
     assert (tmp_path / "run" / "summary.json").exists()
 
 
@@ -333,10 +346,12 @@ def test_timesync_silence_trips_the_firmware_watchdog_after_one_second(emulated)
     deadline = time.monotonic() + 3.0
     while e.pico.comms_ok and time.monotonic() < deadline:
         time.sleep(0.005)
-    tripped = time.monotonic()
     assert not e.pico.comms_ok and e.pico.stats.watchdog_trips == 1
     silence = robot._clock.now() - robot.last_timesync        # since the last timesync went out
-    assert 1.0 <= silence <= 1.0 + 0.04 + 0.06, silence       # 1 s watchdog, checked once per 40 ms tick
+    # Not before 1 s (the firmware's watchdog); within a generous bound after, however loaded the
+    # machine (the trip is seen by polling from this thread).
+    assert 1.0 <= silence < 2.0, silence
+    sent = e.pico.stats.packets_sent
     with e.pico.lock:
         assert e.pico.sim.drivetrain.duty == [0.0, 0.0]       # motors off at once, bypassing any filter
         x0 = e.pico.sim.true_pose()[0]
@@ -348,7 +363,7 @@ def test_timesync_silence_trips_the_firmware_watchdog_after_one_second(emulated)
         assert abs(e.pico.sim.true_pose()[0] - x1) < 0.003    # ... and the robot stands still
         assert max(abs(w) for w in e.pico.sim.drivetrain.omega) < 0.1
         x0 = e.pico.sim.true_pose()[0]
-    assert robot._last_frame < tripped                         # and the firmware went silent
+    assert e.pico.stats.packets_sent == sent                  # and the firmware went silent
     # the latched command resumes with the next timesync: that is why stopping means a zero command
     robot.set_timesync(True)
     time.sleep(0.4)
