@@ -95,8 +95,68 @@ class InsertFork(_Straight):
     sign = 1.0
 
 
+#: What backing off keeps between the robot's body and what is behind it [m]: the lidar sees
+#: nothing nearer than 0.15 m (0.05 m beyond the 0.10 m body), so the stop comes before that.
+REAR_MARGIN = 0.08
+
+
+def free_behind(scan, body_radius: float) -> float:
+    """How far [m] the robot can back up straight before its body (a circle of `body_radius`
+    [m]) touches a lidar return behind it; inf when the scan shows nothing in its way. The scan
+    is in the robot frame (lidar at the centre): a return at (x, y) with x < 0 and |y| below the
+    radius stops the body's rear arc after -x - sqrt(r^2 - y^2)."""
+    if scan is None or not len(scan.ranges):
+        return math.inf
+    import numpy as np
+    r = np.asarray(scan.ranges, dtype=np.float64)
+    th = np.asarray(scan.thetas, dtype=np.float64)
+    ok = r > 0.0
+    x, y = r[ok] * np.cos(th[ok]), r[ok] * np.sin(th[ok])
+    behind = (x < 0.0) & (np.abs(y) < body_radius)
+    if not behind.any():
+        return math.inf
+    gap = -x[behind] - np.sqrt(body_radius ** 2 - y[behind] ** 2)
+    return float(max(gap.min(), 0.0))
+
+
 class BackOff(_Straight):
+    """Drive straight backwards by `distance` [m], watching the rear with the lidar: when a
+    return behind the robot comes within REAR_MARGIN of its body, it stops there (SUCCESS, saying
+    how far it got) rather than back into a crate or a wall it cannot see with the camera."""
+
     sign = -1.0
+
+    def initialise(self) -> None:
+        super().initialise()
+        self._room = None               # (room behind [m] at the last scan, distance backed then [m])
+        self._scan = None
+
+    def _backed(self) -> float:
+        pose = self.read("pose")
+        x0, y0, th0 = self._start_pose
+        return abs((pose.x - x0) * math.cos(th0) + (pose.y - y0) * math.sin(th0))
+
+    def update(self) -> Status:
+        status = super().update()
+        if status != Status.RUNNING:
+            return status
+        done = self._backed()
+        scan = self.robot.scan()
+        if scan is not None and scan is not self._scan:
+            self._scan = scan
+            seen = free_behind(scan, self.robot.info.body_radius)
+            if math.isfinite(seen):
+                self._room = (seen, done)
+        # Nearer than the lidar's minimum range an obstacle drops out of the scan: count down
+        # the room last seen by the distance backed since.
+        room = math.inf if self._room is None else self._room[0] - (done - self._room[1])
+        if room <= REAR_MARGIN:
+            self.robot.stop()
+            self.ctx.event(self.path, "rear_blocked", moved=round(done, 3))
+            self.feedback_message = (f"backed off {done:.3f} of {self.params['distance']:.3f} m: something "
+                                     f"{room + REAR_MARGIN:.2f} m behind the body")
+            return Status.SUCCESS
+        return status
 
 
 # --- crates -----------------------------------------------------------------------------------
