@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -214,7 +215,7 @@ def cmd_validate(args) -> int:
                 print(line, file=sys.stderr)
     if args.json:
         print(json.dumps({"files": results, "warnings": warnings, "failed": failed}))
-    return EXIT_FAILED if failed else EXIT_OK         # warnings alone do not fail
+    return EXIT_USAGE if failed else EXIT_OK          # a mission that does not validate is bad input; warnings are not
 
 
 def cmd_tree(args) -> int:
@@ -451,6 +452,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run a mission (sim by default); write summary.json, trace and picture")
     p.add_argument("mission", help="mission YAML file")
+    p.add_argument("--include-dir", action="append", default=None, metavar="DIR",
+                   help="a folder besides the mission's own that include: may read from (repeatable)")
     p.add_argument("--backend", default=None, help="robot backend (default: the mission's, else sim)")
     p.add_argument("--world", default=None, help="sim world (overrides the mission's)")
     p.add_argument("--seed", type=int, default=None, help="sim seed (overrides the mission's)")
@@ -470,14 +473,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("validate", help="check mission files; print every problem (exit 1 on any) and warning (exit 0)")
+    p = sub.add_parser("validate", help="check mission files; print every problem (exit 2 on any) and warning (exit 0)")
     p.add_argument("files", nargs="+")
+    p.add_argument("--include-dir", action="append", default=None, metavar="DIR",
+                   help="a folder besides the mission's own that include: may read from (repeatable)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_validate)
 
     p = sub.add_parser("tree", help="show a mission's tree (unicode), or write it as .dot/.svg/.png")
     p.add_argument("mission")
+    p.add_argument("--include-dir", action="append", default=None, metavar="DIR",
+                   help="a folder besides the mission's own that include: may read from (repeatable)")
     p.add_argument("-o", "--output", default=None, help="file to write (.dot, .svg, .png)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE")
     p.set_defaults(func=cmd_tree)
@@ -597,6 +604,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if getattr(args, "include_dir", None):
+        from .mission import INCLUDE_PATH_ENV
+        os.environ[INCLUDE_PATH_ENV] = os.pathsep.join(
+            [*filter(None, os.environ.get(INCLUDE_PATH_ENV, "").split(os.pathsep)), *args.include_dir])
     try:
         return args.func(args)
     except (UsageError, hal.HalError) as e:

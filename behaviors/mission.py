@@ -38,6 +38,8 @@ setup.
 from __future__ import annotations
 
 import difflib
+import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -149,6 +151,8 @@ def check_value(param: Param, value) -> tuple[Any, str | None]:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return None, f"expected {want}, got {_type_name(value)}"
         value = float(value)
+        if not math.isfinite(value):
+            return None, f"expected a finite number, got {value}"
     elif t == "int":
         if isinstance(value, bool) or not isinstance(value, int):
             return None, f"expected {want}, got {_type_name(value)}"
@@ -201,8 +205,25 @@ def _pose_value(value):
         return value, None                       # a place name, resolved against the world at run time
     if isinstance(value, list) and len(value) in (2, 3) and all(
             isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        if not all(math.isfinite(float(v)) for v in value):
+            return None, f"got {value} (every number of a pose must be finite)"
         return tuple(float(v) for v in value), None
     return None, f"got {_type_name(value)}"
+
+
+#: Folders (os.pathsep-separated) besides the mission's own that `include:` may read from;
+#: `--include-dir` sets it.
+INCLUDE_PATH_ENV = "BOTLAB_INCLUDE_PATH"
+
+
+def include_roots(mission_path: Path) -> list[Path]:
+    """Where a mission's `include:` files may be: below the mission's folder, or below a folder
+    of BOTLAB_INCLUDE_PATH (resolved: a `..` or a link cannot leave them)."""
+    roots = [Path(mission_path).resolve().parent]
+    for entry in os.environ.get(INCLUDE_PATH_ENV, "").split(os.pathsep):
+        if entry:
+            roots.append(Path(entry).resolve())
+    return roots
 
 
 class Loader:
@@ -360,6 +381,12 @@ class Loader:
                 problems.add(pos, "include", f"expected a file path, got {_type_name(item)}")
                 continue
             target = (path.parent / item).resolve()
+            allowed = include_roots(path)
+            if not any(target.is_relative_to(root) for root in allowed):
+                problems.add(pos, "include", f"{item}: outside the mission's folder {allowed[0]}; an included file "
+                                             f"must be below it, or below a folder given with --include-dir "
+                                             f"({INCLUDE_PATH_ENV})")
+                continue
             try:
                 loaded = load_located(target)
             except YamlSourceError as e:
@@ -368,10 +395,12 @@ class Loader:
             if not isinstance(loaded, LocatedDict):
                 problems.add(pos, "include", f"{item}: expected a mapping with subtrees: and/or parameters:")
                 continue
-            for key in loaded:
-                if key not in ("subtrees", "parameters", "description"):
-                    problems.add(loaded.where(key), "include", f"unknown key '{key}' in an included file "
-                                                               f"(it may hold subtrees:, parameters:, description:)")
+            unknown = [key for key in loaded if key not in ("subtrees", "parameters", "description")]
+            if unknown:
+                problems.add(loaded.where(unknown[0]), "include", f"{len(unknown)} unknown key"
+                                                                  f"{'s' if len(unknown) > 1 else ''} in an included "
+                                                                  f"file (it may hold subtrees:, parameters:, "
+                                                                  f"description:)")
             out.append((target, loaded))
         return out
 
@@ -404,8 +433,12 @@ class Loader:
             problems.add(expect.where_value("status"), "expect.status", "must be SUCCESS or FAILURE")
         for key in ("within", "final_pose_error"):
             if key in expect and (isinstance(expect[key], bool) or not isinstance(expect[key], (int, float))
-                                  or expect[key] <= 0):
-                problems.add(expect.where_value(key), f"expect.{key}", "must be a positive number")
+                                  or not math.isfinite(expect[key]) or expect[key] <= 0):
+                problems.add(expect.where_value(key), f"expect.{key}", "must be a positive, finite number")
+        if "max_collisions" in expect and (isinstance(expect["max_collisions"], bool)
+                                           or not isinstance(expect["max_collisions"], int)
+                                           or expect["max_collisions"] < 0):
+            problems.add(expect.where_value("max_collisions"), "expect.max_collisions", "must be a whole number >= 0")
         if "checks" in expect:
             from .expect import parse_check
             checks = expect["checks"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import textwrap
@@ -155,14 +156,17 @@ def test_a_missing_file_and_broken_yaml_are_one_line(tmp_path):
     assert len(problems) == 1 and "not valid YAML" in problems[0]
 
 
-def test_botlab_validate_prints_every_problem_and_exits_1(tmp_path):
+def test_botlab_validate_prints_every_problem_and_exits_2_as_run_does(tmp_path):
     bad = (GOOD.replace("set_blackboard:", "set_blackbord:")
                .replace("wait: {duration: 1.0}", "wait: {duraton: 1.0}")
                .replace("          name: Task\n          memory: true\n", "          name: Task\n"))
     path = write(tmp_path, bad)
     result = subprocess.run([sys.executable, "-m", "behaviors.cli", "validate", str(path)],
                             capture_output=True, text=True)
-    assert result.returncode == 1
+    assert result.returncode == 2                          # bad input, as `botlab run` of the same file
+    run = subprocess.run([sys.executable, "-m", "behaviors.cli", "run", str(path), "--out", str(tmp_path / "r")],
+                         capture_output=True, text=True)
+    assert run.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 3 and all(line.startswith(f"{path}:") for line in lines)
     assert "did you mean 'duration'" in result.stderr and "did you mean 'set_blackboard'" in result.stderr
@@ -248,3 +252,54 @@ def test_a_clearance_below_the_robots_radius_is_a_warning_with_its_position(tmp_
     done = subprocess.run([sys.executable, "-m", "behaviors.cli", "run", str(path), "--out", str(tmp_path / "run"),
                            "--timeout", "1"], capture_output=True, text=True)
     assert done.stderr.startswith(f"{path}:16:41: parallel/sequence/plan_path.robot_radius: warning: 0.05 m"), done.stderr
+
+
+HOSTILE = {
+    "an empty value": ("mission: x\ntree:\n", "tree"),
+    "an alias that contains itself": ("mission: x\ntree: &a [*a]\n", "an alias that contains itself"),
+    "an alias bomb": ("mission: x\na: &a [1,1,1,1,1,1,1,1,1]\nb: &b [*a,*a,*a,*a,*a,*a,*a,*a,*a]\n"
+                      "c: &c [*b,*b,*b,*b,*b,*b,*b,*b,*b]\nd: &d [*c,*c,*c,*c,*c,*c,*c,*c,*c]\n"
+                      "e: &e [*d,*d,*d,*d,*d,*d,*d,*d,*d]\nf: &f [*e,*e,*e,*e,*e,*e,*e,*e,*e]\n"
+                      "tree: [*f,*f,*f,*f,*f,*f,*f,*f,*f]\n", "alias bomb"),
+    "deep nesting": ("mission: x\ntree: " + "[" * 1500 + "]" * 1500 + "\n", "nested deeper"),
+    "a bad tag": ("mission: x\ntree: {wait: {duration: !!int abc}}\n", "cannot read 'abc' as int"),
+    "a huge integer": ("mission: x\ntree: {wait: {duration: " + "9" * 5000 + "}}\n", "5000 digits"),
+    "a NaN": ("mission: x\ntree: {wait: {duration: .nan}}\n", "finite"),
+    "an infinite within": ("mission: x\ntree: {wait: {duration: 1}}\nexpect: {within: .inf}\n", "finite"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(HOSTILE))
+def test_hostile_yaml_is_a_located_problem_not_a_traceback(tmp_path, case):
+    text, words = HOSTILE[case]
+    path = tmp_path / "m.yaml"
+    path.write_text(text)
+    with pytest.raises(MissionError) as e:
+        load_mission(path)
+    assert any(words in p for p in e.value.problems), e.value.problems
+    assert all(re.match(re.escape(str(path)) + r":\d+:\d+: ", p) for p in e.value.problems), e.value.problems
+
+
+def test_non_utf8_bytes_and_files_that_are_not_regular_are_located_problems(tmp_path):
+    path = tmp_path / "m.yaml"
+    path.write_bytes(b"mission: x\ntree: {wait: {duration: 1}}\ndescription: caf\xe9\n")
+    with pytest.raises(MissionError, match=r"m.yaml:3:17: byte 0xe9 is not UTF-8"):
+        load_mission(path)
+    with pytest.raises(MissionError, match="not a regular file"):
+        load_mission("/dev/zero")
+
+
+def test_include_reads_only_below_the_missions_folder_or_a_named_one(tmp_path, monkeypatch):
+    (tmp_path / "shared").mkdir()
+    (tmp_path / "shared" / "moves.yaml").write_text("subtrees:\n  pause: {wait: {duration: 0.1}}\n")
+    (tmp_path / "m").mkdir()
+    for target in ("../shared/moves.yaml", "/etc/passwd", "/dev/zero"):
+        path = tmp_path / "m" / "m.yaml"
+        path.write_text(f"mission: x\ninclude: [{target}]\ntree: {{subtree: {{ref: pause}}}}\n")
+        with pytest.raises(MissionError) as e:
+            load_mission(path)
+        assert any("outside the mission's folder" in p for p in e.value.problems), e.value.problems
+        assert not any("nologin" in p or ":0:0:" in p for p in e.value.problems)   # nothing of the file is echoed
+    monkeypatch.setenv("BOTLAB_INCLUDE_PATH", str(tmp_path / "shared"))
+    path.write_text("mission: x\ninclude: [../shared/moves.yaml]\ntree: {subtree: {ref: pause}}\n")
+    assert load_mission(path).tree is not None
