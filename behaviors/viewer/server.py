@@ -21,7 +21,11 @@ frames fetched by tick):
 The tick loop never waits for the server: `publish()` hands a frame over (replacing one not yet
 taken) and returns; encoding (JSON, PNG, JPEG) and sending happen on the server's thread. A
 browser that goes away only ends its own connection. Commands that come from a page of another
-origin are refused (a web page elsewhere must not be able to stop or pause the robot).
+origin are refused (a web page elsewhere must not be able to stop or pause the robot): the
+Origin's scheme, host and port must be this server's. No request is answered whose `Host` is
+not this machine's (a loopback name, the address it serves on, an IP address, this machine's
+own name): a page of evil.example whose name was re-bound to this machine (DNS rebinding)
+names its own host, and gets 421 Misdirected Request instead of the run.
 """
 
 from __future__ import annotations
@@ -239,8 +243,29 @@ class ViewerServer:
             c.notes.append(message)
             c.wake.set()
 
+    def host_allowed(self, host_header: str) -> bool:
+        """Whether a request's Host names this server (see the module docstring)."""
+        name = (urlparse(f"//{host_header}").hostname or "").rstrip(".").lower()
+        if not name:
+            return False
+        if is_loopback(name) or name == self.host.lower():
+            return True
+        try:
+            ipaddress.ip_address(name)
+            return True                 # an IP literal cannot be re-bound by a page's DNS
+        except ValueError:
+            pass
+        own = socket.gethostname().lower()
+        return name in (own, f"{own}.local")
+
     def _app(self) -> web.Application:
-        app = web.Application()
+        @web.middleware
+        async def this_host_only(request, handler):
+            if not self.host_allowed(request.host):
+                raise web.HTTPMisdirectedRequest(text=f"this viewer serves {self.url}, not {request.host}")
+            return await handler(request)
+
+        app = web.Application(middlewares=[this_host_only])
         app.add_routes([
             web.get("/", self._index),
             web.get("/api/info", self._info),
@@ -258,8 +283,10 @@ class ViewerServer:
         """A request from the viewer's own page: no other origin, and, when serving on loopback,
         addressed to a loopback name (a DNS-rebinding page elsewhere names its own host)."""
         origin = request.headers.get("Origin")
-        if origin is not None and urlparse(origin).netloc != request.host:
-            return False
+        if origin is not None:
+            o = urlparse(origin)
+            if o.scheme != "http" or o.netloc.lower() != request.host.lower():
+                return False
         if is_loopback(self.host):
             name = urlparse(f"//{request.host}").hostname or ""
             return is_loopback(name)

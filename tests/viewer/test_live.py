@@ -238,9 +238,32 @@ def test_commands_from_another_origin_are_refused(tmp_path):
                                      headers={"Host": f"evil.example:{port}", "Origin": f"http://evil.example:{port}"})
         with pytest.raises(urllib.error.HTTPError) as e:
             urllib.request.urlopen(req, timeout=5)
+        assert e.value.code == 421                                  # not this machine's name: misdirected
+        here = viewer.url.removeprefix("http://").rstrip("/")
+        req = urllib.request.Request(viewer.url + "api/control/estop", method="POST", data=b"",
+                                     headers={"Origin": f"https://{here}"})     # another scheme: another origin
+        with pytest.raises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(req, timeout=5)
         assert e.value.code == 403
         assert not viewer.control.estopped
         assert post(viewer, "pause") == {"paused": True, "estop": False}        # the page's own: accepted
+
+
+def test_reads_addressed_to_another_host_name_are_refused(tmp_path):
+    # A DNS-rebinding page may read what it can reach: nothing of the run goes to another host name.
+    import urllib.error
+    import urllib.request
+    with LiveViewer(port=0) as viewer:
+        port = viewer.url.rstrip("/").rsplit(":", 1)[1]
+        for path in ("", "api/info", "api/frame", "static/viewer.js"):
+            req = urllib.request.Request(viewer.url + path, headers={"Host": f"evil.example:{port}"})
+            with pytest.raises(urllib.error.HTTPError) as e:
+                urllib.request.urlopen(req, timeout=5)
+            assert e.value.code == 421, path
+        for host in (f"localhost:{port}", f"127.0.0.1:{port}"):
+            req = urllib.request.Request(viewer.url + "api/info", headers={"Host": host})
+            with urllib.request.urlopen(req, timeout=5) as r:
+                assert r.status == 200
 
 
 def test_the_page_and_its_files_are_served(tmp_path):
