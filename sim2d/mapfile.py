@@ -12,23 +12,20 @@ would first enter an occupied cell. No body per cell is ever made.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
 from .errors import WorldError
+from .textfile import read_text
 from .world import Grid, Pose, World
 
 
 def read_map(path: str | Path) -> Grid:
     """Read a botlab `.map` file into a `Grid` (int8 cells, row = y)."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise WorldError(f"{path}: no such map file") from None
-    except OSError as e:
-        raise WorldError(f"{path}: cannot read: {e.strerror}") from None
+    text = read_text(path, "map file")
     header, _, body = text.partition("\n")
     fields = header.split()
     if len(fields) != 5:
@@ -39,11 +36,13 @@ def read_map(path: str | Path) -> Grid:
         resolution = float(fields[4])
     except ValueError:
         raise WorldError(f"{path}:1: bad header {header!r}: origin and resolution are numbers, sizes integers") from None
-    if width <= 0 or height <= 0 or resolution <= 0:
-        raise WorldError(f"{path}:1: sizes and resolution must be positive, got {header!r}")
+    if width <= 0 or height <= 0 or not (resolution > 0 and math.isfinite(resolution)) \
+            or not (math.isfinite(ox) and math.isfinite(oy)):
+        raise WorldError(f"{path}:1: sizes and resolution must be positive, origin and resolution finite, "
+                         f"got {header!r}")
     try:
-        values = np.array(body.split(), dtype=np.int16)
-    except ValueError:
+        values = np.array(body.split(), dtype=np.int64)
+    except (ValueError, OverflowError):
         raise WorldError(f"{path}: cells must be integers (int8 log-odds)") from None
     if values.size != width * height:
         raise WorldError(f"{path}: header says {width}x{height} = {width * height} cells, file has {values.size}")

@@ -33,6 +33,7 @@ import numpy as np
 import yaml
 
 from .errors import WorldError
+from .textfile import read_text
 from .world import (
     DEFAULT_CRATE_SIZE,
     DEFAULT_TAG_SIZE,
@@ -167,19 +168,19 @@ def _kind(node) -> str:
 def load_world_file(path: str | Path) -> World:
     """Load and validate a YAML world file; raise `WorldError` listing every problem."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise WorldError(f"{path}: no such world file") from None
-    except OSError as e:
-        raise WorldError(f"{path}: cannot read: {e.strerror}") from None
+    text = read_text(path, "world file")
     try:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else str(path)
-        raise WorldError(f"{where}: not valid YAML: {getattr(e, 'problem', e)}") from None
-    return _build(root, _Checker(path))
+        mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
+        where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else f"{path}:1:1"
+        raise WorldError(f"{where}: not valid YAML: {getattr(e, 'problem', None) or e}") from None
+    except RecursionError:
+        raise WorldError(f"{path}:1:1: nested too deeply") from None
+    try:
+        return _build(root, _Checker(path))
+    except RecursionError:
+        raise WorldError(f"{path}:1:1: nested too deeply, or an alias that contains itself") from None
 
 
 def _build(root, ck: _Checker) -> World:

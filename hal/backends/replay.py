@@ -58,6 +58,7 @@ import bisect
 import dataclasses
 import difflib
 import logging
+import math
 import re
 import time
 from collections import Counter
@@ -159,6 +160,7 @@ class ReplayRobot(Robot):
         self.log_summary: dict | None = None
         self.clock_plan: ClockPlan | None = None
         self.gaps_skipped: list[float] = []
+        self.non_finite: dict[str, int] = {}
 
     # --- lifecycle ------------------------------------------------------------------------
     def connect(self) -> None:
@@ -351,6 +353,11 @@ class ReplayRobot(Robot):
     def _apply(self, msg: Message, keep_scans: bool, shift: int = 0) -> None:
         ch = msg.channel
         value = to_hal(msg.type, msg.value)
+        if value is not None and not _finite_reading(value):
+            # A pose, velocity or rate that is NaN or infinite is no reading (a damaged log): left
+            # out, counted per channel.
+            self.non_finite[ch] = self.non_finite.get(ch, 0) + 1
+            return
         if shift and value is not None:
             value = _shifted(value, shift)
         if ch == self.channel["scan"]:
@@ -462,9 +469,22 @@ class ReplayRobot(Robot):
         return {**self.log_summary, "profile": self.profile.name, "generation": self.generation,
                 "roles": dict(self.channel), "truth_channel": self.truth_channel,
                 "ignored": sorted(self.ignore), "clock": self.clock_plan.as_dict(),
+                "non_finite_left_out": dict(self.non_finite),
                 "clock_warnings": self.clock_plan.warnings(), "gaps_skipped": len(self.gaps_skipped),
                 "clock_s": round(self._clock.t, 6), "replayed": self._index, "total": len(self._queue),
                 "finished": self.finished, "commands": len(self.commands)}
+
+
+def _finite_reading(value) -> bool:
+    """Whether the scalar fields of a HAL message are finite (a scan's ranges may hold NaN: the
+    sensor and the mapper skip those rays themselves)."""
+    if isinstance(value, (Pose2D,)):
+        return math.isfinite(value.x) and math.isfinite(value.y) and math.isfinite(value.theta)
+    if isinstance(value, Twist2D):
+        return math.isfinite(value.vx) and math.isfinite(value.vy) and math.isfinite(value.wz)
+    if isinstance(value, Imu):
+        return all(math.isfinite(g) for g in value.gyro)
+    return True
 
 
 def _latest_moment(msg: Message) -> int:

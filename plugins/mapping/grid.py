@@ -26,6 +26,10 @@ __all__ = ["MapFileError", "OccupancyGrid"]
 UNKNOWN_GREY = 128
 
 
+#: The largest `.map` file read [bytes] (the course's 800 x 800 maps are ~2.6 MB).
+MAX_MAP_BYTES = 20_000_000
+
+
 class MapFileError(ValueError):
     """A `.map` file that cannot be read: missing, bad header, bad cells, wrong cell count."""
 
@@ -83,9 +87,12 @@ class OccupancyGrid:
         """Read a botlab `.map` file. Raises `MapFileError` naming the file on any problem."""
         path = Path(path)
         try:
+            if not path.is_file():
+                raise MapFileError(f"{path}: {'no such map file' if not path.exists() else 'not a regular file'}")
+            if path.stat().st_size > MAX_MAP_BYTES:
+                raise MapFileError(f"{path}: {path.stat().st_size} bytes, more than a map file may have "
+                                   f"({MAX_MAP_BYTES})")
             text = path.read_text()
-        except FileNotFoundError:
-            raise MapFileError(f"{path}: no such map file") from None
         except (OSError, UnicodeDecodeError) as e:
             raise MapFileError(f"{path}: cannot read: {e}") from None
         header, _, body = text.partition("\n")

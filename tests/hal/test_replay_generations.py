@@ -256,3 +256,22 @@ def test_bad_replay_input_is_one_line_and_exit_2(tmp_path):
         r = subprocess.run([sys.executable, "-m", "behaviors.cli", "replay", str(path), "--out", str(tmp_path / "x")]
                            + extra, capture_output=True, text=True)
         assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, (extra, r.stderr)
+
+
+def test_a_nan_pose_or_range_in_a_log_is_left_out_not_a_traceback(tmp_path):
+    path = tmp_path / "nan.log"
+    with LogWriter(path) as w:
+        for i in range(100):
+            t = T0 + 20_000 * i
+            w.write("MBOT_ODOMETRY", Pose2D(t, math.nan if i == 50 else 0.005 * i, 0.0, 0.0), timestamp=t)
+            w.write("GROUND_TRUTH_POSE", Pose2D(t, math.inf if i == 60 else 0.005 * i, 0.0, 0.0), timestamp=t)
+            if i % 8 == 0:
+                ranges = np.full(90, 1.0, np.float32)
+                ranges[3], ranges[4] = np.nan, np.inf
+                w.write("LIDAR", scan_value(t, np.arange(90) * (2 * math.pi / 90), ranges), timestamp=t)
+    r = subprocess.run([sys.executable, "-m", "behaviors.cli", "replay", str(path), "--out", str(tmp_path / "o"),
+                        "--json"], capture_output=True, text=True)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    s = json.loads(r.stdout)
+    assert s["log_summary"]["non_finite_left_out"] == {"MBOT_ODOMETRY": 1, "GROUND_TRUTH_POSE": 1}
+    assert math.isfinite(s["ate"]["rms"])

@@ -1,0 +1,17 @@
+"""The fuzz suite, small: seeded mutations of the shipped missions, worlds, a .map and a log give a
+located error or a result, never a traceback, a hang or runaway memory (tests/fuzz.py; the long
+run, `python -m tests.fuzz`, is in docs/robustness.md). BOTLAB_FUZZ_SCALE multiplies the counts."""
+
+from __future__ import annotations
+
+import os
+
+from tests.fuzz import fuzz
+
+SCALE = float(os.environ.get("BOTLAB_FUZZ_SCALE", "1"))
+
+
+def test_mutated_inputs_give_located_errors_or_results_never_tracebacks():
+    report = fuzz(missions=int(60 * SCALE), worlds=int(20 * SCALE), logs=max(1, int(3 * SCALE)), seed=21)
+    assert report["ok"], report["failures"][:3]
+    assert report["kinds"]["mission"]["rejected"] > 0 and report["kinds"]["world"]["rejected"] > 0
