@@ -310,11 +310,12 @@ def run_batch(plan: Plan, out: str | Path, engine, progress: bool | None = None)
                     signal.signal(signal.SIGTERM, previous)
                 view.close()
         dropped = table.dropped_torn
+        garbled = table.skipped_bad
     results = [ran.get(ep.id) or finished.get(ep.id) for ep in plan.episodes]
     results = [r for r in results if r is not None]
     return {"results": results, "ran": len(ran), "skipped": skipped, "planned": len(plan.episodes), "errors": sum(1 for r in results if r.get("status") == "ERROR"),
             "interrupted": interrupted, "wall_time_s": round(time.monotonic() - wall0, 3),
-            "engine": engine.describe(), "torn_lines_dropped": dropped}
+            "engine": engine.describe(), "torn_lines_dropped": dropped, "garbled_lines_moved": garbled}
 
 
 def _on_sigterm(signum, frame):

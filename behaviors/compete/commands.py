@@ -120,6 +120,7 @@ def _payload(plan, out: Path, done: dict) -> dict:
             "successes": k, "success_rate": k / n if n else 0.0, "ci95": list(wilson(k, n)),
             "wall_time_s": wall, "episodes_per_min": round(60 * done["ran"] / wall, 2) if wall > 0 and done["ran"] else None,
             "engine": done["engine"], "torn_lines_dropped": done["torn_lines_dropped"],
+            "garbled_lines_moved": done.get("garbled_lines_moved", 0),
             "leaderboard": [{key: row[key] for key in ("rank", "point_label", "point", "n", "successes", "success_rate",
                                                         "ci95", "score_mean", "score_std", "time_median",
                                                         "pose_error_median", "columns")} for row in rows]}
@@ -138,6 +139,10 @@ def _human(plan, out: Path, done: dict, payload: dict) -> str:
              f"(95 % CI {100 * lo:.1f}-{100 * hi:.1f} %)" + (f", {done['errors']} errors" if done["errors"] else "")]
     if done["torn_lines_dropped"]:
         lines.append("  dropped a torn last line of results.jsonl (a killed run); that episode ran again")
+    if done.get("garbled_lines_moved"):
+        n = done["garbled_lines_moved"]
+        lines.append(f"  moved {n} garbled line{'s' if n > 1 else ''} of results.jsonl to results.garbled; "
+                     f"{'their episodes' if n > 1 else 'its episode'} ran again")
     if len(payload["leaderboard"]) > 1 or plan.sweep:
         lines.append(f"  {'rank':4s}  {'sweep point':32s} {'success':>16s}  score ({plan.event.better} is better)")
         for row in payload["leaderboard"][:20]:

@@ -22,6 +22,8 @@ import os
 from pathlib import Path
 
 RESULTS = "results.jsonl"
+#: Where garbled lines of results.jsonl are moved to (with their line numbers).
+GARBLED = "results.garbled"
 BATCH = "batch.json"
 EPISODES = "episodes"
 #: Fields of batch.json that must match for a re-run to resume the batch.
@@ -121,12 +123,27 @@ class ResultsTable:
 
     # --- results.jsonl ----------------------------------------------------------------------
     def load(self) -> dict[str, dict]:
-        """The finished results by id; a torn last line is dropped and cut off the file."""
+        """The finished results by id; a torn last line is dropped and cut off the file; a
+        garbled line in the middle (not JSON) is moved, with its line number, to
+        results.garbled, so the table holds whole results only and that episode runs again."""
         if not self.path.exists():
             return {}
         data = self.path.read_bytes()
         results, good_end, bad = _parse(data)
         self.skipped_bad = bad
+        if bad:
+            kept, garbled = [], []
+            for number, line in enumerate(data[:good_end].split(b"\n")[:-1], 1):
+                try:
+                    json.loads(line)
+                    kept.append(line)
+                except ValueError:
+                    garbled.append(b"%d: " % number + line)
+            with open(self.out / GARBLED, "ab") as f:
+                f.write(b"\n".join(garbled) + b"\n")
+            _atomic_write(self.path, b"".join(k + b"\n" for k in kept) + data[good_end:])
+            data = self.path.read_bytes()
+            results, good_end, _ = _parse(data)
         if good_end < len(data):
             self.dropped_torn = 1
             with open(self.path, "r+b") as f:

@@ -41,6 +41,22 @@ def test_a_torn_last_line_is_dropped_and_cut_so_the_next_append_is_clean(tmp_pat
     assert (tmp_path / "results.jsonl").read_text().count("\n") == 2
 
 
+def test_a_garbled_line_in_the_middle_is_moved_aside_with_its_number_and_its_episode_runs_again(tmp_path):
+    with ResultsTable(tmp_path) as table:
+        for i in (1, 2, 3):
+            table.append(_result(i))
+    lines = (tmp_path / "results.jsonl").read_bytes().split(b"\n")
+    lines[1] = lines[1][:20] + b"\x00garbage" + lines[1][30:]            # one damaged line, ep2's
+    (tmp_path / "results.jsonl").write_bytes(b"\n".join(lines))
+    with ResultsTable(tmp_path) as table:
+        assert list(table.load()) == ["ep1", "ep3"] and table.skipped_bad == 1
+        table.append(_result(2))                                         # ran again
+    assert [r["id"] for r in read_results(tmp_path)] == ["ep1", "ep3", "ep2"]
+    assert (tmp_path / "results.garbled").read_bytes().startswith(b"2: ")
+    for line in (tmp_path / "results.jsonl").read_text().splitlines():
+        json.loads(line)                                                 # whole results only
+
+
 def test_an_id_written_twice_counts_once(tmp_path):
     with ResultsTable(tmp_path) as table:
         table.append(_result(1))
