@@ -134,7 +134,7 @@ def register(registry: Registry) -> None:
         *MOTION_LIMITS), reads=POSE_IN, doc="Turn on the spot by an angle."))
     add(NodeSpec("drive_square", "leaf", motion.DriveSquare, (
         Param("side", "float", 1.0, "m", "side of the square", minimum=0.05, maximum=20.0),
-        Param("loops", "int", 1, "", "times round", minimum=1),
+        Param("loops", "int", 1, "", "times round", minimum=1, maximum=1000),
         Param("direction", "str", "ccw", "", "turn left (ccw) or right (cw) at the corners", choices=("ccw", "cw")),
         *MOTION_LIMITS), reads=POSE_IN, doc="Drive a square from the current pose (report Fig. 4-5)."))
 

@@ -234,6 +234,10 @@ class CrateApproach(Leaf):
         return first, 0.0
 
 
+#: Obstacles whose centres on the map are this close [m] are one obstacle (for the sides tried).
+SAME_OBSTACLE_M = 0.15
+
+
 class CrateLookout(Leaf):
     """Where to look next for a crate not seen yet: a small free-standing obstacle on the lidar
     map (plugins.exploration.small_obstacles) that no crate estimate explains, and around it the
@@ -244,7 +248,7 @@ class CrateLookout(Leaf):
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
         self._first_seen: dict[int, tuple[float, float]] = {}   # tag id -> where first seen [m]
-        self._tried: dict = {}        # obstacle cell (10 cm) -> (first side's angle [rad], sides tried)
+        self._tried: dict = {}        # obstacle (x, y) when first tried [m] -> (first side's angle [rad], sides tried)
 
     def _free_spot(self, grid, blob, angle: float, crates):
         """A pose looking at `blob` from about `angle` [rad] whose surroundings (the robot's
@@ -288,10 +292,15 @@ class CrateLookout(Leaf):
                  if all(math.hypot(b.x - x, b.y - y) > self.params["explained_radius"] for x, y in explained)]
         blobs.sort(key=lambda b: math.hypot(b.x - pose.x, b.y - pose.y))
         for b in blobs:
-            key = (round(b.x / 0.1), round(b.y / 0.1))
+            # The same obstacle, seen again: its centre on the map moves by a few cm as the map
+            # grows, so it is matched by distance, not by a grid cell (a 10 cm grid split one
+            # box into two "obstacles" and sent the robot to look at it eight times).
+            key = next((k for k in self._tried if math.hypot(k[0] - b.x, k[1] - b.y) <= SAME_OBSTACLE_M),
+                       (b.x, b.y))
             # The sides are fixed when an obstacle is first picked: the one facing the robot,
             # then those beside it, then the far one.
             start, tried = self._tried.get(key, (math.atan2(pose.y - b.y, pose.x - b.x), 0))
+            spot = None                 # every side of it tried already: none
             while tried < 4:
                 side = (0, 1, 3, 2)[tried]
                 tried += 1

@@ -203,3 +203,34 @@ def test_the_courses_set_up_stacks_the_first_crate_on_the_one_already_at_the_sta
                           robot_options={"world": str(ROOT / "sim2d" / "events" / "arenas" / "course_stack.yaml")})
     assert summary["status"] == "SUCCESS", summary.get("reason")
     assert summary["stack"]["crates"] == [2, 1] and summary["stack"]["distance_to_place_m"] < 0.05
+
+
+def test_an_obstacle_whose_centre_moves_on_the_growing_map_is_looked_at_from_each_side_once():
+    from py_trees.common import Status
+
+    from behaviors.nodes.vision import CrateLookout
+    from hal.messages import Pose2D
+    from plugins.mapping import OccupancyGrid
+
+    def grid_with_box(cy):
+        grid = OccupancyGrid(width=160, height=160, resolution=0.025, origin=(-1.0, -1.0))
+        grid.cells[:] = -50
+        ix, iy = grid.world_to_cell(1.0, cy)
+        grid.cells[iy - 4:iy + 4, ix - 4:ix + 4] = 100          # a 0.2 m box, no tag on it
+        return grid
+
+    import hal
+    params = {"distance": 0.55, "max_extent": 0.35, "explained_radius": 0.25}
+    leaf, ctx = _stack_leaf(CrateLookout, params, {}, {}, pose=Pose2D(0, 0.0, 0.0, 0.0))
+    leaf.keys["goal"] = "/lookout"
+    ctx.robot = hal.make("sim", world="empty")               # its footprint: the lookout's clearance
+    sides = []
+    for i in range(6):
+        ctx.blackboard.set("/map", grid_with_box(0.76 if i % 2 == 0 else 0.72))   # 4 cm of jitter across 0.75
+        status = leaf.update()
+        sides.append(status)
+        if status == Status.SUCCESS:
+            goal = ctx.blackboard.get("/lookout")
+            ctx.blackboard.set("/pose", Pose2D(0, goal.x, goal.y, goal.theta))
+    assert sides[:4] == [Status.SUCCESS] * 4 and sides[4] == Status.FAILURE       # four sides, then done
+    assert ctx.blackboard.get("/search_exhausted") is True
