@@ -39,6 +39,12 @@ SLAM_PARAMS = (
 )
 
 
+#: How plan_path / follow_plan treat map cells the lidar has not seen.
+UNKNOWN_PARAM = Param("unknown", "str", "obstacle", "", "unknown map cells: an obstacle, or free (plan through "
+                                                        "them; the path is re-planned as they are mapped)",
+                      choices=("obstacle", "free"))
+
+
 def make_slam(mode: str = "full", map: str | None = None, particles: int = 1000, k1: float = 0.005,
               k2: float = 0.025, beam_stride: int = 1, hit_odds: int = 3, miss_odds: int = 2,
               max_range: float = 5.0, global_start: bool = False, *, rng):
@@ -176,13 +182,15 @@ def register(registry: Registry) -> None:
     add(NodeSpec("plan_path", "leaf", explore.PlanPath, (
         Param("goal", "pose", None, "m", "a place or [x, y]; without it the pose on role goal"),
         Param("robot_radius", "float", ROBOT_CLEARANCE, "m", "clearance the path keeps from obstacles",
-              minimum=0.0)),
+              minimum=0.0),
+        UNKNOWN_PARAM),
         reads={"map": "/map", "pose": "/pose"}, optional_reads={"goal": "/frontier_goal"}, writes={"path": "/path"},
         doc="A* on the current map from the pose to a goal; writes the path, or FAILURE with the reason."))
     add(NodeSpec("follow_plan", "leaf", explore.FollowPlan, (
         Param("replan_period", "float", 2.0, "s", "re-plan to the path's end this often (the map grows)",
               minimum=0.1),
         Param("robot_radius", "float", ROBOT_CLEARANCE, "m", "clearance of the re-planned path", minimum=0.0),
+        UNKNOWN_PARAM,
         *[p if p.name != "tolerance" else Param("tolerance", "float", 0.05, "m", "waypoint reached within",
                                                 minimum=0.001) for p in MOTION_LIMITS]),
         reads={"map": "/map", "pose": "/pose", "path": "/path"}, writes={"path": "/path"},

@@ -54,8 +54,8 @@ subtrees:
                 children:
                   - lower_fork: {}
                   - crate_approach: {of: target, distance: 0.35, robot_radius: $radius}
-                  - plan_path: {robot_radius: $radius, remap: {goal: /approach}}
-                  - follow_plan: {robot_radius: $radius, max_speed: $speed, tolerance: 0.08}
+                  - plan_path: {robot_radius: $radius, unknown: free, remap: {goal: /approach}}
+                  - follow_plan: {robot_radius: $radius, unknown: free, max_speed: $speed, tolerance: 0.08}
                   - align_to_tag: {standoff: 0.2}
                   - insert_fork: {distance: 0.11}
                   - lift_crate: {}
@@ -79,8 +79,8 @@ subtrees:
                 memory: true
                 children:
                   - crate_approach: {of: stack, distance: 0.3, robot_radius: $radius}
-                  - plan_path: {robot_radius: $radius, remap: {goal: /approach}}
-                  - follow_plan: {robot_radius: $radius, max_speed: $speed, tolerance: 0.08}
+                  - plan_path: {robot_radius: $radius, unknown: free, remap: {goal: /approach}}
+                  - follow_plan: {robot_radius: $radius, unknown: free, max_speed: $speed, tolerance: 0.08}
                   - place_on: {}
             - force_failure:
                 child: {back_off: {distance: 0.25}}

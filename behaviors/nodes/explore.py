@@ -139,7 +139,11 @@ def _plan(leaf: Leaf, goal_xy):
         return None, "no map or pose yet"
     if not hasattr(leaf, "_planners"):
         r, body = leaf.params["robot_radius"], leaf.robot.info.body_radius
-        leaf._planners = [Planner(robot_radius=max(r * f, min(r, body))) for f in RADIUS_FALLBACK]
+        # unknown "free": plan through cells the lidar has not seen yet (they are mapped as the
+        # robot goes, and follow_plan re-plans), as for a goal the camera found beyond the map.
+        unknown_blocks = leaf.params.get("unknown", "obstacle") == "obstacle"
+        leaf._planners = [Planner(robot_radius=max(r * f, min(r, body)), unknown_is_obstacle=unknown_blocks)
+                          for f in RADIUS_FALLBACK]
     result = None
     start = (pose.x, pose.y, pose.theta)
     for planner in leaf._planners:

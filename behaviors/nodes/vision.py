@@ -217,7 +217,9 @@ class CrateApproach(Leaf):
             return first, 0.0
         from plugins.planning import obstacle_distance
         if getattr(self, "_dist_version", None) != (id(grid), grid.version):
-            self._dist = obstacle_distance(grid.cells, grid.resolution)
+            # occupied cells only: the pose may lie where the lidar has not looked yet (the path
+            # to it then plans through unknown cells, `unknown: free`)
+            self._dist = obstacle_distance(grid.cells, grid.resolution, unknown_is_obstacle=False)
             self._dist_version = (id(grid), grid.version)
         radius, h, w = self.params["robot_radius"], *self._dist.shape
 
