@@ -64,6 +64,9 @@ def emit(args, payload: dict, human: str) -> None:
 
 # --- botlab sim -------------------------------------------------------------------------------
 def cmd_sim(args) -> int:
+    _positive_finite(args.timeout, "--timeout")
+    if args.seed < 0:
+        raise UsageError(f"--seed {args.seed}: must be a non-negative integer")
     options = parse_sets(args.set)
     options.setdefault("seed", args.seed)
     if args.camera_rate:
@@ -132,8 +135,16 @@ def _flat(nested: dict, prefix: str = "") -> dict:
     return out
 
 
+def _positive_finite(value, flag: str):
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise UsageError(f"{flag} {value}: must be a finite number of seconds > 0")
+
+
 def cmd_run(args) -> int:
     from .runner import RunError, run_mission
+    _positive_finite(args.timeout, "--timeout")
+    if args.seed is not None and args.seed < 0:
+        raise UsageError(f"--seed {args.seed}: must be a non-negative integer")
     mission = _load(args.mission, args.set)
     for warning in mission.warnings:         # before anything moves
         print(warning, file=sys.stderr)
@@ -152,7 +163,8 @@ def cmd_run(args) -> int:
     try:
         summary = run_mission(mission, out, backend=args.backend, robot_options=options, realtime=args.realtime,
                               video=args.video, timeout=args.timeout, view=False if args.json else None,
-                              record=args.record, observers=[viewer] if viewer else None)
+                              record=args.record, observers=[viewer] if viewer else None,
+                              watchdog=False if args.no_watchdog else None)
     except RunError as e:
         raise UsageError(str(e)) from None
     finally:
@@ -456,6 +468,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a folder besides the mission's own that include: may read from (repeatable)")
     p.add_argument("--backend", default=None, help="robot backend (default: the mission's, else sim)")
     p.add_argument("--world", default=None, help="sim world (overrides the mission's)")
+    p.add_argument("--no-watchdog", action="store_true",
+                   help="switch the safety layer's stall watchdog off (a debugger on the real robot); "
+                        "never a mission's choice")
     p.add_argument("--seed", type=int, default=None, help="sim seed (overrides the mission's)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="mission parameter or robot.option (repeatable)")
     p.add_argument("--out", default=None, help="run folder (default runs/MISSION)")

@@ -211,6 +211,11 @@ def _pose_value(value):
     return None, f"got {_type_name(value)}"
 
 
+#: Robot keys that would reach the safety wrapper: refused in a mission (and in --set), with
+#: what to do instead.
+SAFETY_KEYS = {"watchdog": "turn the stall watchdog off on the command line, `botlab run --no-watchdog`",
+               "limits": "command limits are the backend's (hal.Limits)"}
+
 #: Folders (os.pathsep-separated) besides the mission's own that `include:` may read from;
 #: `--include-dir` sets it.
 INCLUDE_PATH_ENV = "BOTLAB_INCLUDE_PATH"
@@ -324,7 +329,17 @@ class Loader:
             problems.add(doc.where_value("robot"), "robot", "expected a mapping such as {backend: sim, world: empty, seed: 1}")
             robot = {}
         robot = _plain(robot)
+        for key in SAFETY_KEYS:
+            if key in robot:
+                where = doc["robot"].where(key) if isinstance(doc.get("robot"), LocatedDict) else doc.where_value("robot")
+                problems.add(where, f"robot.{key}", f"the safety layer is not a mission's to change: {SAFETY_KEYS[key]}")
+                robot.pop(key)
         for key in list(overrides):
+            if key in ("robot." + k for k in SAFETY_KEYS):
+                problems.add(None, f"--set {key}", f"the safety layer is not set with --set: "
+                                                   f"{SAFETY_KEYS[key.split('.', 1)[1]]}")
+                overrides.pop(key)
+                continue
             if key.startswith("robot."):
                 parts = key.split(".")[1:]
                 node = robot

@@ -156,9 +156,11 @@ class TerminalView:
 def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = None, robot_options: dict | None = None,
                 realtime: bool = False, video: bool = False, timeout: float | None = None,
                 view: bool | None = None, registry: Registry | None = None, record: bool = False,
-                observers: list | None = None) -> dict:
+                observers: list | None = None, watchdog: bool | None = None) -> dict:
     """Run `mission`, write the run folder, return the summary (see the module docstring).
-    `observers`: RunObserver-like objects to attach besides the replay recorder."""
+    `observers`: RunObserver-like objects to attach besides the replay recorder; `watchdog`:
+    the safety wrapper's stall watchdog (None: the backend's default; False only from the
+    command line's --no-watchdog, never from a mission)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     options = dict(mission.robot)
@@ -180,8 +182,10 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
     trajectory: list = []          # t, estimate x y theta, truth x y theta (sim)
     recorder = None
     writes_pose = any(mission_node_writes(mission, registry, "/pose"))
+    for key in ("watchdog", "limits"):       # the safety wrapper's: never from a mission's options
+        options.pop(key, None)
     try:
-        robot = hal.connect(backend, **options)
+        robot = hal.connect(backend, watchdog=watchdog, **options)
     except hal.HalError as e:
         raise RunError(str(e)) from None
     with robot, open(out / "trace.jsonl", "w") as trace:

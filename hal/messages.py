@@ -142,6 +142,16 @@ class Limits:
     max_duty: float = 1.0
     stall_timeout: float = 0.5
 
+    def __post_init__(self):
+        # A limit that is NaN or infinite would switch clamping off (every comparison with NaN
+        # is false); a stall timeout of 0, below 0, NaN or infinite would switch the watchdog off.
+        for name in ("max_vx", "max_wz", "max_duty", "stall_timeout"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"Limits.{name} must be a finite number > 0, got {v!r}")
+        if self.max_duty > 1.0:
+            raise ValueError(f"Limits.max_duty is a duty, at most 1.0, got {self.max_duty!r}")
+
 
 @dataclass(frozen=True)
 class Footprint:

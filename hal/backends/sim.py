@@ -22,6 +22,7 @@ Sim-only extras beside the Robot contract: `summary()`, `collision_events()`, `s
 from __future__ import annotations
 
 import dataclasses
+import math
 import difflib
 import time
 from pathlib import Path
@@ -369,8 +370,12 @@ class SimRobot(Robot):
         return {name: dataclasses.asdict(line) for name, line in (("left", left), ("right", right))}
 
     def teleport(self, x: float, y: float, theta: float) -> None:
-        """Move the robot at once (sim only: the kidnapped-robot test); odometry is not told."""
-        self._sim().teleport(x, y, theta)
+        """Move the robot at once (sim only: the kidnapped-robot test); odometry is not told.
+        x, y [m], theta [rad] must be finite."""
+        values = (x, y, theta)
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values):
+            raise HalError(f"teleport needs finite x, y [m] and theta [rad], got {values}")
+        self._sim().teleport(float(x), float(y), float(theta))
 
     def true_occupancy(self, shape: tuple[int, int], origin: tuple[float, float], resolution: float) -> np.ndarray:
         """The world's obstacles as a boolean grid (rows = y) of the given geometry (sim only: to

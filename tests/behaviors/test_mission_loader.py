@@ -303,3 +303,16 @@ def test_include_reads_only_below_the_missions_folder_or_a_named_one(tmp_path, m
     monkeypatch.setenv("BOTLAB_INCLUDE_PATH", str(tmp_path / "shared"))
     path.write_text("mission: x\ninclude: [../shared/moves.yaml]\ntree: {subtree: {ref: pause}}\n")
     assert load_mission(path).tree is not None
+
+
+def test_a_mission_cannot_switch_the_safety_layer_off(tmp_path):
+    path = tmp_path / "m.yaml"
+    path.write_text("mission: x\nrobot: {backend: mbot, watchdog: false}\ntree: {wait: {duration: 1}}\n")
+    with pytest.raises(MissionError, match=r"m.yaml:2:\d+: robot.watchdog: .*--no-watchdog"):
+        load_mission(path)
+    path.write_text("mission: x\ntree: {wait: {duration: 1}}\n")
+    with pytest.raises(MissionError, match="--set robot.watchdog"):
+        load_mission(path, overrides={"robot.watchdog": False})
+    bad = subprocess.run([sys.executable, "-m", "behaviors.cli", "run", str(path), "--timeout", "nan",
+                          "--out", str(tmp_path / "r")], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--timeout nan" in bad.stderr and "Traceback" not in bad.stderr

@@ -227,3 +227,17 @@ def test_the_footprint_is_the_simulated_chassis_plus_the_mbot_classics_clearance
         hal.footprint("sim", robot={"body_radus": 0.12})
     # The real MBot and a replayed log drive (or recorded) the same robot.
     assert hal.footprint("mbot") == hal.footprint("replay") == MBOT_CLASSIC.footprint
+
+
+@pytest.mark.parametrize("field, value", [("max_vx", float("nan")), ("max_wz", float("inf")), ("max_duty", 2.0),
+                                           ("stall_timeout", 0.0), ("stall_timeout", -1.0),
+                                           ("stall_timeout", float("nan")), ("stall_timeout", float("inf"))])
+def test_limits_that_would_switch_clamping_or_the_watchdog_off_are_refused(field, value):
+    with pytest.raises(ValueError, match=f"Limits.{field}"):
+        Limits(**{field: value})
+
+
+def test_teleport_refuses_a_pose_that_is_not_finite():
+    with hal.connect("sim", world="empty", seed=1) as robot:
+        with pytest.raises(hal.HalError, match="finite"):
+            robot.teleport(float("nan"), 0.0, 0.0)
