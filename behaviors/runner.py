@@ -209,6 +209,7 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
         behaviours = list(by_path.values())
         paths = list(by_path)
         last_statuses = [None] * len(paths)
+        last_leaf_failure: dict | None = None     # the root cause when the run fails: path, message, t
         keys_to_trace = set(mission.record["keys"]) | set(mission.record["poses"].values()) | {pose_key}
         watchers = [ReplayRecorder(), *(observers or ())]
         run_state = RunState(mission, out, robot, bb, root, by_path, pose_key, has_truth, ctx)
@@ -259,6 +260,9 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
                           if s == "F" and last_statuses[i] != "F" and behaviours[i].feedback_message}
                 if failed:
                     line["why"] = failed          # the reason of every failure, as it happens
+                    for path_, message in failed.items():
+                        if isinstance(by_path.get(path_), Leaf):
+                            last_leaf_failure = {"path": path_, "message": message, "t": round(t, 4)}
                 last_statuses = statuses
                 changed = {k: _jsonable(bb.get(k)) for k in keys_to_trace if bb.version.get(k) != versions.get(k)}
                 if changed:
@@ -287,7 +291,7 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
                 if st in (Status.SUCCESS, Status.FAILURE):
                     status = st.value
                     if st == Status.FAILURE:
-                        reason = _failure_reason(root)
+                        reason = _failure_reason(root, last_leaf_failure)
                     break
                 if t >= limit:
                     status, reason = "TIMEOUT", f"still running after {limit:g} s of robot time"
@@ -303,6 +307,8 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
             recorder.close()
         summary = _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves, ctx, has_truth,
                            collision_leaves)
+        if status == "FAILURE" and last_leaf_failure is not None:
+            summary["failed_leaf"] = last_leaf_failure
         if status == "SUCCESS" and summary.get("stuck"):
             # The tree believed its odometry; the robot did not move: that is no success.
             status = summary["status"] = "STUCK"
@@ -474,13 +480,20 @@ def _publish(robot, bb: Blackboard, t: float, has_truth: bool, writes_pose: bool
         bb.set("/pose", bb.get("/odometry"))
 
 
-def _failure_reason(root) -> str:
-    """The feedback of the deepest node that failed."""
-    reason = ""
+def _failure_reason(root, leaf_failure: dict | None = None) -> str:
+    """Why the run failed: the last leaf that failed, with its message and robot time (the root
+    cause: the decorators and composites above only pass it on), then the outer node that
+    gave up; without a leaf failure, the deepest node that failed."""
+    outer = ""
     for node in root.iterate():
         if node.status == Status.FAILURE and node.feedback_message:
-            reason = f"{getattr(node, 'botlab_path', node.name)}: {node.feedback_message}"
-    return reason
+            outer = f"{getattr(node, 'botlab_path', node.name)}: {node.feedback_message}"
+    if leaf_failure is None:
+        return outer
+    text = f"{leaf_failure['path']}: {leaf_failure['message']} (t={leaf_failure['t']:.2f} s)"
+    if outer and not outer.startswith(leaf_failure["path"] + ":"):
+        text += f"; then {outer}"
+    return text
 
 
 def _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves, ctx, has_truth,

@@ -149,3 +149,30 @@ def test_an_unknown_place_is_refused_before_anything_moves(tmp_path):
     m = mission(tmp_path, "mission: p\nrobot: {world: empty}\ntree: {drive_to: {goal: kitchen}}\n")
     with pytest.raises(RunError, match="drive_to: unknown place 'kitchen'; places: home, start"):
         run_mission(m, tmp_path / "run", view=False)
+
+
+def test_a_failed_runs_headline_is_the_leaf_that_failed_and_why_not_the_decorator_that_gave_up(tmp_path):
+    path = tmp_path / "m.yaml"
+    path.write_text("""\
+mission: gives_up
+robot: {world: empty, seed: 1}
+tree:
+  retry:
+    name: Again
+    attempts: 2
+    child:
+      sequence:
+        name: Try
+        memory: true
+        children:
+          - set_blackboard: {key: /door, value: shut}
+          - wait: {duration: 0.1}
+          - check_blackboard: {key: /door, op: "==", value: open}
+""")
+    from behaviors.mission import load_mission
+    from behaviors.runner import run_mission
+    s = run_mission(load_mission(path), tmp_path / "run", view=False)
+    assert s["status"] == "FAILURE"
+    assert s["reason"].startswith("Again/Try/check_blackboard: /door = 'shut' == 'open': False (t=0.2")
+    assert "then Again: final failure" in s["reason"]
+    assert s["failed_leaf"]["path"] == "Again/Try/check_blackboard"
