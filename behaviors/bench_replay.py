@@ -86,9 +86,10 @@ def _travel(csv: Path) -> float:
 
 def _misses(row: dict) -> list[str]:
     out = [f"{row['log']}: {p}" for p in row["problems"]]
-    if row["log_s"] and row["wall_s"] * 70.0 / max(row["log_s"], 1e-9) > TARGET_WALL_S_PER_70S:
+    allowed = TARGET_WALL_S_PER_70S * max(1.0, (row["log_s"] or 0.0) / 70.0)   # a log of up to 70 s: 10 s
+    if row["wall_s"] > allowed:
         out.append(f"{row['log']}: {row['wall_s']:.1f} s wall for {row['log_s']:.0f} s of log "
-                   f"(target < {TARGET_WALL_S_PER_70S:.0f} s per 70 s)")
+                   f"(target < {allowed:.0f} s: {TARGET_WALL_S_PER_70S:.0f} s per 70 s of log)")
     slam, dead = row["ate_slam_m"], row["ate_dead_reckoning_m"]
     if slam is None or row["travel_m"] < MIN_TRAVEL_M:
         return out

@@ -164,7 +164,7 @@ def cmd_run(args) -> int:
         summary = run_mission(mission, out, backend=args.backend, robot_options=options, realtime=args.realtime,
                               video=args.video, timeout=args.timeout, view=False if args.json else None,
                               record=args.record, observers=[viewer] if viewer else None,
-                              watchdog=False if args.no_watchdog else None)
+                              watchdog=False if args.no_watchdog else None, overwrite=args.overwrite)
     except RunError as e:
         raise UsageError(str(e)) from None
     finally:
@@ -197,6 +197,8 @@ def cmd_run(args) -> int:
     if exp is not None:
         lines.append("  expectations: " + ("all met" if exp["passed"] else "BROKEN\n    " + "\n    ".join(exp["failures"])))
     lines.append(f"  wrote {out / 'summary.json'}" + (f" and {summary['picture']}" if summary.get("picture") else ""))
+    if summary.get("previous_run"):
+        lines.append(f"  (the previous run in {out} is now {summary['previous_run']}; --overwrite deletes it instead)")
     emit(args, summary, "\n".join(lines))
     if viewer is not None and args.view_keep:
         from .viewer.commands import keep_serving
@@ -473,7 +475,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "never a mission's choice")
     p.add_argument("--seed", type=int, default=None, help="sim seed (overrides the mission's)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="mission parameter or robot.option (repeatable)")
-    p.add_argument("--out", default=None, help="run folder (default runs/MISSION)")
+    p.add_argument("--out", default=None, help="run folder (default runs/MISSION; a previous run there is moved to "
+                                               "OUT.previous)")
+    p.add_argument("--overwrite", action="store_true", help="delete a previous run in the folder instead")
     p.add_argument("--timeout", type=float, default=None, help="stop after this many seconds of robot time")
     p.add_argument("--realtime", action="store_true", help="pace the simulator to the wall clock")
     p.add_argument("--video", action="store_true", help="also write a top-down video (sim)")

@@ -156,13 +156,14 @@ class TerminalView:
 def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = None, robot_options: dict | None = None,
                 realtime: bool = False, video: bool = False, timeout: float | None = None,
                 view: bool | None = None, registry: Registry | None = None, record: bool = False,
-                observers: list | None = None, watchdog: bool | None = None) -> dict:
+                observers: list | None = None, watchdog: bool | None = None, overwrite: bool = False) -> dict:
     """Run `mission`, write the run folder, return the summary (see the module docstring).
     `observers`: RunObserver-like objects to attach besides the replay recorder; `watchdog`:
     the safety wrapper's stall watchdog (None: the backend's default; False only from the
-    command line's --no-watchdog, never from a mission)."""
+    command line's --no-watchdog, never from a mission); `overwrite`: a previous run in
+    `out_dir` is deleted instead of moved aside (see `fresh_run_folder`)."""
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    moved = fresh_run_folder(out, overwrite)
     options = dict(mission.robot)
     options.update(robot_options or {})
     backend = backend or options.pop("backend", "sim")
@@ -307,6 +308,14 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
             recorder.close()
         summary = _summary(mission, robot, bb, status, reason, ticks, wall0, pose_key, leaves, ctx, has_truth,
                            collision_leaves)
+        # What the run really used: the mission's robot options with the command line's on top
+        # (--world, --seed, the mbot ports), and those among the overrides.
+        summary["robot"] = {"backend": robot.backend,
+                            **{k: _option_value(v) for k, v in options.items() if k != "backend"}}
+        given = {f"robot.{k}": _option_value(v) for k, v in (robot_options or {}).items()}
+        if moved is not None:
+            summary["previous_run"] = str(moved)
+        summary["overrides"] = {**mission.overrides, **given}
         if status == "FAILURE" and last_leaf_failure is not None:
             summary["failed_leaf"] = last_leaf_failure
         if status == "SUCCESS" and summary.get("stuck"):
@@ -478,6 +487,49 @@ def _publish(robot, bb: Blackboard, t: float, has_truth: bool, writes_pose: bool
     if not writes_pose and bb.get("/odometry") is not None:
         # No node estimates the pose: the robot's own odometry is the estimate.
         bb.set("/pose", bb.get("/odometry"))
+
+
+#: What marks a folder as holding a run (its files are never mixed with a new run's).
+RUN_MARKERS = ("summary.json", "trace.jsonl")
+
+
+def fresh_run_folder(out: Path, overwrite: bool = False) -> Path | None:
+    """Make `out` an empty folder for a new run. A previous run there is moved to
+    `OUT.previous` (replacing an older one), or deleted with `overwrite`; returns where it went.
+    A folder holding anything else than a run is refused (RunError): nothing is lost."""
+    import shutil
+    if not out.exists():
+        out.mkdir(parents=True)
+        return None
+    if not out.is_dir():
+        raise RunError(f"{out}: exists and is not a folder")
+    content = list(out.iterdir())
+    if not content:
+        return None
+    if not any((out / m).exists() for m in RUN_MARKERS):
+        raise RunError(f"{out}: holds files that are not a botlab run ({', '.join(p.name for p in content[:3])}"
+                       f"{', ...' if len(content) > 3 else ''}); give another --out")
+    if overwrite:
+        shutil.rmtree(out)
+        out.mkdir()
+        return None
+    aside = out.with_name(out.name + ".previous")
+    if aside.exists():
+        shutil.rmtree(aside)
+    out.rename(aside)
+    out.mkdir()
+    return aside
+
+
+def _option_value(value):
+    """A robot option as the summary shows it: a World by its name, other objects as text."""
+    if isinstance(value, (str, int, float, bool)) or value is None:
+        return value
+    if isinstance(value, dict):
+        return {k: _option_value(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_option_value(v) for v in value]
+    return getattr(value, "name", None) or str(value)
 
 
 def _failure_reason(root, leaf_failure: dict | None = None) -> str:

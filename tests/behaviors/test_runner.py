@@ -176,3 +176,28 @@ tree:
     assert s["reason"].startswith("Again/Try/check_blackboard: /door = 'shut' == 'open': False (t=0.2")
     assert "then Again: final failure" in s["reason"]
     assert s["failed_leaf"]["path"] == "Again/Try/check_blackboard"
+
+
+def test_a_run_into_a_folder_of_an_earlier_run_starts_fresh_and_keeps_the_earlier_one_aside(tmp_path):
+    import pytest
+
+    from behaviors.mission import load_mission
+    from behaviors.runner import RunError, run_mission
+    path = tmp_path / "m.yaml"
+    path.write_text("mission: fresh\nrobot: {world: empty, seed: 1}\ntree: {wait: {duration: 0.1}}\n")
+    out = tmp_path / "run"
+    run_mission(load_mission(path), out, view=False)
+    (out / "topdown.png").write_bytes(b"an earlier run's picture")
+    (out / "trajectory.csv").write_text("stale\n")
+    s = run_mission(load_mission(path), out, view=False)
+    assert s["previous_run"] == str(tmp_path / "run.previous")
+    assert (out / "trajectory.csv").read_text() != "stale\n"
+    assert (out / "topdown.png").read_bytes() != b"an earlier run's picture"
+    assert (tmp_path / "run.previous" / "trajectory.csv").read_text() == "stale\n"
+    s = run_mission(load_mission(path), out, view=False, overwrite=True)
+    assert "previous_run" not in s and (tmp_path / "run.previous" / "trajectory.csv").read_text() == "stale\n"
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "thesis.tex").write_text("do not lose")
+    with pytest.raises(RunError, match="not a botlab run"):
+        run_mission(load_mission(path), tmp_path / "mine", view=False)
+    assert (tmp_path / "mine" / "thesis.tex").read_text() == "do not lose"
