@@ -115,10 +115,15 @@ def cmd_sim(args) -> int:
 
 
 # --- botlab run / validate / tree / nodes / schema ------------------------------------------------
-def _load(path, sets):
+def _load(path, sets, world: str | None = None):
+    """The mission, validated with the --set overrides (and --world: its places are the ones
+    the mission's place names are checked against)."""
     from .mission import MissionError, load_mission
+    overrides = _flat(parse_sets(sets)) if sets else {}
+    if world:
+        overrides["robot.world"] = world
     try:
-        return load_mission(path, overrides=parse_sets(sets) and _flat(parse_sets(sets)))
+        return load_mission(path, overrides=overrides or None)
     except MissionError as e:
         raise UsageError("\n".join(e.problems)) from None
 
@@ -145,7 +150,7 @@ def cmd_run(args) -> int:
     _positive_finite(args.timeout, "--timeout")
     if args.seed is not None and args.seed < 0:
         raise UsageError(f"--seed {args.seed}: must be a non-negative integer")
-    mission = _load(args.mission, args.set)
+    mission = _load(args.mission, args.set, world=args.world)
     for warning in mission.warnings:         # before anything moves
         print(warning, file=sys.stderr)
     options = {}
@@ -207,6 +212,36 @@ def cmd_run(args) -> int:
     if exp is not None and exp["passed"] and mission.expect.get("status") == "FAILURE":
         ok = True
     return EXIT_OK if ok else EXIT_FAILED
+
+
+def cmd_worlds(args) -> int:
+    """The built-in worlds and the generated ones, with the places a mission may name."""
+    import sim2d
+    worlds = []
+    names = list(args.worlds) or sim2d.builtin_worlds() + ["maze:seed=1", "crates:seed=1"]
+    for name in names:
+        try:
+            w = sim2d.load_world(name)
+        except sim2d.errors.Sim2dError as e:
+            raise UsageError(str(e)) from None
+        places = {"start": w.start, **w.places}
+        places.setdefault("home", w.start)               # as the sim backend gives them to a mission
+        worlds.append({"name": name, "world": w.name, "description": w.description,
+                       "places": {k: [round(v, 3) for v in p.as_tuple()] for k, p in sorted(places.items())},
+                       "checkpoints": len(w.checkpoints), "crates": [c.tag_id for c in w.crates]})
+    lines = []
+    for w in worlds:
+        lines.append(f"{w['name']}: {w['description']}")
+        for k, p in w["places"].items():
+            lines.append(f"    {k:12s} ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f})")
+        if w["checkpoints"]:
+            lines.append(f"    and a route of {w['checkpoints']} checkpoints (what `botlab sim` drives)")
+        if w["crates"]:
+            lines.append(f"    crates {', '.join(map(str, w['crates']))}")
+    lines.append("A mission names a place wherever it takes a pose (goal: home, waypoints: [cp1, cp2]); "
+                 "maze: and crates: specs make a new world per seed (docs/sim2d.md).")
+    emit(args, {"worlds": worlds}, "\n".join(lines))
+    return EXIT_OK
 
 
 def cmd_validate(args) -> int:
@@ -499,6 +534,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="KEY=VALUE")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("worlds", help="list the built-in worlds and their places (the names a mission may use)")
+    p.add_argument("worlds", nargs="*", help="worlds to show (names, files or specs; default: the built-in ones)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_worlds)
 
     p = sub.add_parser("tree", help="show a mission's tree (unicode), or write it as .dot/.svg/.png")
     p.add_argument("mission")

@@ -211,6 +211,22 @@ def _pose_value(value):
     return None, f"got {_type_name(value)}"
 
 
+def _world_places(robot: dict) -> tuple[str, set[str]] | None:
+    """(world, the place names a mission may use there) for a sim mission whose world loads;
+    None otherwise (another backend: its places are only known on the robot)."""
+    if robot.get("backend", "sim") != "sim":
+        return None
+    world = robot.get("world", "empty")
+    if not isinstance(world, str):
+        return None
+    try:
+        import sim2d
+        w = sim2d.load_world(world)
+    except Exception:          # noqa: BLE001 - a world that does not load is the run's to report
+        return None
+    return world, set(w.places) | {"home", "start"}
+
+
 #: Robot keys that would reach the safety wrapper: refused in a mission (and in --set), with
 #: what to do instead.
 SAFETY_KEYS = {"watchdog": "turn the stall watchdog off on the command line, `botlab run --no-watchdog`",
@@ -258,6 +274,7 @@ class Loader:
         parameters, units = self._parameters(doc, path, problems, overrides)
         robot = self._robot(doc, problems, overrides)
         self._footprint = self._footprint_of(doc, robot, problems)
+        self._places = _world_places(robot)
         for key in overrides:
             problems.add(None, f"--set {key}", f"no mission parameter or robot option '{key}'"
                                                f"{_suggest(key, list(parameters) + ['robot.' + k for k in robot])}")
@@ -602,6 +619,15 @@ class Loader:
                 continue
             if isinstance(spec.default, RobotDefault):
                 self._check_clearance(spec, value, body, path)
+            if spec.type in ("pose", "poses") and self._places is not None:
+                names = [value] if spec.type == "pose" else list(value)
+                unknown = [n for n in names if isinstance(n, str) and n not in self._places[1]]
+                if unknown:
+                    world, places = self._places
+                    problems.add(body.where_value(spec.name), f"{path}.{spec.name}",
+                                 f"no place '{unknown[0]}' in the world {world}{_suggest(unknown[0], places)}; its "
+                                 f"places: {', '.join(sorted(places))} (botlab worlds lists every world's)")
+                    continue
             if spec.type == "path":
                 target = Path(body.where_value(spec.name).file).parent / value
                 if not target.exists():

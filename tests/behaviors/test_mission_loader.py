@@ -316,3 +316,16 @@ def test_a_mission_cannot_switch_the_safety_layer_off(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "behaviors.cli", "run", str(path), "--timeout", "nan",
                           "--out", str(tmp_path / "r")], capture_output=True, text=True)
     assert bad.returncode == 2 and "--timeout nan" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_a_place_the_world_does_not_have_is_a_located_problem_with_the_worlds_places(tmp_path):
+    path = tmp_path / "m.yaml"
+    path.write_text("mission: x\nrobot: {world: maze_small}\ntree:\n  drive_to: {goal: kitchen}\n")
+    with pytest.raises(MissionError, match=r"m.yaml:4:\d+: drive_to.goal: no place 'kitchen' in the world "
+                                           r"maze_small; its places: far_corner, home, start"):
+        load_mission(path)
+    path.write_text("mission: x\nrobot: {world: maze_small}\ntree:\n  drive_to: {goal: far_cornr}\n")
+    with pytest.raises(MissionError, match="did you mean 'far_corner'"):
+        load_mission(path)
+    path.write_text("mission: x\nrobot: {world: maze_small}\ntree:\n  drive_to: {goal: stack}\n")
+    assert load_mission(path, overrides={"robot.world": "crates:seed=1"}).robot["world"] == "crates:seed=1"

@@ -118,3 +118,15 @@ def test_botlab_calibrate_recovers_the_simulated_motors_within_5_percent(tmp_pat
     payload = json.loads(result.stdout)
     assert payload["comparison"]["max_rel_error"] < 0.05
     assert json.loads((tmp_path / "cal.json").read_text())["ok"]
+
+
+def test_botlab_worlds_lists_each_built_in_world_with_the_places_a_mission_may_name():
+    import json
+    import subprocess
+    import sys
+    r = subprocess.run([sys.executable, "-m", "behaviors.cli", "worlds", "--json"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    worlds = {w["name"]: w for w in json.loads(r.stdout)["worlds"]}
+    assert {"drive_maze", "maze_small", "empty"} <= set(worlds)
+    assert {"home", "start", "cp1", "cp4"} <= set(worlds["drive_maze"]["places"])
+    assert "stack" in next(w for n, w in worlds.items() if n.startswith("crates:"))["places"]

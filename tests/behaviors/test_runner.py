@@ -145,10 +145,13 @@ def test_ctrl_c_stops_the_robot_and_still_writes_the_summary(tmp_path):
 
 
 def test_an_unknown_place_is_refused_before_anything_moves(tmp_path):
+    from behaviors.mission import MissionError
     from behaviors.runner import RunError
-    m = mission(tmp_path, "mission: p\nrobot: {world: empty}\ntree: {drive_to: {goal: kitchen}}\n")
-    with pytest.raises(RunError, match="drive_to: unknown place 'kitchen'; places: home, start"):
-        run_mission(m, tmp_path / "run", view=False)
+    with pytest.raises(MissionError, match="no place 'kitchen' in the world empty"):    # at validate
+        mission(tmp_path, "mission: p\nrobot: {world: empty}\ntree: {drive_to: {goal: kitchen}}\n")
+    m = mission(tmp_path, "mission: p\nrobot: {world: maze_small}\ntree: {drive_to: {goal: far_corner}}\n")
+    with pytest.raises(RunError, match="drive_to: unknown place 'far_corner'; places: home, start"):
+        run_mission(m, tmp_path / "run", view=False, robot_options={"world": "empty"})   # another world at run time
 
 
 def test_a_failed_runs_headline_is_the_leaf_that_failed_and_why_not_the_decorator_that_gave_up(tmp_path):
