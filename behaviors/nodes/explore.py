@@ -42,10 +42,11 @@ def _map_of(leaf: Leaf):
 
 class FindFrontier(Leaf):
     """Pick the best frontier of the map and write where to go to see it: the reachable place
-    nearest to it (plugins.exploration.reachable_goals) that is not a place already tried. A
-    frontier still there after the robot stood at its view point gets the next one (a wall's
-    end hid the room behind it), up to `views` of them; unless the unknown space behind it is a
-    pocket the map encloses, smaller than `pocket_area` (the inside of a box)."""
+    nearest to it with a cell of it in view (plugins.exploration.reachable_goals) that is not a
+    place already tried. A frontier still there after the robot stood at its view point gets the
+    next one (a wall's end hid the room behind it), up to `views` of them; unless the unknown
+    space behind it is a pocket the map encloses, smaller than `pocket_area` (the inside of a
+    box)."""
 
     def update(self) -> Status:
         grid, pose = _map_of(self), self.read("pose")
@@ -58,8 +59,8 @@ class FindFrontier(Leaf):
                                 clearance=self.params["clearance"], max_distance=self.params["max_goal_distance"],
                                 avoid=banned, avoid_radius=radius)
         # (reachable_goals already keeps every goal `radius` away from the places tried.)
-        worth = self._worth_a_view(grid, [f for f, _, _ in goals])
-        candidates = [(f, g) for (f, g, _), ok in zip(goals, worth) if ok]
+        worth = self._worth_a_view(grid, [v.frontier for v in goals])
+        candidates = [(v.frontier, v.goal) for v, ok in zip(goals, worth) if ok]
         if not candidates:
             self.feedback_message = (f"no reachable frontier left ({len(frontiers)} frontiers, {len(goals)} with a "
                                      f"reachable view point, {len(banned)} places tried)")

@@ -1,10 +1,17 @@
-"""Where to go to see a frontier: the reachable place nearest to it.
+"""Where to go to see a frontier: the reachable place nearest to it that has it in view.
 
 A frontier seen through a gap is often not reachable itself (the free space near it is a thin
 wedge of lidar rays). `reachable_goals` looks at the robot's side instead: the free cells that
 keep `clearance` from every obstacle and unknown cell and are connected to the robot through such
 cells (the planner's own notion of reachable), and for each frontier picks the one nearest to it,
-if it lies within `max_distance`. Going there shows the frontier from closer.
+within `max_distance`, *from which a cell of it is in view*: the straight segment from the
+place's cell to the frontier cell, no longer than `max_distance`, touches only free cells on
+the way (a corner passed exactly needs both cells beside it free, as for the planner's
+shortcuts). The nearest reachable cell is often on the far side of a thin wall from the frontier
+(free cells seen through an opening beyond the wall, the unknown next to them), or below a
+wall's end that hides the frontier's far part; standing there shows nothing of it. Going to a
+view point shows the frontier from closer, and the cells it has in view (`ViewPoint.seen`) are
+what standing there can reveal.
 
 Places already visited (`avoid`, with `avoid_radius`) are no view point: a frontier still there
 after the robot stood at its nearest view point (a wall's end hid it) gets the next one, from
@@ -14,19 +21,49 @@ another side, until none within `max_distance` is left.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 
 from plugins.mapping.distance import bounding_box, distance_to_zero
 
+__all__ = ["ViewPoint", "hidden_area", "reachable_goals"]
+
+
+@dataclass(frozen=True, eq=False)
+class ViewPoint:
+    """Where to stand to see a frontier.
+
+    `frontier`: the `find_frontiers` record; `goal` (x, y) [m]: the centre of the view point's
+    cell (map frame); `distance_m` [m]: from the goal to the frontier's nearest cell (centre to
+    centre); `seen` ((K, 2) int64, K >= 1): the frontier's cells in view from the goal, as
+    (ix, iy) = (column, row), within `max_distance` (the part standing there can reveal).
+    """
+
+    frontier: object
+    goal: tuple[float, float]
+    distance_m: float
+    seen: np.ndarray
+
 
 def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clearance: float,
-                    max_distance: float = 1.5, avoid=(), avoid_radius: float = 0.0
-                    ) -> list[tuple[object, tuple[float, float], float]]:
-    """[(frontier, goal (x, y) [m], distance goal -> frontier [m])] for every frontier with a
-    reachable goal. cells: int8 log-odds (H, W); frontiers: `find_frontiers` results; avoid:
-    (x, y) [m] places no goal may lie within `avoid_radius` [m] of."""
+                    max_distance: float = 1.5, avoid=(), avoid_radius: float = 0.0) -> list[ViewPoint]:
+    """A `ViewPoint` for every frontier that has one, in the order of `frontiers` (see the
+    module docstring).
+
+    Parameters
+        cells: (H, W) int8 log-odds, row = y (free < 0, occupied > 0, unknown 0).
+        origin: (x, y) [m] of cell (0, 0)'s lower-left corner; resolution [m per cell].
+        frontiers: `find_frontiers` results on these cells.
+        robot_xy: (x, y) [m]; view points are connected to it (or to the nearest safe cell
+            within 0.3 m) through safe cells (4-connected).
+        clearance: [m] a view point's cell is farther than this from every non-free cell.
+        max_distance: [m] farthest a view point may be from its frontier, and farthest a
+            frontier cell counts as in view.
+        avoid: (x, y) [m] places no view point may lie within `avoid_radius` [m] of.
+    """
     cells = np.asarray(cells)
     ox, oy = origin
     # Work on the free cells' bounding box grown by 2 cells (it holds every frontier cell, and
@@ -44,21 +81,8 @@ def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clear
     label = _label_near(comp, rc, cc, int(0.3 / resolution) + 1)
     if label == 0:
         return []
-    reach = comp == label
-    marks = np.zeros((h, w), np.int32)
-    for k, f in enumerate(frontiers):
-        fc = np.asarray(f.cells)
-        marks[fc[:, 1] - r0, fc[:, 0] - c0] = k + 1
-    # Distance of every cell to the nearest frontier cell, and which frontier that is.
-    dist, lab = cv2.distanceTransformWithLabels((marks == 0).astype(np.uint8), cv2.DIST_L2, 5,
-                                                labelType=cv2.DIST_LABEL_PIXEL)
-    zero_r, zero_c = np.nonzero(marks != 0)
-    # DIST_LABEL_PIXEL numbers the zero pixels in row-major order starting at 1.
-    lut = np.zeros(len(zero_r) + 1, np.int32)
-    lut[1:] = marks[zero_r, zero_c]
-    owner = lut[lab]
-    idx = np.flatnonzero(reach.ravel())
-    if len(avoid) and len(idx):
+    idx = np.flatnonzero(comp.ravel() == label)
+    if len(avoid):
         r, c = np.divmod(idx, w)
         x, y = ox + (c + c0 + 0.5) * resolution, oy + (r + r0 + 0.5) * resolution
         keep = np.ones(len(idx), bool)
@@ -67,19 +91,109 @@ def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clear
         idx = idx[keep]
     if len(idx) == 0:
         return []
-    o = owner.ravel()[idx]
-    dd = dist.ravel()[idx] * resolution
-    order = np.lexsort((dd, o))
-    o, dd, idx = o[order], dd[order], idx[order]
-    first = np.flatnonzero(np.r_[True, o[1:] != o[:-1]])
+    allowed = np.zeros((h, w), bool)
+    allowed.ravel()[idx] = True
+    flat_free = np.ascontiguousarray(free_known, dtype=np.uint8).ravel()
+    reach = int(math.floor(max_distance / resolution + 1e-9))
+    max_d2 = (max_distance / resolution) ** 2 + 1e-9
     out = []
-    for i in first:
-        k = int(o[i]) - 1
-        if k < 0 or dd[i] > max_distance:
+    for f in frontiers:
+        fc = np.asarray(f.cells, dtype=np.int64) - (c0, r0)            # (col, row) in the window
+        # The frontier's neighbourhood: its bounding box grown by max_distance.
+        wa, wb = max(int(fc[:, 1].min()) - reach, 0), min(int(fc[:, 1].max()) + reach + 1, h)
+        ca, cb = max(int(fc[:, 0].min()) - reach, 0), min(int(fc[:, 0].max()) + reach + 1, w)
+        not_frontier = np.ones((wb - wa, cb - ca), np.uint8)
+        not_frontier[fc[:, 1] - wa, fc[:, 0] - ca] = 0
+        dist = distance_to_zero(not_frontier)                          # [cells] to this frontier
+        rr, cl = np.nonzero(allowed[wa:wb, ca:cb] & (dist * resolution <= max_distance + 1e-9))
+        if rr.size == 0:
             continue
-        r, c = divmod(int(idx[i]), w)
-        out.append((frontiers[k], (ox + (c + c0 + 0.5) * resolution, oy + (r + r0 + 0.5) * resolution),
-                    float(dd[i])))
+        dd = dist[rr, cl]
+        order = np.lexsort((cl, rr, dd))                              # nearest first; ties: row, column
+        cand = (rr[order] + wa) * w + (cl[order] + ca)
+        targets = fc[:, 1] * w + fc[:, 0]
+        i = _first_in_view(flat_free, w, cand, targets, max_d2)
+        if i < 0:
+            continue
+        gr, gc = divmod(int(cand[i]), w)
+        seen = _in_view_from(flat_free, w, gr, gc, targets, max_d2)
+        out.append(ViewPoint(
+            frontier=f,
+            goal=(float(ox + (gc + c0 + 0.5) * resolution), float(oy + (gr + r0 + 0.5) * resolution)),
+            distance_m=float(dd[order[i]] * resolution),
+            seen=np.asarray(f.cells, dtype=np.int64)[seen]))
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _sees(free, w, r0, c0, r1, c1):
+    """Whether cell (r1, c1) is in view from cell (r0, c0) of the flat (., w) mask `free`: every
+    cell the straight segment between their centres touches on the way, the two ends excepted,
+    is free, and where it passes exactly through a cell corner both cells beside the corner are
+    free. Exact integer traversal."""
+    dr = r1 - r0
+    dc = c1 - c0
+    sr = 1 if dr > 0 else (-1 if dr < 0 else 0)
+    sc = 1 if dc > 0 else (-1 if dc < 0 else 0)
+    adr = abs(dr)
+    adc = abs(dc)
+    r = r0
+    c = c0
+    i = 0
+    j = 0
+    while i < adc or j < adr:
+        if j >= adr:
+            move = 1
+        elif i >= adc:
+            move = 2
+        else:
+            lhs = (2 * i + 1) * adr          # next column boundary at t = (2i+1) / (2 adc)
+            rhs = (2 * j + 1) * adc          # next row boundary at t = (2j+1) / (2 adr)
+            move = 1 if lhs < rhs else (2 if lhs > rhs else 3)
+        if move == 1:
+            c += sc
+            i += 1
+        elif move == 2:
+            r += sr
+            j += 1
+        else:
+            if free[r * w + c + sc] == 0 or free[(r + sr) * w + c] == 0:
+                return False
+            c += sc
+            r += sr
+            i += 1
+            j += 1
+        if r == r1 and c == c1:
+            return True
+        if free[r * w + c] == 0:
+            return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _first_in_view(free, w, cand, targets, max_d2):
+    """Index of the first of the flat cells `cand` that has one of the flat cells `targets` in
+    view no farther than sqrt(max_d2) cells; -1 when none has."""
+    for i in range(cand.shape[0]):
+        r0 = cand[i] // w
+        c0 = cand[i] - r0 * w
+        for j in range(targets.shape[0]):
+            r1 = targets[j] // w
+            c1 = targets[j] - r1 * w
+            # Walked from the frontier's end: a blocked view mostly stops at the wall beside it.
+            if (r1 - r0) ** 2 + (c1 - c0) ** 2 <= max_d2 and _sees(free, w, r1, c1, r0, c0):
+                return i
+    return -1
+
+
+@njit(cache=True, error_model="numpy")
+def _in_view_from(free, w, r0, c0, targets, max_d2):
+    """Which of the flat cells `targets` are in view from (r0, c0), no farther than sqrt(max_d2)."""
+    out = np.zeros(targets.shape[0], dtype=np.bool_)
+    for j in range(targets.shape[0]):
+        r1 = targets[j] // w
+        c1 = targets[j] - r1 * w
+        out[j] = (r1 - r0) ** 2 + (c1 - c0) ** 2 <= max_d2 and _sees(free, w, r1, c1, r0, c0)
     return out
 
 

@@ -234,14 +234,73 @@ def test_a_frontier_gets_another_view_point_once_the_nearest_was_tried():
     g[10:20, 30] = FREE                                   # a door in the right wall
     frontiers = find_frontiers(g, ORIGIN, RES)
     robot = xy(10, 15)
-    ((f, first, d1),) = reachable_goals(g, ORIGIN, RES, frontiers, robot, clearance=0.1)
-    ((_, second, d2),) = reachable_goals(g, ORIGIN, RES, frontiers, robot, clearance=0.1,
-                                         avoid=[first], avoid_radius=0.25)
-    assert math.dist(second, first) > 0.25 and d2 >= d1  # the next place, no nearer than the first
+    (view,) = reachable_goals(g, ORIGIN, RES, frontiers, robot, clearance=0.1)
+    (other,) = reachable_goals(g, ORIGIN, RES, frontiers, robot, clearance=0.1,
+                               avoid=[view.goal], avoid_radius=0.25)
+    first, second = view.goal, other.goal
+    # The next place, no nearer than the first.
+    assert math.dist(second, first) > 0.25 and other.distance_m >= view.distance_m
     assert g[int((second[1] - ORIGIN[1]) / RES), int((second[0] - ORIGIN[0]) / RES)] == FREE
     # Nothing left within max_distance of the frontier: no goal for it.
     assert reachable_goals(g, ORIGIN, RES, frontiers, robot, clearance=0.1, max_distance=0.5,
                            avoid=[first], avoid_radius=1.0) == []
+
+
+def _cell_of(p):
+    return int((p[0] - ORIGIN[0]) / RES), int((p[1] - ORIGIN[1]) / RES)
+
+
+def test_a_frontier_behind_a_wall_gets_no_view_point_on_the_robots_side():
+    # Maze event, 6 x 6 maze, seed 3: free cells seen beyond a thin wall (through an opening
+    # further along, at a grazing angle) make a frontier on the wall's far side. The reachable
+    # cell nearest to it is on the robot's side, against the wall, from where nothing of it can
+    # be seen; two such useless views gave it up. A view point must have a cell of it in view.
+    g = room()
+    g[10:20, 31] = FREE                                   # seen beyond the right wall (col 30)
+    g[20:28, 4] = FREE                                    # a door in the left wall
+    frontiers = find_frontiers(g, ORIGIN, RES)
+    behind, door = sorted(frontiers, key=lambda f: -f.centroid[0])
+    assert behind.cells[:, 0].min() >= 31 and door.cells[:, 0].max() <= 4
+    views = reachable_goals(g, ORIGIN, RES, frontiers, xy(15, 15), clearance=0.1)
+    assert [v.frontier for v in views] == [door]          # none for the frontier behind the wall
+    (view,) = views
+    ix, iy = _cell_of(view.goal)
+    assert g[iy, ix] == FREE and ix < 10                  # in the room, before the door
+    # Its cells in view: cells of the door's frontier, each with free cells all the way.
+    assert len(view.seen) and {tuple(c) for c in view.seen} <= {tuple(c) for c in door.cells}
+    for cx, cy in view.seen:
+        for t in np.linspace(0.0, 1.0, 200)[:-1]:
+            px, py = ix + 0.5 + t * (cx - ix), iy + 0.5 + t * (cy - iy)
+            assert g[int(py), int(px)] == FREE or (int(px), int(py)) == (cx, cy)
+
+
+def test_the_cells_in_view_from_a_view_point_leave_out_the_part_of_its_frontier_round_a_wall():
+    # Maze event, 5 x 5 maze, seed 5: a frontier runs along an inner wall not yet mapped (its
+    # cells unknown, free on both sides) and on, round the wall's end, into a corridor. Its
+    # nearest view point is on the wall's left, from where the corridor's part is hidden by the
+    # corridor's own wall; only the part in view counts as shown by standing there.
+    g = np.zeros((45, 50), np.int8)
+    g[4, 14:41] = WALL                                    # bottom
+    g[5:35, 30:40] = FREE                                 # the right corridor, cols 30..39
+    g[5:35, 40] = WALL
+    g[35, 28:41] = WALL                                   # top
+    g[5:25, 15:29] = FREE                                 # the room left of the inner wall
+    g[5:25, 14] = WALL
+    g[25, 14:29] = WALL                                   # the room's top: the corridor's bottom wall
+    g[5:15, 29] = WALL                                    # the inner wall's mapped part ...
+    g[5:11, 29] = FREE                                    # ... with a way through at the bottom
+    # col 29 rows 15..24: the wall not yet mapped; rows 25..34: the corridor seen from the right.
+    (f,) = find_frontiers(g, ORIGIN, RES)
+    assert sorted(map(tuple, f.cells)) == [(29, r) for r in range(15, 35)]
+    (view,) = reachable_goals(g, ORIGIN, RES, [f], xy(35, 10), clearance=0.1)
+    ix, iy = _cell_of(view.goal)
+    assert ix < 29 and view.distance_m == pytest.approx(3 * RES)   # left of the wall, 3 cells off
+    rows = sorted(int(r) for _, r in view.seen)
+    assert rows[0] == 15 and rows[-1] <= 25               # the wall's part, not the corridor's
+    # From the right corridor beside the wall's end, the corridor's part is in view.
+    (right,) = reachable_goals(g, ORIGIN, RES, [f], xy(35, 10), clearance=0.1,
+                               avoid=[xy(c, r) for c in range(15, 40) for r in range(5, 25)], avoid_radius=0.01)
+    assert _cell_of(right.goal)[0] > 29 and max(int(r) for _, r in right.seen) > 25
 
 
 def test_hidden_area_tells_a_box_seen_through_its_opening_from_an_open_door():
@@ -330,6 +389,6 @@ def test_goals_and_hidden_areas_of_a_map_inside_much_unknown_are_those_of_the_ma
     big_f = find_frontiers(big, big_origin, RES, min_length=0.2)
     small = reachable_goals(g, ORIGIN, RES, small_f, robot, clearance=0.1, avoid=[robot], avoid_radius=0.2)
     large = reachable_goals(big, big_origin, RES, big_f, robot, clearance=0.1, avoid=[robot], avoid_radius=0.2)
-    assert [(np.round(goal, 9).tolist(), d) for _, goal, d in large] == \
-        [(np.round(goal, 9).tolist(), d) for _, goal, d in small]
+    assert [(np.round(v.goal, 9).tolist(), v.distance_m, v.seen.tolist()) for v in large] == \
+        [(np.round(v.goal, 9).tolist(), v.distance_m, (v.seen + (120, 100)).tolist()) for v in small]
     assert hidden_area(big, RES, big_f) == hidden_area(g, RES, small_f)
