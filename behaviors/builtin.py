@@ -162,7 +162,8 @@ def register(registry: Registry) -> None:
         Param("size_weight", "float", 0.25, "m/m", "metres of travel one metre of frontier is worth", minimum=0.0),
         Param("blacklist_radius", "float", 0.25, "m", "a goal this close to a place already tried is skipped",
               minimum=0.0),
-        Param("views", "int", 2, "", "view points tried for one frontier before it is given up", minimum=1),
+        Param("views", "int", 2, "", "a frontier is given up once at least half of its cells were in view from "
+              "this many places the robot stood at", minimum=1),
         Param("pocket_area", "float", 0.25, "m^2", "no second view of a frontier in front of an enclosed unknown "
               "pocket smaller than this", minimum=0.0)),
         reads={"map": "/map", "pose": "/pose"}, writes={"goal": "/frontier_goal"},

@@ -29,8 +29,8 @@ from .motion import limits_from, resolve_pose
 
 BLACKLIST_KEY = "/frontier_blacklist"
 MISSES_KEY = "/frontier_misses"
-VIEWS_KEY = "/frontier_views"          # cells of the frontiers whose view points were tried
-TARGET_KEY = "/frontier_target"        # cells of the frontier the current goal is for
+VIEWS_KEY = "/frontier_views"          # per view point tried: the cells of its frontier in view from it
+TARGET_KEY = "/frontier_target"        # the current goal's: the cells of its frontier in view from it
 
 
 def _map_of(leaf: Leaf):
@@ -44,9 +44,11 @@ class FindFrontier(Leaf):
     """Pick the best frontier of the map and write where to go to see it: the reachable place
     nearest to it with a cell of it in view (plugins.exploration.reachable_goals) that is not a
     place already tried. A frontier still there after the robot stood at its view point gets the
-    next one (a wall's end hid the room behind it), up to `views` of them; unless the unknown
-    space behind it is a pocket the map encloses, smaller than `pocket_area` (the inside of a
-    box)."""
+    next one (a wall's end hid the room behind it), until at least half of its cells were in
+    view from `views` places the robot stood at; a second view only when the unknown space
+    behind it is not a pocket the map encloses, smaller than `pocket_area` (the inside of a
+    box). A view counts for the cells it had in view, not for the rest of their frontier (the
+    part round a wall's end, or the part a short frontier grew into through an opening)."""
 
     def update(self) -> Status:
         grid, pose = _map_of(self), self.read("pose")
@@ -60,17 +62,19 @@ class FindFrontier(Leaf):
                                 avoid=banned, avoid_radius=radius)
         # (reachable_goals already keeps every goal `radius` away from the places tried.)
         worth = self._worth_a_view(grid, [v.frontier for v in goals])
-        candidates = [(v.frontier, v.goal) for v, ok in zip(goals, worth) if ok]
+        candidates = [v for v, ok in zip(goals, worth) if ok]
         if not candidates:
             self.feedback_message = (f"no reachable frontier left ({len(frontiers)} frontiers, {len(goals)} with a "
                                      f"reachable view point, {len(banned)} places tried)")
             self.ctx.event(self.path, "exploration_done", frontiers=len(frontiers), blacklisted=len(banned))
             return Status.FAILURE
         weights = self.params["size_weight"]
-        best, goal = min(candidates, key=lambda fg: math.hypot(fg[1][0] - pose.x, fg[1][1] - pose.y)
-                         - weights * fg[0].size_m)
+        view = min(candidates, key=lambda v: math.hypot(v.goal[0] - pose.x, v.goal[1] - pose.y)
+                   - weights * v.frontier.size_m)
+        best, goal = view.frontier, view.goal
         self.write("goal", Pose2D(pose.utime, float(goal[0]), float(goal[1]), 0.0))
-        self.ctx.blackboard.set(TARGET_KEY, _cell_set(best))
+        # What the view point can show of the frontier: its cells in view from there.
+        self.ctx.blackboard.set(TARGET_KEY, _cell_set(view.seen))
         self.feedback_message = (f"frontier of {best.size_m:.2f} m, go to ({goal[0]:.2f}, {goal[1]:.2f}); "
                                  f"{len(candidates)} candidates")
         self.ctx.event(self.path, "frontier_chosen", goal=[round(float(v), 3) for v in goal],
@@ -78,22 +82,30 @@ class FindFrontier(Leaf):
         return Status.SUCCESS
 
     def _worth_a_view(self, grid, frontiers) -> list[bool]:
-        """For each frontier, whether to (still) go and look at it: not yet seen from `views`
-        view points, and a second look only when more than `pocket_area` of unknown space lies
-        behind it."""
-        # A frontier is the one seen before while it keeps a cell of it: one the view revealed
-        # nothing of keeps them all, one it pushed back is a new frontier.
+        """For each frontier, whether to (still) go and look at it: not once at least half of its
+        cells were in view from `views` view points the robot stood at (`_views_of`), and a
+        second look only when more than `pocket_area` of unknown space lies behind it."""
+        # A frontier is the one seen before as far as it keeps the cells in view then: one the
+        # view revealed nothing of keeps them all, one it pushed back (or that grew) is new.
         views = self.ctx.blackboard.get(VIEWS_KEY, [])
-        cells = [_cell_set(f) for f in frontiers]
-        seen = [sum(1 for v in views if not c.isdisjoint(v)) for c in cells]
+        seen = [_views_of(f.cells, views) for f in frontiers]
         again = [f for f, n in zip(frontiers, seen) if 0 < n < self.params["views"]]
         areas = iter(hidden_area(grid.cells, grid.resolution, again) if again else [])
         return [n == 0 or (n < self.params["views"] and next(areas) > self.params["pocket_area"])
                 for n in seen]
 
 
-def _cell_set(frontier) -> frozenset:
-    return frozenset(map(tuple, frontier.cells.tolist()))
+def _views_of(cells, views) -> int:
+    """The number of views a frontier had: the largest k such that at least half of its `cells`
+    ((N, 2) ix, iy) are each in k or more of the `views` (each a set of the (ix, iy) cells in
+    view from a place the robot stood at); 0 for no cells."""
+    counts = sorted((sum(1 for v in views if cell in v) for cell in map(tuple, cells.tolist())), reverse=True)
+    return counts[(len(counts) - 1) // 2] if counts else 0
+
+
+def _cell_set(cells) -> frozenset:
+    """(N, 2) (ix, iy) cells as a set of tuples."""
+    return frozenset(map(tuple, cells.tolist()))
 
 
 class BlacklistFrontier(Leaf):

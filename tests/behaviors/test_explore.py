@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from py_trees.common import Status
 
 from behaviors.mission import load_mission
 from behaviors.runner import run_mission
@@ -149,3 +150,92 @@ def test_a_mission_with_default_clearances_explores_a_5x5_maze_without_a_collisi
           f"coverage {s['coverage']['fraction']:.3f}")
     assert s["collisions"] == 0
     assert s["expectations"]["passed"], s["expectations"]["failures"]
+
+
+# --- which frontiers are still worth a view: find_frontier and blacklist_frontier on hand-made maps -----
+FREE, WALL, RES, ORIGIN = -60, 90, 0.05, (-1.0, -2.0)
+
+
+def _exploration_nodes():
+    """find_frontier and blacklist_frontier of missions/maze_explore.yaml (its parameters), set up
+    on a blackboard of their own with no robot."""
+    from behaviors.mission import build_tree
+    from behaviors.nodes.base import RunContext
+    _, by_path = build_tree(load_mission("missions/maze_explore.yaml"))
+    ctx = RunContext()
+    find, mark = (next(b for p, b in by_path.items() if p.endswith(name)) for name in ("/find_frontier", "/MarkTried"))
+    for node in (find, mark):
+        node.setup(context=ctx)
+    return find, mark, ctx.blackboard
+
+
+def _put(bb, cells, cell_xy):
+    """The map `cells` and the robot standing at cell (ix, iy) on the blackboard."""
+    from hal.messages import Pose2D
+    from plugins.mapping import OccupancyGrid
+    bb.set("/map", OccupancyGrid.from_cells(cells.astype(np.int8), resolution=RES, origin=ORIGIN))
+    x, y = (ORIGIN[i] + (cell_xy[i] + 0.5) * RES for i in (0, 1))
+    bb.set("/pose", Pose2D(0, x, y, 0.0))
+
+
+def _cell(pose):
+    return int((pose.x - ORIGIN[0]) / RES), int((pose.y - ORIGIN[1]) / RES)
+
+
+def _wall_end_map():
+    """A right corridor (cols 40..55) and a room left of it (cols 20..38, rows 5..39) under a
+    corridor going left at the top (rows 41..59, unknown); the inner wall between them (col 39)
+    is mapped in rows 21..29, free below (a way through), not mapped in rows 30..39 (W: unknown
+    with free on both sides), and at the top the corridor's opening (rows 40..59, C). The one
+    frontier is col 39, rows 30..59: W and C."""
+    g = np.zeros((70, 65), np.int8)
+    g[5:60, 40:56] = FREE
+    g[4:61, 56] = WALL
+    g[4, 19:57] = WALL
+    g[60, 36:57] = WALL
+    g[5:40, 20:39] = FREE
+    g[4:41, 19] = WALL
+    g[40, 19:39] = WALL                     # the top corridor's bottom wall, ending at the inner wall
+    g[5:21, 39] = FREE
+    g[21:30, 39] = WALL
+    return g
+
+
+W_CELLS = {(39, r) for r in range(30, 40)}
+C_CELLS = {(39, r) for r in range(40, 60)}
+
+
+def test_a_frontier_part_no_view_point_showed_is_looked_at_though_its_frontier_was_viewed_twice():
+    # Maze event, 5 x 5 maze, seed 5 (coverage 0.77): a first view from the corridor's bottom
+    # end left its part round the wall's end in place (C: a shadow). The frontier's next view
+    # point was left of the inner wall, from where only the wall's part (W) is in view; it used
+    # to count as a view of all of it, so C had been "viewed twice" and the robot gave it up.
+    find, mark, bb = _exploration_nodes()
+    g = _wall_end_map()
+    bb.set("/frontier_views", [frozenset(C_CELLS)])
+    _put(bb, g, (47, 10))
+    assert find.update() == Status.SUCCESS, find.feedback_message
+    goal = bb.get("/frontier_goal")
+    assert _cell(goal)[0] < 39                       # left of the inner wall: W in view, C not
+    _put(bb, g, _cell(goal))                         # the robot stands there ...
+    assert mark.update() == Status.SUCCESS
+    g[30:40, 39] = WALL                              # ... and maps the wall; C is left
+    _put(bb, g, _cell(goal))
+    assert find.update() == Status.SUCCESS, find.feedback_message
+    assert _cell(bb.get("/frontier_goal"))[0] > 39   # C's view point, in the right corridor
+
+
+@pytest.mark.parametrize("views, worth", [
+    ([W_CELLS, W_CELLS], True),                      # a third of it viewed twice: mostly new
+    ([W_CELLS | C_CELLS] * 2, False),                # all of it viewed twice: given up
+])
+def test_a_frontier_is_given_up_once_most_of_it_was_in_view_from_two_places(views, worth):
+    # Maze event, 6 x 6 maze, seed 3 (coverage 0.39): a short frontier behind a wall was viewed
+    # twice, then grew into a long one through an opening; sharing a cell with the short one,
+    # the long one was given up with it.
+    find, _, bb = _exploration_nodes()
+    bb.set("/frontier_views", [frozenset(v) for v in views])
+    _put(bb, _wall_end_map(), (47, 10))
+    assert (find.update() == Status.SUCCESS) == worth, find.feedback_message
+    if not worth:
+        assert find.feedback_message.startswith("no reachable frontier left")
