@@ -30,4 +30,5 @@ __all__ = ["MIN_FRONTIER_LENGTH", "REACHED_POSITION_THRESHOLD", "Frontier", "Fro
 
 from .goals import ViewPoint, hidden_area, reachable_goals  # noqa: E402
 
-__all__ = [*__all__, "ViewPoint", "hidden_area", "reachable_goals", "SmallObstacle", "lookout_points", "small_obstacles"]
+__all__ = [*__all__, "ViewPoint", "hidden_area", "reachable_goals", "SmallObstacle", "lookout_points",
+           "small_obstacles"]

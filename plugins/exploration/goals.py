@@ -29,6 +29,8 @@ from numba import njit
 
 from plugins.mapping.distance import bounding_box, distance_to_zero
 
+from .frontiers import Frontier
+
 __all__ = ["ViewPoint", "hidden_area", "reachable_goals"]
 
 
@@ -42,7 +44,7 @@ class ViewPoint:
     (ix, iy) = (column, row), within `max_distance` (the part standing there can reveal).
     """
 
-    frontier: object
+    frontier: Frontier
     goal: tuple[float, float]
     distance_m: float
     seen: np.ndarray
