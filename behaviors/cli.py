@@ -216,19 +216,17 @@ def cmd_run(args) -> int:
 
 def cmd_worlds(args) -> int:
     """The built-in worlds and the generated ones, with the places a mission may name."""
-    import sim2d
+    from hal.backends import sim as sim_backend
     worlds = []
-    names = list(args.worlds) or sim2d.builtin_worlds() + ["maze:seed=1", "crates:seed=1"]
+    names = list(args.worlds) or sim_backend.builtin_worlds() + ["maze:seed=1", "crates:seed=1"]
     for name in names:
         try:
-            w = sim2d.load_world(name)
-        except sim2d.errors.Sim2dError as e:
+            w = sim_backend.describe_world(name)
+        except sim_backend.WorldError as e:
             raise UsageError(str(e)) from None
-        places = {"start": w.start, **w.places}
-        places.setdefault("home", w.start)               # as the sim backend gives them to a mission
-        worlds.append({"name": name, "world": w.name, "description": w.description,
-                       "places": {k: [round(v, 3) for v in p.as_tuple()] for k, p in sorted(places.items())},
-                       "checkpoints": len(w.checkpoints), "crates": [c.tag_id for c in w.crates]})
+        worlds.append({"name": name, "world": w["name"], "description": w["description"],
+                       "places": {k: [round(v, 3) for v in p] for k, p in sorted(w["places"].items())},
+                       "checkpoints": w["checkpoints"], "crates": w["crates"]})
     lines = []
     for w in worlds:
         lines.append(f"{w['name']}: {w['description']}")

@@ -220,11 +220,11 @@ def _world_places(robot: dict) -> tuple[str, set[str]] | None:
     if not isinstance(world, str):
         return None
     try:
-        import sim2d
-        w = sim2d.load_world(world)
+        from hal.backends import sim as sim_backend
+        w = sim_backend.describe_world(world)
     except Exception:          # noqa: BLE001 - a world that does not load is the run's to report
         return None
-    return world, set(w.places) | {"home", "start"}
+    return world, set(w["places"])
 
 
 #: Robot keys that would reach the safety wrapper: refused in a mission (and in --set), with

@@ -8,7 +8,8 @@ run over `TIME_LIMIT_S`, or memory beyond `MEMORY_LIMIT_MB`.
     python -m tests.fuzz --missions 50 --worlds 20 --logs 5     # what the test suite runs
 
 Each case runs in its own forked child (so a hang is killed and memory is measured per case):
-`resource.getrusage(RUSAGE_CHILDREN)` gives its peak resident memory.
+the child resets its peak-RSS mark and reports its own growth, not the pages it inherited from
+the process that forked it (a test session that has grown large must not fail every case).
 """
 
 from __future__ import annotations
@@ -151,17 +152,19 @@ CHECKS = {"mission": _check_mission, "world": _check_world, "map": _check_map, "
 def _run_case(kind: str, path: Path) -> dict:
     """Run one case in a forked child: {outcome, seconds, peak_mb, error?}."""
     read, write = os.pipe()
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     t0 = time.monotonic()
     pid = os.fork()
     if pid == 0:                                   # the child: one case, its outcome on the pipe
         os.close(read)
         resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))     # a runaway cannot take the machine
+        start_kb = _reset_peak_rss_kb()
         try:
             outcome = {"outcome": CHECKS[kind](path)}
         except BaseException as e:                 # noqa: BLE001 - a traceback is what we look for
             outcome = {"outcome": "traceback", "error": "".join(traceback.format_exception_only(type(e), e))[-400:],
                        "where": traceback.format_exc()[-1500:]}
+        # The case's own growth: a forked child inherits the parent's resident pages and peak.
+        outcome["peak_mb"] = round(max(0, _peak_rss_kb() - start_kb) / 1024, 1)
         os.write(write, json.dumps(outcome).encode())
         os._exit(0)
     os.close(write)
@@ -182,11 +185,36 @@ def _run_case(kind: str, path: Path) -> dict:
         data += chunk
     os.close(read)
     seconds = time.monotonic() - t0
-    # RUSAGE_CHILDREN's maxrss is the largest child so far: the case's own when it grew it.
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    result = json.loads(data) if data else {"outcome": "crashed", "error": f"exit status {status}"}
-    result.update(seconds=round(seconds, 3), peak_mb=round(max(peak, before) / 1024, 1))
+    result = json.loads(data) if data else {"outcome": "crashed", "error": f"exit status {status}", "peak_mb": None}
+    result.update(seconds=round(seconds, 3))
     return result
+
+
+def _status_kb(field: str) -> int | None:
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(field + ":"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return None
+
+
+def _reset_peak_rss_kb() -> int:
+    """Reset this process's peak-RSS mark where Linux allows it (/proc/self/clear_refs, 5);
+    the resident size now, in kB, the baseline a case's growth is measured from."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        pass
+    now = _status_kb("VmRSS")
+    return now if now is not None else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+
+def _peak_rss_kb() -> int:
+    """This process's peak resident size since the reset, in kB (ru_maxrss where /proc is absent)."""
+    peak = _status_kb("VmHWM")
+    return peak if peak is not None else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 
 
 def fuzz(missions: int = 50, worlds: int = 20, maps: int | None = None, logs: int = 5, seed: int = 0,

@@ -15,3 +15,15 @@ def test_mutated_inputs_give_located_errors_or_results_never_tracebacks():
     report = fuzz(missions=int(60 * SCALE), worlds=int(20 * SCALE), logs=max(1, int(3 * SCALE)), seed=21)
     assert report["ok"], report["failures"][:3]
     assert report["kinds"]["mission"]["rejected"] > 0 and report["kinds"]["world"]["rejected"] > 0
+
+
+def test_a_case_is_charged_its_own_memory_not_the_pages_of_a_large_parent(tmp_path):
+    from tests.fuzz import _run_case, _seeds
+    ballast = bytearray(300 << 20)                  # the session that forks has grown by 300 MB
+    ballast[::4096] = b"\1" * len(ballast[::4096])
+    case = tmp_path / "m.yaml"
+    case.write_bytes(_seeds("mission")[0].read_bytes())
+    r = _run_case("mission", case)
+    del ballast
+    assert r["outcome"] in ("accepted", "rejected")
+    assert r["peak_mb"] < 150, r

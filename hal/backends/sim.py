@@ -382,3 +382,28 @@ class SimRobot(Robot):
         score a SLAM map against the truth)."""
         from sim2d.world import rasterize
         return rasterize(self._sim().world, shape, origin, resolution)
+
+
+class WorldError(HalError):
+    """A sim world that does not load (an unknown name, a bad spec or file); the message says why."""
+
+
+def builtin_worlds() -> list[str]:
+    """The names of the worlds the sim backend ships (what `world:` may name besides a file or a
+    generated `maze:`/`crates:` spec)."""
+    return sim2d.builtin_worlds()
+
+
+def describe_world(world: str) -> dict:
+    """What a mission may use of a sim world, without starting a simulator: {name, description,
+    places: {name: (x [m], y [m], theta [rad])} with `home` and `start` as `places()` gives them,
+    checkpoints: count, crates: tag ids}. Raises WorldError when the world does not load."""
+    try:
+        w = sim2d.load_world(world)
+    except sim2d.errors.Sim2dError as e:
+        raise WorldError(str(e)) from None
+    places = {name: p.as_tuple() for name, p in w.places.items()}
+    places.setdefault("home", w.start.as_tuple())
+    places.setdefault("start", w.start.as_tuple())
+    return {"name": w.name, "description": w.description, "places": places,
+            "checkpoints": len(w.checkpoints), "crates": [c.tag_id for c in w.crates]}
