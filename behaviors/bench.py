@@ -1,10 +1,23 @@
-"""`botlab bench ...`: benchmarks that print their figures and compare against a peer.
+"""`botlab bench sim|runner|slam|planning`: benchmarks that print their figures, compare against a
+peer, and judge their targets (behaviors/targets.py): each returns (payload, human text) with
+`missed` (one sentence per missed target) and `meets_targets`; the command exits 1 on a miss.
+Every bench takes its targets as overrides (`targets={"overhead": 1.5}`, or `--target
+overhead=1.5` on the command line).
 
-`bench sim`: the simulator's real-time factor in a world (default drive_maze) through the whole
-HAL stack, driving the world's route, (a) lidar on, camera off, and (b) with the camera rendered
-at 10 Hz. The peers: the same lidar revolution cast ray by ray with pymunk's
-`segment_query_first` (the obvious way) and by the (M, N) numpy reference, against the compiled
-kernel, measured in the same run.
+`bench sim`: the simulator's real-time factor (sim seconds per wall second) in a world (default
+drive_maze) through the whole HAL stack, driving the world's route, (a) lidar on, camera off, and
+(b) with the camera rendered at 10 Hz. The peers: the same lidar revolution cast ray by ray with
+pymunk's `segment_query_first` (the obvious way) and by the (M, N) numpy reference, against the
+compiled kernel, measured in the same run.
+
+`bench runner`: ticks per wall second of the botlab runner on a 51-node tree against the same
+tree in bare py_trees, the same sim stepping in both.
+
+`bench slam`: particle-filter update times (median wall time) beside report Table IV, and the
+mapper's scans per wall second.
+
+`bench planning`: A* against networkx and pyastar2d on the same problems (their path costs must
+agree), and the course's astar_test: every problem correct, each planned within 5 ms.
 """
 
 from __future__ import annotations
@@ -17,9 +30,14 @@ import numpy as np
 import hal
 
 from .scripted_drive import scripted_drive
+from .targets import Target, judge, report, resolve, verdict
 
 TARGET_RTF_LIDAR = 100.0
 TARGET_RTF_CAMERA = 20.0
+SIM_TARGETS = (
+    Target("rtf_lidar", TARGET_RTF_LIDAR, ">=", "x", "sim seconds per wall second, lidar on, camera off"),
+    Target("rtf_camera", TARGET_RTF_CAMERA, ">=", "x", "sim seconds per wall second, camera rendered at 10 Hz"),
+)
 
 
 def _rtf(world: str, duration: float, camera_rate: float, seed: int = 1) -> dict:
@@ -89,6 +107,10 @@ def _warm_up() -> float:
 
 RUNNER_GROUPS = 10          # the 51-node tree: a parallel over 10 sequences of 4 leaves
 TARGET_RUNNER_OVERHEAD = 2.0
+RUNNER_TARGETS = (
+    Target("overhead", TARGET_RUNNER_OVERHEAD, "<", "x",
+           "botlab runner wall time / bare py_trees wall time, same tree, ticks and sim stepping"),
+)
 
 
 def _runner_mission(path, ticks: int) -> None:
@@ -125,7 +147,8 @@ def _bare_py_trees(ticks: int) -> float:
         return time.perf_counter() - t0
 
 
-def bench_runner(ticks: int = 3000) -> dict:
+def bench_runner(ticks: int = 3000, targets: dict | None = None) -> dict:
+    """The runner against bare py_trees over `ticks` ticks; figures, and the judged targets."""
     import tempfile
     from pathlib import Path
     from .mission import load_mission
@@ -133,6 +156,7 @@ def bench_runner(ticks: int = 3000) -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench_runner.yaml"
+        wanted = resolve(RUNNER_TARGETS, targets)            # a bad override fails before the work
         _runner_mission(path, ticks)
         mission = load_mission(path)
         nodes = sum(1 for _ in mission.nodes())
@@ -141,72 +165,152 @@ def bench_runner(ticks: int = 3000) -> dict:
         summary = run_mission(mission, Path(tmp) / "run", timeout=ticks * 0.02, view=False)
         ours = time.perf_counter() - t0
     bare = _bare_py_trees(summary["ticks"])
+    figures = {"overhead": ours / bare}
+    missed = judge(wanted, figures)
     return {"nodes": nodes, "ticks": summary["ticks"], "botlab_ticks_per_s": round(summary["ticks"] / ours, 1),
             "bare_py_trees_ticks_per_s": round(summary["ticks"] / bare, 1),
-            "overhead": round(ours / bare, 2), "target_overhead": TARGET_RUNNER_OVERHEAD,
-            "meets_target": ours / bare < TARGET_RUNNER_OVERHEAD}
+            "botlab_wall_s": round(ours, 3), "bare_py_trees_wall_s": round(bare, 3),
+            "overhead": round(ours / bare, 2), **report(wanted, figures, missed)}
 
 
-def bench_slam() -> tuple[dict, str]:
-    """Particle-filter update times beside report Table IV, and the mapper's scans per second."""
+SLAM_TARGETS = (
+    Target("ms_per_update_20k", 100.0, "<", "ms",
+           "median wall time of one particle-filter update, 20 000 particles, all 300 beams: 10 Hz"),
+    Target("mapper_scans_per_s", 1000.0, ">=", "scans/s", "mapper scans integrated per wall second, 800 x 800 grid"),
+)
+
+
+def bench_slam(targets: dict | None = None, counts=(100, 500, 1000, 10000, 20000, 50000), repeats: int = 7,
+               n_scans: int = 3000) -> tuple[dict, str]:
+    """Particle-filter update times beside report Table IV, and the mapper's scans per second.
+    `counts` must include 20 000 (the target's particle count)."""
     from plugins.localization import benchmark_filter, format_benchmark
     from plugins.mapping import benchmark_mapper
-    rows = benchmark_filter(counts=(100, 500, 1000, 10000, 20000, 50000), beams=300, stride=1)
-    mapper = benchmark_mapper(n_scans=3000)
-    at_20k = next(r for r in rows if r["particles"] == 20000)
-    payload = {"bench": "slam", "filter": rows, "mapper": mapper,
-               "targets": {"particles_at_10hz": 20000, "ms_per_update": 100.0, "mapper_scans_per_s": 1000},
-               "meets_targets": at_20k["ms"] < 100.0 and mapper["scans_per_second"] >= 1000}
-    human = ("slam bench (one core; 300-ray scan):\n" + format_benchmark(rows) + "\n"
-             f"  20 000 particles, all beams: {at_20k['ms']:.1f} ms per update (target < 100 ms at 10 Hz)\n"
-             f"  mapper: {mapper['scans_per_second']:.0f} full scans/s on a {mapper['grid']} grid at "
-             f"{mapper['resolution']} m (target >= 1000)")
+    wanted = resolve(SLAM_TARGETS, targets)
+    rows = benchmark_filter(counts=counts, beams=300, stride=1, repeats=repeats)
+    mapper = benchmark_mapper(n_scans=n_scans)
+    at_20k = next((r for r in rows if r["particles"] == 20000), None)
+    figures = {"ms_per_update_20k": None if at_20k is None else at_20k["ms"],
+               "mapper_scans_per_s": mapper["scans_per_second"]}
+    missed = judge(wanted, figures)
+    payload = {"bench": "slam", "filter": rows, "mapper": mapper, **report(wanted, figures, missed)}
+    update = "not measured" if at_20k is None else f"{at_20k['ms']:.1f} ms (wall, median of {repeats})"
+    human = ("slam bench (one core; 300-ray scan; wall time):\n" + format_benchmark(rows) + "\n"
+             f"  20 000 particles, all beams: {update} per update "
+             f"(target < {wanted['ms_per_update_20k'].value:g} ms: 10 Hz)\n"
+             f"  mapper: {mapper['scans_per_second']:.0f} full scans per wall second on a {mapper['grid']} grid at "
+             f"{mapper['resolution']} m (target >= {wanted['mapper_scans_per_s'].value:g})\n"
+             + verdict(wanted, missed))
     return payload, human
 
 
-def bench_planning(data: str | None) -> tuple[dict, str]:
+PLANNING_TARGETS = (
+    Target("cost_mismatches", 0, "<=", "problems",
+           "path costs that differ from networkx's (8-connected) or pyastar2d's (4-connected) on the same problem"),
+    Target("course_wrong", 0, "<=", "problems", "course astar_test problems not correct (report Table VI's tests)"),
+    Target("course_ms", 5.0, "<", "ms",
+           "slowest course astar_test problem, median wall time of 3 Planner.plan calls"),
+)
+
+
+def default_astar_folder() -> "Path":
+    import os
+    from pathlib import Path
+    root = os.environ.get("BOTLAB_SHARED_DATA")
+    base = Path(root) if root else Path(__file__).resolve().parents[2] / "shared" / "data"
+    return base / "botlab" / "astar"
+
+
+def bench_planning(data: str | None, targets: dict | None = None, **options) -> tuple[dict, str]:
+    """A* against its peers on generated grids and the course grids of `data` (default
+    ../shared/data/botlab/astar), and the course's astar_test. `options` go to
+    `benchmark_planning` (size, densities, problems, repeats, ...)."""
     from pathlib import Path
     from plugins.planning.bench import benchmark_planning, format_planning_benchmark
-    folder = Path(data) if data else Path(__file__).resolve().parents[1].parent / "shared" / "data" / "botlab" / "astar"
-    result = benchmark_planning(str(folder) if folder.is_dir() else None)
-    return {"bench": "planning", **result}, format_planning_benchmark(result)
+    from .astar_test import run_astar_test
+    wanted = resolve(PLANNING_TARGETS, targets)
+    folder = Path(data) if data else default_astar_folder()
+    course = str(folder) if folder.is_dir() else None
+    result = benchmark_planning(course, **options)
+    compared = [r[k] for g in result["grids"] for r in g["problems"] for k in ("networkx_equal", "pyastar2d4_equal")
+                if k in r]
+    figures = {"cost_mismatches": sum(1 for v in compared if not v) if compared else None}
+    astar = None
+    if course is not None:
+        try:
+            astar = run_astar_test(folder, robot_radius=0.1, repeats=3)
+        except (ValueError, FileNotFoundError) as e:
+            result["notes"].append(f"course astar_test not run: {e}")
+    if astar is not None:
+        import statistics
+        slowest = max((statistics.median(p["times_us"]) for t in astar["tests"] for p in t["problems"]), default=None)
+        figures["course_wrong"] = astar["problems"] - astar["correct"]
+        figures["course_ms"] = None if slowest is None else slowest / 1000.0
+        result["astar_test"] = {"directory": astar["directory"], "problems": astar["problems"],
+                                "correct": astar["correct"], "repeats": astar["repeats"],
+                                "slowest_median_ms": figures["course_ms"],
+                                "tests": {t["name"]: {"passed": t["passed"], "success_us": t["success_us"],
+                                                      "fail_us": t["fail_us"]} for t in astar["tests"]}}
+    elif course is None:
+        result["notes"].append(f"course grids not found in {folder}: the astar_test targets are not measured")
+    missed = judge(wanted, figures)
+    payload = {**result, "bench": "planning", **report(wanted, figures, missed)}
+    human = format_planning_benchmark(result)
+    if astar is not None:
+        human += (f"\ncourse astar_test: {astar['correct']}/{astar['problems']} correct; slowest problem "
+                  f"{figures['course_ms']:.2f} ms (wall, median of {astar['repeats']} plans)")
+    return payload, human + "\n" + verdict(wanted, missed)
 
 
-def run_bench(target: str, args) -> tuple[dict, str]:
+def run_bench(target: str, args, targets: dict | None = None) -> tuple[dict, str]:
+    """`botlab bench sim|runner|slam|planning`: (payload, human text); `targets`: overrides."""
     if target == "planning":
-        return bench_planning(getattr(args, "data", None))
+        return bench_planning(getattr(args, "data", None), targets)
     if target == "slam":
-        return bench_slam()
+        return bench_slam(targets)
     if target == "runner":
-        r = bench_runner()
+        # --duration: sim seconds of the run (3000 ticks of 20 ms by default)
+        r = bench_runner(ticks=max(1, int(round(getattr(args, "duration", 60.0) / 0.02))), targets=targets)
         human = (f"runner bench: {r['nodes']}-node tree in sim, {r['ticks']} ticks (sim stepping included in both)\n"
-                 f"  botlab runner  : {r['botlab_ticks_per_s']:8.1f} ticks/s (trace, blackboard, summary, picture)\n"
-                 f"  bare py_trees  : {r['bare_py_trees_ticks_per_s']:8.1f} ticks/s\n"
-                 f"  overhead       : {r['overhead']:.2f}x   target < {TARGET_RUNNER_OVERHEAD:.0f}x")
+                 f"  botlab runner  : {r['botlab_ticks_per_s']:8.1f} ticks per wall second "
+                 "(trace, blackboard, summary, picture)\n"
+                 f"  bare py_trees  : {r['bare_py_trees_ticks_per_s']:8.1f} ticks per wall second\n"
+                 f"  overhead       : {r['overhead']:.2f}x   target < {r['targets']['overhead']:g}x\n"
+                 + verdict(resolve(RUNNER_TARGETS, targets), r["missed"]))
         return {"bench": "runner", **r}, human
     if target != "sim":
         raise ValueError(target)
+    return bench_sim(args.world, args.duration, targets)
+
+
+def bench_sim(world: str = "drive_maze", duration: float = 60.0, targets: dict | None = None) -> tuple[dict, str]:
+    """The real-time factors and the lidar cast against its peers; (payload, human text)."""
     import cv2
+    wanted = resolve(SIM_TARGETS, targets)
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)          # one core: OpenCV's own worker threads off for the measurement
-    warm = _warm_up()
-    lidar = _rtf(args.world, args.duration, camera_rate=0.0)
-    camera = _rtf(args.world, min(args.duration, 20.0), camera_rate=10.0)
-    peer = _lidar_peer(args.world)
-    cv2.setNumThreads(threads)
+    try:
+        warm = _warm_up()
+        lidar = _rtf(world, duration, camera_rate=0.0)
+        camera = _rtf(world, min(duration, 20.0), camera_rate=10.0)
+        peer = _lidar_peer(world)
+    finally:
+        cv2.setNumThreads(threads)
+    figures = {"rtf_lidar": lidar["real_time_factor"], "rtf_camera": camera["real_time_factor"]}
+    missed = judge(wanted, figures)
     payload = {
-        "bench": "sim", "world": args.world, "python": platform.python_version(), "machine": platform.machine(),
+        "bench": "sim", "world": world, "python": platform.python_version(), "machine": platform.machine(),
         "kernel_load_s": round(warm, 3),
-        "lidar_on_camera_off": lidar, "camera_10hz": camera, "lidar_cast": peer,
-        "targets": {"rtf_lidar": TARGET_RTF_LIDAR, "rtf_camera": TARGET_RTF_CAMERA},
-        "meets_targets": lidar["real_time_factor"] >= TARGET_RTF_LIDAR and camera["real_time_factor"] >= TARGET_RTF_CAMERA,
+        "lidar_on_camera_off": lidar, "camera_10hz": camera, "lidar_cast": peer, **report(wanted, figures, missed),
     }
-    human = (f"sim bench in {args.world} (one process, one core):\n"
+    human = (f"sim bench in {world} (one process, one core; real time = sim seconds per wall second):\n"
              f"  lidar on, camera off : {lidar['real_time_factor']:7.1f}x real time "
-             f"({lidar['sim_time_s']:.0f} s sim in {lidar['wall_time_s']:.2f} s)   target >= {TARGET_RTF_LIDAR:.0f}x\n"
+             f"({lidar['sim_time_s']:.0f} s sim in {lidar['wall_time_s']:.2f} s wall, {lidar['cpu_time_s']:.2f} s CPU)"
+             f"   target >= {wanted['rtf_lidar'].value:g}x\n"
              f"  camera at 10 Hz      : {camera['real_time_factor']:7.1f}x real time "
-             f"({camera['camera_frames']} frames)   target >= {TARGET_RTF_CAMERA:.0f}x\n"
+             f"({camera['camera_frames']} frames)   target >= {wanted['rtf_camera'].value:g}x\n"
              f"  lidar revolution cast: {peer['ours_ms']:.3f} ms compiled, {peer['numpy_ms']:.3f} ms numpy (M x N), "
-             f"{peer['pymunk_ms']:.3f} ms pymunk queries ({peer['speedup']}x the pymunk peer), "
-             f"{peer['rays']} rays x {peer['edges']} edges, agree within {peer['max_disagreement_m']:.1e} m")
+             f"{peer['pymunk_ms']:.3f} ms pymunk queries, wall time per revolution ({peer['speedup']}x the pymunk "
+             f"peer), {peer['rays']} rays x {peer['edges']} edges, agree within {peer['max_disagreement_m']:.1e} m\n"
+             + verdict(wanted, missed))
     return payload, human

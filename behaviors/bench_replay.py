@@ -8,7 +8,7 @@ Targets, per log that has a reference pose and a robot that moved: trajectory er
 the rigid alignment, as report Table V) below `TARGET_ATE_M` and below the log's dead reckoning;
 and per log, full SLAM in less than `TARGET_WALL_S_PER_70S` s of wall time per 70 s of log (on
 one core: the kernels are single-threaded). The command exits 1 when a target is missed and
-names it.
+names it; `--target ate_m=0.03` (or `targets=`) replaces a threshold.
 """
 
 from __future__ import annotations
@@ -17,8 +17,14 @@ import os
 import tempfile
 from pathlib import Path
 
+from .targets import Target, resolve
+
 TARGET_ATE_M = 0.05
 TARGET_WALL_S_PER_70S = 10.0
+TARGETS = (
+    Target("ate_m", TARGET_ATE_M, "<", "m", "SLAM trajectory error per log, RMS after the rigid alignment"),
+    Target("wall_s_per_70s", TARGET_WALL_S_PER_70S, "<", "s", "wall time of full SLAM per 70 s of log, one core"),
+)
 #: A log whose dead reckoning moves less than this [m] has no motion to measure SLAM on.
 MIN_TRAVEL_M = 0.05
 
@@ -29,9 +35,11 @@ def default_folder() -> Path:
     return base / "lcm" / "real"
 
 
-def bench_replay(folder: str | Path | None = None) -> tuple[dict, str]:
-    """Replay every `*.log` of `folder` with full SLAM; (payload, table text)."""
+def bench_replay(folder: str | Path | None = None, targets: dict | None = None) -> tuple[dict, str]:
+    """Replay every `*.log` of `folder` with full SLAM; (payload, table text). `targets`:
+    overrides of `TARGETS` by name."""
     from .replay import REAL_K1, REAL_K2, replay
+    wanted = {name: t.value for name, t in resolve(TARGETS, targets).items()}
     folder = Path(folder) if folder else default_folder()
     logs = sorted(folder.glob("*.log")) if folder.is_dir() else []
     rows, misses = [], []
@@ -52,10 +60,10 @@ def bench_replay(folder: str | Path | None = None) -> tuple[dict, str]:
                    "clock_fixes": len(s["clock_warnings"]), "problems": s.get("problems", [])}
             row["travel_m"] = _travel(Path(tmp) / log.stem / "trajectory.csv")
             rows.append(row)
-            misses.extend(_misses(row))
+            misses.extend(_misses(row, wanted["ate_m"], wanted["wall_s_per_70s"]))
     payload = {"bench": "replay", "folder": str(folder), "logs": rows, "k1": REAL_K1, "k2": REAL_K2,
-               "targets": {"ate_m": TARGET_ATE_M, "below_dead_reckoning": True,
-                           "wall_s_per_70_s_of_log": TARGET_WALL_S_PER_70S},
+               "targets": {"ate_m": wanted["ate_m"], "below_dead_reckoning": True,
+                           "wall_s_per_70s": wanted["wall_s_per_70s"]},
                "missed": misses, "meets_targets": bool(rows) and not misses}
     if not rows:
         payload["missed"] = [f"no *.log files in {folder}"]
@@ -84,16 +92,16 @@ def _travel(csv: Path) -> float:
     return round(float(np.hypot(*np.diff(a[:, 1:3], axis=0).T).sum()), 3) if len(a) > 1 else 0.0
 
 
-def _misses(row: dict) -> list[str]:
+def _misses(row: dict, ate_m: float = TARGET_ATE_M, wall_s_per_70s: float = TARGET_WALL_S_PER_70S) -> list[str]:
     out = [f"{row['log']}: {p}" for p in row["problems"]]
-    if row["log_s"] and row["wall_s"] * 70.0 / max(row["log_s"], 1e-9) > TARGET_WALL_S_PER_70S:
-        out.append(f"{row['log']}: {row['wall_s']:.1f} s wall for {row['log_s']:.0f} s of log "
-                   f"(target < {TARGET_WALL_S_PER_70S:.0f} s per 70 s)")
+    if row["log_s"] and row["wall_s"] * 70.0 / max(row["log_s"], 1e-9) >= wall_s_per_70s:
+        out.append(f"{row['log']}: wall_s_per_70s: {row['wall_s']:.1f} s wall for {row['log_s']:.0f} s of log "
+                   f"(target < {wall_s_per_70s:g} s per 70 s)")
     slam, dead = row["ate_slam_m"], row["ate_dead_reckoning_m"]
     if slam is None or row["travel_m"] < MIN_TRAVEL_M:
         return out
-    if slam >= TARGET_ATE_M:
-        out.append(f"{row['log']}: SLAM trajectory error {slam:.4f} m (target < {TARGET_ATE_M} m)")
+    if slam >= ate_m:
+        out.append(f"{row['log']}: ate_m: SLAM trajectory error {slam:.4f} m (target < {ate_m:g} m)")
     if dead is not None and slam >= dead:
         out.append(f"{row['log']}: SLAM {slam:.4f} m is not below the dead reckoning's {dead:.4f} m")
     return out
@@ -116,6 +124,7 @@ def format_table(payload: dict) -> str:
     if payload["missed"]:
         lines += ["targets missed:"] + [f"  - {x}" for x in payload["missed"]]
     else:
-        lines.append(f"every target met: ATE < {TARGET_ATE_M} m and below dead reckoning where the robot moved; "
-                     f"< {TARGET_WALL_S_PER_70S:.0f} s wall per 70 s of log")
+        t = payload["targets"]
+        lines.append(f"every target met: ATE < {t['ate_m']:g} m and below dead reckoning where the robot moved; "
+                     f"< {t['wall_s_per_70s']:g} s wall per 70 s of log")
     return "\n".join(lines)

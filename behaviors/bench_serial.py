@@ -14,10 +14,14 @@ Figures:
   tick (the encoders measure over the tick that follows).
 * decoding: the telemetry bytes captured from the port during the run, fed again and again to a
   fresh `StreamDecoder` in 64-byte chunks (one USB full-speed bulk packet) and in 4 KiB chunks;
-  frames decoded per second of CPU, against the firmware's highest rate (25 Hz x 7 topics =
-  175 frames/s for releases v1.0-v1.2; ~250 Hz x 7 = 1750 frames/s for HEAD). The target is
-  decoding well beyond 10x the firmware's rate.
-* live: frames per second and telemetry ticks per second actually decoded from the port.
+  frames decoded per second of CPU (the decoding thread's CPU time, `time.thread_time`: what the
+  decoder costs, however busy the machine; the wall time is reported beside it), against the
+  firmware's highest rate (25 Hz x 7 topics = 175 frames/s for releases v1.0-v1.2; ~250 Hz x 7
+  = 1750 frames/s for HEAD). The target (`decode_vs_head`): at least 10x HEAD's rate, in the
+  slower of the two chunkings.
+* live: frames per wall second and telemetry ticks per wall second actually decoded from the port.
+
+Exit status 1 when a target is missed (`--target decode_vs_head=20` replaces the threshold).
 """
 
 from __future__ import annotations
@@ -27,9 +31,15 @@ import statistics
 import threading
 import time
 
+from .targets import Target, judge, report, resolve, verdict
+
 RELEASE_FRAMES_PER_S = 25 * 7          # v1.0-v1.2: 25 Hz x 7 topics
 HEAD_FRAMES_PER_S = 250 * 7            # HEAD: at most 250 Hz x 7 topics
 COMMAND_VX = 0.15                      # [m/s] the start command
+TARGETS = (
+    Target("decode_vs_head", 10.0, ">=", "x",
+           "StreamDecoder frames per CPU second / HEAD firmware's 1750 frames/s, slower chunking"),
+)
 
 
 class _Host:
@@ -126,7 +136,8 @@ def _stats(values: list[float]) -> dict:
 
 
 def measure_decoding(raw: bytes, target_bytes: int = 2_000_000) -> dict:
-    """Frames per second of StreamDecoder on `raw` repeated to about `target_bytes`, in 64 B and 4 KiB chunks."""
+    """Frames per CPU second of StreamDecoder on `raw` repeated to about `target_bytes`, in 64 B
+    and 4 KiB chunks (`cpu_s` is this thread's CPU time, `wall_s` the wall time beside it)."""
     from hal.mbot.protocol import StreamDecoder
     if not raw:
         return {}
@@ -135,13 +146,15 @@ def measure_decoding(raw: bytes, target_bytes: int = 2_000_000) -> dict:
     out = {"bytes": len(stream)}
     for label, chunk in (("usb_64B", 64), ("read_4KiB", 4096)):
         decoder = StreamDecoder()
-        t0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.thread_time()
         frames = 0
         for i in range(0, len(stream), chunk):
             frames += len(decoder.feed(stream[i:i + chunk]))
-        dt = time.perf_counter() - t0
-        out[label] = {"frames": frames, "seconds": round(dt, 4), "frames_per_s": round(frames / dt),
-                      "mbytes_per_s": round(len(stream) / dt / 1e6, 2)}
+        cpu = max(time.thread_time() - c0, 1e-9)
+        wall = time.perf_counter() - w0
+        out[label] = {"frames": frames, "cpu_s": round(cpu, 4), "wall_s": round(wall, 4),
+                      "frames_per_s": round(frames / cpu), "frames_per_wall_s": round(frames / wall),
+                      "mbytes_per_s": round(len(stream) / cpu / 1e6, 2)}
     worst = min(out["usb_64B"]["frames_per_s"], out["read_4KiB"]["frames_per_s"])
     out["firmware_frames_per_s"] = {"release_25Hz": RELEASE_FRAMES_PER_S, "head_250Hz": HEAD_FRAMES_PER_S}
     out["ratio_vs_release"] = round(worst / RELEASE_FRAMES_PER_S, 1)
@@ -149,8 +162,10 @@ def measure_decoding(raw: bytes, target_bytes: int = 2_000_000) -> dict:
     return out
 
 
-def run_bench_serial(port: str | None = None, samples: int = 20, seed: int = 0) -> dict:
+def run_bench_serial(port: str | None = None, samples: int = 20, seed: int = 0, targets: dict | None = None) -> dict:
+    """Latencies, decoding and the live rates over `port` (default: an emulator); the judged targets."""
     from hal.mbot.topics import BodyVelocityCommand, Encoders, MotorPwm, MotorVelocity
+    wanted = resolve(TARGETS, targets)
     emulator = None
     if port is None:
         from hal.emulator.pico import PicoEmulator
@@ -197,7 +212,7 @@ def run_bench_serial(port: str | None = None, samples: int = 20, seed: int = 0) 
             msgs = list(host.messages)
         span = msgs[-1][0] - msgs[0][0] if len(msgs) > 1 else 0.0
         ticks = sum(1 for _, m in msgs if isinstance(m, Encoders))
-        live = {"seconds": round(span, 3), "frames": len(msgs), "bytes": len(raw),
+        live = {"seconds": round(span, 3), "frames": len(msgs), "ticks": ticks, "bytes": len(raw),
                 "frames_per_s": round(len(msgs) / span, 1) if span else None,
                 "telemetry_hz": round(ticks / span, 2) if span else None,
                 "decoder": dict(vars(host.decoder.stats))}
@@ -205,9 +220,13 @@ def run_bench_serial(port: str | None = None, samples: int = 20, seed: int = 0) 
         host.close()
         if emulator is not None:
             emulator.close()
+    decode = measure_decoding(raw)
+    figures = {"decode_vs_head": decode.get("ratio_vs_head")}
+    missed = judge(wanted, figures)
     return {"command": "bench serial", "port": "emulator" if emulator is not None else port, "samples": samples,
             "latency_ms": {"next_frame": _stats(next_frame), "applied": _stats(applied), "wheels": _stats(wheels)},
-            "decode": measure_decoding(raw), "live": live, "wall_time_s": round(time.monotonic() - wall0, 2)}
+            "decode": decode, "live": live, "wall_time_s": round(time.monotonic() - wall0, 2),
+            **report(wanted, figures, missed)}
 
 
 def format_bench_serial(r: dict) -> str:
@@ -217,30 +236,31 @@ def format_bench_serial(r: dict) -> str:
         return (f"  {name:34s} median {s['median']:6.1f}  p95 {s['p95']:6.1f}  max {s['max']:6.1f} ms  (n={s['n']})"
                 if s.get("n") else f"  {name:34s} no samples")
 
-    lines = [f"serial link on {r['port']}: {r['samples']} velocity commands",
+    lines = [f"serial link on {r['port']}: {r['samples']} velocity commands (latencies in wall time)",
              row("command -> next telemetry frame", lat["next_frame"]),
              row("command -> applied (MOTOR_PWM)", lat["applied"]),
              row("command -> wheels turn (MOTOR_VEL)", lat["wheels"]),
-             f"  live: {live['frames_per_s']} frames/s, {live['telemetry_hz']} ticks/s decoded from the port"]
+             f"  live: {live['frames_per_s']} frames, {live['telemetry_hz']} ticks per wall second decoded from the port"]
     if dec:
-        lines.append(f"  StreamDecoder: {dec['usb_64B']['frames_per_s']:,} frames/s in 64 B chunks, "
+        lines.append(f"  StreamDecoder: {dec['usb_64B']['frames_per_s']:,} frames per CPU second in 64 B chunks, "
                      f"{dec['read_4KiB']['frames_per_s']:,} in 4 KiB chunks ({dec['bytes']:,} bytes) = "
                      f"{dec['ratio_vs_release']}x the firmware's 175 frames/s (25 Hz x 7), "
                      f"{dec['ratio_vs_head']}x HEAD's 1750")
+    if "missed" in r:
+        lines.append(verdict(resolve(TARGETS, r["targets"]), r["missed"]))
     return "\n".join(lines)
 
 
 def cmd_bench_serial(args) -> int:
-    from .cli import EXIT_FAILED, EXIT_OK, emit
+    from .cli import EXIT_FAILED, emit_bench
     try:
         result = run_bench_serial(port=getattr(args, "port", None), samples=getattr(args, "samples", 20) or 20,
-                                  seed=getattr(args, "seed", 0) or 0)
+                                  seed=getattr(args, "seed", 0) or 0, targets=getattr(args, "target_values", None))
     except (RuntimeError, OSError) as e:
         import sys
         print(f"botlab bench serial: {e}", file=sys.stderr)
         return EXIT_FAILED
-    emit(args, result, format_bench_serial(result))
-    return EXIT_OK
+    return emit_bench(args, result, format_bench_serial(result))
 
 
 __all__ = ["cmd_bench_serial", "format_bench_serial", "measure_decoding", "run_bench_serial"]

@@ -36,7 +36,8 @@ blur, and the misses), position error [m] and heading error [deg] (median, 95th 
 0.5 m and overall), corner error [px], fps; scene recall (by tag size, and the detections of
 cut, hidden, small and occluded tags), wrong ids; clutter false positives. Targets (default
 backend): >= 98 % detected within 1.5 m on the sweep, median position error < 1 cm at 0.5 m, no
-wrong id in any set. `--quick` (`QUICK`) is a smoke test on a subset.
+wrong id in any set (`TARGETS`; `--target NAME=VALUE` replaces a threshold). The command exits
+1 when the default backend misses one, naming it. `--quick` (`QUICK`) is a smoke test on a subset.
 """
 
 from __future__ import annotations
@@ -55,6 +56,8 @@ import numpy as np
 import hal
 from plugins.vision import CameraExtrinsics, TagDetector, TagPoseEstimator, TagSizes
 
+from .targets import Target, judge, resolve, verdict
+
 DISTANCES = (0.2, 0.35, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0)   # [m]
 ANGLES = (0.0, 20.0, 40.0, 60.0)                        # [deg]
 BLURS = (0.0, 1.0, 2.0)                                 # [px]
@@ -72,6 +75,11 @@ QUICK = {"distances": (0.2, 0.5, 1.0, 1.25, 1.5, 2.0), "angles": ANGLES, "blurs"
          "noises": (4.0,), "scenes": 24, "clutter": 18}
 TARGET_DETECTION = 0.98
 TARGET_MEDIAN_POS_AT_05 = 0.01   # [m]
+TARGETS = (
+    Target("detection_rate_near", TARGET_DETECTION, ">=", "", "tags detected within 1.5 m on the sweep"),
+    Target("position_error_at_0.5m", TARGET_MEDIAN_POS_AT_05, "<", "m", "median position error at 0.5 m"),
+    Target("wrong_ids", 0, "<=", "", "wrong ids on the sweep, the scenes and clutter false positives"),
+)
 #: Scene tags whose black square has a side shorter than this [px] are classed "small".
 MIN_SIDE_PX = 10.0
 
@@ -457,7 +465,8 @@ def _match(dets, tags) -> tuple[set, int]:
 
 def benchmark_vision(distances=DISTANCES, angles=ANGLES, blurs=BLURS, noises=NOISES, backends=BACKENDS,
                      seed: int = 0, near_limit: float = 1.5, tag_size: float = 0.08, scenes: int = SCENE_FRAMES,
-                     clutter: int = CLUTTER_IMAGES, reference: bool = True, progress=None) -> dict:
+                     clutter: int = CLUTTER_IMAGES, reference: bool = True, progress=None,
+                     targets: dict | None = None) -> dict:
     """Run the sweep, the scenes and the clutter set; returns {"conditions", "targets",
     "backends": {name: figures}, "default"}; `reference` adds pupil_apriltags with its library
     defaults as a peer ("reference"). Figures: detection_rate, detection_rate_near (distance <=
@@ -465,18 +474,20 @@ def benchmark_vision(distances=DISTANCES, angles=ANGLES, blurs=BLURS, noises=NOI
     heading_error_deg ({median, p95}, overall and at_0.5m), corner_error_px, fps (CPU time, and
     wall time), frame_ms (CPU, median and p95), wrong_ids; scenes {recall, recall_by_size_px,
     tags_by_class, wrong_ids, recall_vs_reference}; clutter {false_positives, by_kind};
-    wrong_ids_total; meets_targets."""
+    wrong_ids_total; missed (the targets it misses) and meets_targets; and at the top level the
+    default backend's "missed" and "meets_targets". `targets`: overrides of `TARGETS` by name."""
+    wanted = resolve(TARGETS, targets)
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
         return _benchmark(distances, angles, blurs, noises, tuple(backends), seed, near_limit, tag_size, scenes,
-                          clutter, reference, progress)
+                          clutter, reference, progress, wanted)
     finally:
         cv2.setNumThreads(threads)
 
 
 def _benchmark(distances, angles, blurs, noises, backends, seed, near_limit, tag_size, scenes, clutter, reference,
-               progress):
+               progress, wanted):
     detectors = _detectors(backends, with_reference=reference)
     records = {b: [] for b in detectors}
     cpu = {b: [] for b in detectors}
@@ -510,6 +521,7 @@ def _benchmark(distances, angles, blurs, noises, backends, seed, near_limit, tag
             progress(n)
     del frames
     out = {}
+    default = "apriltag" if "apriltag" in backends else backends[0]
     for b, recs in records.items():
         out[b] = _sweep_figures(recs, distances, blurs, near_limit)
         total = sum(cpu[b])
@@ -530,17 +542,18 @@ def _benchmark(distances, angles, blurs, noises, backends, seed, near_limit, tag
                  + f.get("clutter", {}).get("false_positives", 0))
         f["wrong_ids_total"] = int(wrong)
         med05 = f["position_error_m"]["at_0.5m"]["median"]
-        f["meets_targets"] = bool(f["detection_rate_near"] >= TARGET_DETECTION and med05 is not None
-                                  and med05 < TARGET_MEDIAN_POS_AT_05 and wrong == 0)
+        f["missed"] = judge(wanted, {"detection_rate_near": f["detection_rate_near"], "position_error_at_0.5m": med05,
+                                     "wrong_ids": int(wrong)})
+        f["meets_targets"] = not f["missed"]
         if REFERENCE in out and b != REFERENCE and out[REFERENCE]["fps"]:
             f["fps_vs_reference"] = f["fps"] / out[REFERENCE]["fps"]
     return {"conditions": {"distances_m": list(distances), "angles_deg": list(angles), "blur_sigma_px": list(blurs),
                            "noise_sigma_grey": list(noises), "seed": seed, "near_limit_m": near_limit,
                            "tag_size_m": tag_size, "frames": n, "scene_frames": scenes, "clutter_images": clutter,
                            "threads": 1, "reference_tuning": dict(REFERENCE_TUNING) if reference else None},
-            "targets": {"detection_rate_near": TARGET_DETECTION,
-                        "median_position_error_at_0.5m": TARGET_MEDIAN_POS_AT_05, "wrong_ids": 0},
-            "backends": out, "default": "apriltag" if "apriltag" in backends else backends[0]}
+            "targets": {n: t.value for n, t in wanted.items()},
+            "backends": out, "default": default,
+            "missed": [f"{default}: {m}" for m in out[default]["missed"]], "meets_targets": out[default]["meets_targets"]}
 
 
 def _rate(recs) -> float | None:
@@ -685,12 +698,14 @@ def cmd_bench_vision(args) -> int:
         if tty:
             print(f"\rbench vision: frame {i}/{total}", end="", file=sys.stderr, flush=True)
 
-    result = benchmark_vision(backends=backends, seed=int(getattr(args, "seed", 0) or 0), progress=progress, **kw)
+    result = benchmark_vision(backends=backends, seed=int(getattr(args, "seed", 0) or 0), progress=progress,
+                              targets=getattr(args, "target_values", None), **kw)
     if tty:
         print(file=sys.stderr)
+    text = format_table(result) + "\n" + verdict(resolve(TARGETS, result["targets"]), result["missed"])
     if getattr(args, "json", False):
         print(json.dumps(result))
-        print(format_table(result), file=sys.stderr)
+        print(text, file=sys.stderr)
     else:
-        print(format_table(result))
-    return 0 if result["backends"][result["default"]]["meets_targets"] else 1
+        print(text)
+    return 0 if result["meets_targets"] else 1

@@ -1,11 +1,12 @@
 """The `botlab` command line.
 
     botlab sim [--world drive_maze] [--seed 1] [--out runs/sim] [--set robot.slip=0.1] [--json]
-    botlab bench sim [--duration 60] [--json]
+    botlab bench sim [--duration 60] [--target rtf_lidar=100] [--json]
     botlab check-backend [--backend sim] [--world empty]
 
-Exit status: 0 success, 1 the work failed (a drive timed out, a check did not pass), 2 bad
-usage or bad input. With `--json`, exactly one JSON object goes to stdout; human text to stderr.
+Exit status: 0 success, 1 the work failed (a drive timed out, a check did not pass, a bench
+missed a target it prints), 2 bad usage or bad input. With `--json`, exactly one JSON object
+goes to stdout; human text to stderr.
 """
 
 from __future__ import annotations
@@ -408,6 +409,18 @@ def cmd_check_backend(args) -> int:
 
 # --- botlab bench ------------------------------------------------------------------------------
 def cmd_bench(args) -> int:
+    """Run one bench; exit 1 when it misses a target it prints (the misses go to stderr too, so
+    `--json` runs say which), 0 when it meets them all, 2 for a bad `--target`."""
+    from .targets import TargetError, parse_overrides
+    try:
+        args.target_values = parse_overrides(getattr(args, "targets", None))
+        return _run_bench(args)
+    except TargetError as e:
+        raise UsageError(f"{args.target}: {e}") from None
+
+
+def _run_bench(args) -> int:
+    overrides = args.target_values
     if args.target == "compete":
         from .compete.commands import cmd_bench_compete
         return cmd_bench_compete(args)
@@ -422,13 +435,21 @@ def cmd_bench(args) -> int:
         return cmd_bench_viewer(args)
     if args.target == "replay":
         from .bench_replay import bench_replay
-        payload, human = bench_replay(args.data)
-        emit(args, payload, human)
-        return EXIT_OK if payload["meets_targets"] else EXIT_FAILED
-    from .bench import run_bench
-    payload, human = run_bench(args.target, args)
+        payload, human = bench_replay(args.data, targets=overrides)
+    else:
+        from .bench import run_bench
+        payload, human = run_bench(args.target, args, overrides)
+    return emit_bench(args, payload, human)
+
+
+def emit_bench(args, payload: dict, human: str) -> int:
+    """Print a bench's result (`emit`), the missed targets also on stderr with --json; its exit status."""
+    from .targets import exit_status
     emit(args, payload, human)
-    return EXIT_OK
+    if getattr(args, "json", False) and payload.get("missed"):
+        print(f"botlab bench {args.target}: targets missed:\n" + "\n".join(f"  - {m}" for m in payload["missed"]),
+              file=sys.stderr)
+    return exit_status(payload)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -555,7 +576,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_check_backend)
 
-    p = sub.add_parser("bench", help="benchmarks that print their figures (JSON with --json)")
+    p = sub.add_parser("bench", help="benchmarks that print their figures (JSON with --json); exit 1 when a target "
+                                     "is missed")
     p.add_argument("target", choices=["sim", "runner", "slam", "planning", "replay", "vision", "compete", "serial",
                                       "viewer"],
                    help="what to measure")
@@ -565,12 +587,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="bench vision: seed of the sweep")
     p.add_argument("--data", default=None, help="bench planning: folder of the course's A* grids (default "
                    "../shared/data/botlab/astar); bench replay: folder of LCM logs (default ../shared/data/lcm/real)")
-    p.add_argument("--duration", type=float, default=60.0, help="sim seconds per measurement (default 60)")
+    p.add_argument("--duration", type=float, default=60.0, help="sim seconds per measurement (default 60; bench "
+                   "runner: 60 s = 3000 ticks)")
     p.add_argument("--world", default="drive_maze", help="(bench compete: default maze:rows=2,cols=2)")
     p.add_argument("--episodes", type=int, default=100, help="bench compete: maze episodes per worker count (default 100)")
     p.add_argument("--workers", default="1,2", help="bench compete: worker counts to compare (default 1,2)")
     p.add_argument("--port", default=None, help="bench serial: a real robot's Pico port (default: the emulator; the wheels turn)")
     p.add_argument("--samples", type=int, default=20, help="bench serial: velocity commands timed (default 20)")
+    p.add_argument("--target", dest="targets", action="append", metavar="NAME=VALUE",
+                   help="replace a target's threshold (repeatable), e.g. --target overhead=1.5; an unknown NAME "
+                        "lists the bench's targets")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_bench)
 

@@ -4,12 +4,14 @@
                    [--cluster ADDRESS] [--sweep key=v1,v2,...] [--set key=value] [--out DIR]
                    [--traces failed|all|none] [--min-success RATE] [--json]
     botlab report DIR [DIR ...] [--out DIR] [--plots auto|matplotlib|svg] [--json]
-    botlab bench compete [--episodes 100] [--workers 1,2] [--world maze:rows=2,cols=2] [--json]
+    botlab bench compete [--episodes 100] [--workers 1,2] [--world maze:rows=2,cols=2] [--target speedup=1.8] [--json]
 
 Exit status of compete: 0 when every episode has a result (robots may have failed the event:
 that is a result), 1 when an episode could not run (ERROR) or the success rate is below
 `--min-success`, 2 on bad input (found before any episode starts), 130 when interrupted (every
-finished episode is kept; the same command resumes).
+finished episode is kept; the same command resumes). `bench compete` exits 1 when a target is
+missed: the speedup of the most workers over the fewest, and every episode's outcome the same
+under every worker count.
 """
 
 from __future__ import annotations
@@ -24,6 +26,15 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 DEFAULT_SEEDS = "1-10"
 BENCH_WORLD = "maze:rows=2,cols=2"
 BENCH_TARGET_SPEEDUP = 1.8
+
+
+def _bench_targets():
+    from ..targets import Target
+    return (Target("speedup", BENCH_TARGET_SPEEDUP, ">=", "x",
+                   "episodes per wall minute with the most workers / with the first count, worker start-up included"),
+            Target("outcome_differences", 0, "<=", "episodes",
+                   "episodes whose outcome differs between worker counts"))
+
 #: `bench compete` runs its episodes in this many rounds, the worker counts taking turns (1, 2
 #: then 2, 1: a steady drift of the host's speed falls on both alike). Each round ends with a
 #: tail in which a worker idles, so more rounds would cost the pool more than they balance.
@@ -226,8 +237,10 @@ def reference_scaling(n: int) -> dict:
 def cmd_bench_compete(args) -> int:
     """Throughput of the maze event with 1 worker, then 2 (or `--workers`), in the same run;
     their ratio, and whether every episode's outcome is the same under both."""
+    from ..targets import judge, report, resolve, verdict
     from .batch import PlanError, outcome, plan_batch, run_batch
     from .engines import LocalPool
+    wanted = resolve(_bench_targets(), getattr(args, "target_values", None))
     episodes = int(getattr(args, "episodes", None) or 100)
     counts = [int(v) for v in str(getattr(args, "workers", None) or "1,2").split(",")]
     world = args.world if getattr(args, "world", "drive_maze") not in (None, "drive_maze") else BENCH_WORLD
@@ -288,18 +301,22 @@ def cmd_bench_compete(args) -> int:
                                   if r["episode_cpu_mean_s"] else None)
     same = all(o == outcomes[0] for o in outcomes[1:])
     differences = []                         # the first few episodes whose outcome changed, and how
+    n_different = 0
     for n, other in zip(counts[1:], outcomes[1:]):
         for key, first in outcomes[0].items():
+            n_different += other.get(key) != first
             if other.get(key) != first and len(differences) < 5:
                 second = other.get(key) or {}
                 differences.append({"id": key, "seed": first.get("seed"), "workers": [counts[0], n],
                                     "fields": {f: [first.get(f), second.get(f)] for f in sorted(set(first) | set(second))
                                                if first.get(f) != second.get(f)}})
+    speedup = runs[-1]["speedup"] if len(runs) > 1 else None
+    figures = {"speedup": speedup, "outcome_differences": n_different}
+    missed = judge(wanted, figures)
     payload = {"bench": "compete", "event": "maze", "mission": "missions/maze_explore.yaml", "world": world,
                "episodes": episodes, "cores": os.cpu_count(), "runs": runs, "outcomes_identical": same,
-               "differences": differences,
-               "target_speedup": BENCH_TARGET_SPEEDUP,
-               "speedup": runs[-1]["speedup"] if len(runs) > 1 else None,
+               "differences": differences, **report(wanted, figures, missed),
+               "speedup": speedup,
                "reference": peer,
                "load_average_before": [round(v, 2) for v in load0], "load_average_after": [round(v, 2) for v in load1],
                "rounds": len(plans),
@@ -317,9 +334,12 @@ def cmd_bench_compete(args) -> int:
                      f"{peers[0]['speedup']:.2f}x, after {peers[-1]['speedup']:.2f}x): what these cores give "
                      "any CPU-bound Python")
     human.append(f"  per-episode outcomes identical across worker counts: {'yes' if same else 'NO'}; "
-                 f"target speedup >= {BENCH_TARGET_SPEEDUP}x")
+                 f"target speedup >= {wanted['speedup'].value:g}x")
+    human.append(verdict(wanted, missed))
     if args.json:
         print(json.dumps(payload, sort_keys=True))
+        if missed:
+            print("botlab bench compete: targets missed:\n" + "\n".join(f"  - {m}" for m in missed), file=sys.stderr)
     else:
         print("\n".join(human))
-    return EXIT_OK if same else EXIT_FAILED
+    return EXIT_FAILED if missed else EXIT_OK

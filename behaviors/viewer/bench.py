@@ -5,7 +5,8 @@ for `--duration` seconds of sim time, without a viewer and with `--view` and a c
 that takes every frame it is sent and fetches each new map and camera picture, as the page does.
 The runs alternate (`repeats` each, the fastest of each kind counts) so that a machine
 getting busier does not favour one side. Sim speed = sim seconds / wall seconds; the ratio is
-with / without; the target is an overhead (1 - ratio) under 10 %.
+with / without; the target (`overhead`) is an overhead (1 - ratio) under 10 %. The command exits
+1 when it is missed (`--target overhead=0.2` replaces the threshold).
 """
 
 from __future__ import annotations
@@ -17,7 +18,13 @@ import threading
 import time
 from pathlib import Path
 
+from behaviors.targets import Target, judge, report, resolve, verdict
+
 TARGET_OVERHEAD = 0.10
+TARGETS = (
+    Target("overhead", TARGET_OVERHEAD, "<", "",
+           "1 - sim speed with --view and a client / without, sim seconds per wall second, fastest run of each"),
+)
 DEFAULT_MISSION = Path(__file__).resolve().parents[2] / "missions" / "maze_explore.yaml"
 
 
@@ -74,10 +81,13 @@ class BenchClient:
                         self.pictures += 1
 
 
-def bench_viewer(mission_path: str | Path | None = None, duration: float = 60.0, repeats: int = 2) -> dict:
+def bench_viewer(mission_path: str | Path | None = None, duration: float = 60.0, repeats: int = 2,
+                 targets: dict | None = None) -> dict:
+    """Sim speed of the mission without and with the viewer; the figures and the judged target."""
     from behaviors.mission import load_mission
     from behaviors.runner import run_mission
     from .live import LiveViewer
+    wanted = resolve(TARGETS, targets)
 
     path = Path(mission_path) if mission_path else DEFAULT_MISSION
     mission = load_mission(path)
@@ -100,14 +110,15 @@ def bench_viewer(mission_path: str | Path | None = None, duration: float = 60.0,
     wall_view, sim_view = min(viewed)
     speed_plain, speed_view = sim_plain / wall_plain, sim_view / wall_view
     ratio = speed_view / speed_plain
+    figures = {"overhead": 1.0 - ratio}
+    missed = judge(wanted, figures)
     return {"mission": mission.name, "file": str(path), "sim_time_s": sim_plain, "repeats": repeats,
             "without_view": {"wall_s": round(wall_plain, 3), "sim_speed": round(speed_plain, 2),
                              "walls_s": [round(w, 3) for w, _ in plain]},
             "with_view": {"wall_s": round(wall_view, 3), "sim_speed": round(speed_view, 2),
                           "walls_s": [round(w, 3) for w, _ in viewed], **client_stats,
                           "frames_per_s": round(client_stats.get("frames_received", 0) / wall_view, 1)},
-            "ratio": round(ratio, 3), "overhead": round(1.0 - ratio, 3), "target_overhead": TARGET_OVERHEAD,
-            "meets_target": 1.0 - ratio < TARGET_OVERHEAD}
+            "ratio": round(ratio, 3), "overhead": round(1.0 - ratio, 3), **report(wanted, figures, missed)}
 
 
 def format_bench_viewer(r: dict) -> str:
@@ -118,19 +129,19 @@ def format_bench_viewer(r: dict) -> str:
             f"({b.get('frames_received', 0)} frames, {b['frames_per_s']}/s; {b.get('maps_fetched', 0)} maps, "
             f"{b.get('pictures_fetched', 0)} camera pictures; {b.get('bytes_received', 0) / 1e6:.2f} MB)\n"
             f"  ratio {r['ratio']:.3f}, overhead {100 * r['overhead']:.1f} % "
-            f"(target < {100 * r['target_overhead']:.0f} %: {'met' if r['meets_target'] else 'NOT met'})")
+            f"(target < {100 * r['targets']['overhead']:g} %: {'met' if r['meets_targets'] else 'NOT met'})\n"
+            + verdict(resolve(TARGETS, r["targets"]), r["missed"]))
 
 
 def cmd_bench_viewer(args) -> int:
-    from behaviors.cli import emit
+    from behaviors.cli import emit_bench
     from behaviors.mission import MissionError
     from .commands import usage_error
     path = Path(args.mission) if args.mission else DEFAULT_MISSION
     if not path.is_file():
         raise usage_error(f"{path}: no such mission file (bench viewer --mission FILE)")
     try:
-        result = bench_viewer(path, duration=args.duration)
+        result = bench_viewer(path, duration=args.duration, targets=getattr(args, "target_values", None))
     except MissionError as e:
         raise usage_error("\n".join(e.problems)) from None
-    emit(args, result, format_bench_viewer(result))
-    return 0
+    return emit_bench(args, result, format_bench_viewer(result))

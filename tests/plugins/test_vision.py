@@ -246,9 +246,17 @@ def test_bench_vision_smoke():
         assert f["frames"] == 4 and f["detection_rate"] == 1.0 and f["wrong_ids_total"] == 0
         assert f["position_error_m"]["at_0.5m"]["median"] < 0.01
         assert f["scenes"]["frames"] == 2 and f["clutter"]["images"] == 3
-    assert r["backends"]["apriltag"]["meets_targets"]
+    assert r["backends"]["apriltag"]["meets_targets"] and r["meets_targets"] and r["missed"] == []
     table = format_table(r)
     assert "apriltag" in table and "scenes" in table
+
+
+def test_bench_vision_names_the_target_its_default_backend_misses():
+    from behaviors.bench_vision import benchmark_vision
+    r = benchmark_vision(distances=(0.5,), angles=(0.0,), blurs=(0.0,), noises=(4.0,), scenes=0, clutter=0,
+                         backends=("apriltag",), reference=False, targets={"detection_rate_near": 1.01})
+    assert not r["meets_targets"] and r["targets"]["detection_rate_near"] == 1.01
+    assert r["missed"] == ["apriltag: detection_rate_near: 1, target >= 1.01 (tags detected within 1.5 m on the sweep)"]
 
 
 # --- the rescue pass: small blurred tilted tags, and nothing on clutter ------------------------

@@ -59,12 +59,18 @@ def test_a_bad_port_or_host_is_one_line_exit_2(recorded_run, capsys):
     assert err.startswith("botlab view: cannot serve on no.such.host.invalid:0")
 
 
-def test_bench_viewer_prints_both_speeds_and_their_ratio(tmp_path, capsys):
-    code, out, _ = botlab(capsys, "bench", "viewer", "--duration", "1", "--json")
+def test_bench_viewer_prints_both_speeds_and_their_ratio_and_gates_on_its_overhead(tmp_path, capsys):
+    # An overhead (1 - ratio) below 1 is met by any run (speeds are positive): exit 0 whatever
+    # this machine's speed; the figures are the bench's.
+    code, out, _ = botlab(capsys, "bench", "viewer", "--duration", "1", "--target", "overhead=1", "--json")
     assert code == 0
     r = json.loads(out)
     assert r["without_view"]["sim_speed"] > 0 and r["with_view"]["sim_speed"] > 0
     assert r["ratio"] == pytest.approx(r["with_view"]["sim_speed"] / r["without_view"]["sim_speed"], abs=0.01)
-    assert r["with_view"]["frames_received"] > 0 and r["target_overhead"] == 0.1
+    assert r["with_view"]["frames_received"] > 0 and r["targets"] == {"overhead": 1.0} and r["missed"] == []
+    # ... and one no run can meet: exit 1, naming it
+    code, out, err = botlab(capsys, "bench", "viewer", "--duration", "1", "--target", "overhead=-1", "--json")
+    assert code == 1 and json.loads(out)["missed"][0].startswith("overhead: ")
+    assert "targets missed:\n  - overhead: " in err
     code, _, err = botlab(capsys, "bench", "viewer", "--mission", str(tmp_path / "none.yaml"))
     assert code == 2 and "no such mission file" in err

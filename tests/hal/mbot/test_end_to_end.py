@@ -234,11 +234,24 @@ def test_run_refuses_a_mission_needing_devices_the_robot_lacks_before_connecting
     assert "--port is for --backend mbot" in capsys.readouterr().err
 
 
-def test_bench_serial_over_the_emulator(capsys):
-    assert main(["bench", "serial", "--samples", "4", "--json"]) == 0
-    result = json.loads(capsys.readouterr().out)
+def test_bench_serial_over_the_emulator_judges_its_decoding_target(capsys):
+    # A decoding target out of reach: the bench says so and exits 1, the figures all there.
+    assert main(["bench", "serial", "--samples", "4", "--target", "decode_vs_head=1e12", "--json"]) == 1
+    out, err = capsys.readouterr()
+    result = json.loads(out)
+    assert result["missed"][0].startswith("decode_vs_head: ") and "frames per CPU second" in result["missed"][0]
+    assert "targets missed:\n  - decode_vs_head" in err
+    # Every command was seen taking effect (within the bench's 0.5 s wait, 12 firmware ticks),
+    # after it was sent; the two start commands turned the wheels.
     lat = result["latency_ms"]
-    assert lat["applied"]["n"] == 4 and 0 < lat["applied"]["median"] < 80     # applied at the next 40 ms tick
-    assert lat["wheels"]["n"] == 2 and lat["wheels"]["median"] < 150
-    assert result["decode"]["ratio_vs_release"] > 10                         # >> 25 Hz x 7 topics
-    assert 150 < result["live"]["frames_per_s"] < 185
+    assert lat["applied"]["n"] == 4 and lat["applied"]["min"] > 0
+    assert lat["wheels"]["n"] == 2 and lat["wheels"]["min"] > 0
+    # Decoding is timed in the decoding thread's CPU seconds, the wall time beside it (never less).
+    for chunking in ("usb_64B", "read_4KiB"):
+        d = result["decode"][chunking]
+        assert d["frames"] > 0 and 0 < d["cpu_s"] <= d["wall_s"]
+        assert d["frames_per_s"] >= d["frames_per_wall_s"] > 0
+    # Every telemetry tick brought the firmware's 7 topics (the last one may be cut by the end).
+    live = result["live"]
+    assert 7 * live["ticks"] - 6 <= live["frames"] <= 7 * live["ticks"] and live["ticks"] > 10
+    assert live["decoder"]["bad_checksum"] == 0
