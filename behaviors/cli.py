@@ -176,14 +176,18 @@ def cmd_run(args) -> int:
         lines.append(f"  map: {100 * m['precision']:.1f} % of occupied cells within one cell of a wall, "
                      f"{100 * m['recall']:.1f} % of seen wall cells mapped")
     if "waypoints_reached" in summary:
-        lines.append(f"  {summary['waypoints_reached']} waypoints reached, worst true error "
-                     f"{summary.get('waypoint_true_error_max_m', float('nan')):.4f} m; path {summary['path_length_m']:.2f} m, "
+        worst = summary.get("waypoint_true_error_max_m")
+        lines.append(f"  {summary['waypoints_reached']} waypoints reached"
+                     + (f", worst true error {worst:.4f} m" if worst is not None else "")
+                     + f"; path {summary['path_length_m']:.2f} m, "
                      f"lower bound {summary['time_lower_bound_s']:.1f} s at the speed limit")
     for label, p in summary["poses"].items():
         if "error" in p:
             lines.append(f"  {label:12s} final error {p['error']:.4f} m, heading {p['heading_error']:.4f} rad")
     if exp is not None:
         lines.append("  expectations: " + ("all met" if exp["passed"] else "BROKEN\n    " + "\n    ".join(exp["failures"])))
+        if exp.get("not_judged"):
+            lines.append(f"  not judged ({exp['not_judged_why']}): " + "; ".join(map(str, exp["not_judged"])))
     lines.append(f"  wrote {out / 'summary.json'}" + (f" and {summary['picture']}" if summary.get("picture") else ""))
     emit(args, summary, "\n".join(lines))
     if viewer is not None and args.view_keep:
@@ -196,6 +200,9 @@ def cmd_run(args) -> int:
 
 
 def cmd_validate(args) -> int:
+    """Load each mission; with `--backend` (else each mission's `robot.backend`), also refuse what
+    that backend cannot give: expectations and nodes that need ground truth off the simulator."""
+    from .expect import has_ground_truth
     from .mission import MissionError, load_mission
     failed = 0
     results, warnings = {}, {}
@@ -205,9 +212,22 @@ def cmd_validate(args) -> int:
             results[path], warnings[path] = [], m.warnings
             for warning in m.warnings:
                 print(warning, file=sys.stderr)
+            backend = getattr(args, "backend", None) or m.robot.get("backend", "sim")
+            if not has_ground_truth(backend):
+                from .doctor import mission_requirements
+                truth = mission_requirements(m)["ground_truth"]
+                if truth:
+                    failed += 1
+                    results[path] = [f"{path}: {need}: needs ground truth, which the {backend} backend does not have"
+                                     + (" (move it under expect.ground_truth: judged in sim only)"
+                                        if need.startswith("expect.") else "") for need in truth]
+                    for line in results[path]:
+                        print(line, file=sys.stderr)
+                    continue
             n = len(m.warnings)
             print(f"{path}: ok ({sum(1 for _ in m.nodes())} nodes"
-                  + (f", {n} warning{'s' if n > 1 else ''})" if n else ")"), file=sys.stderr)
+                  + (f", {n} warning{'s' if n > 1 else ''})" if n else ")")
+                  + (f" for the {backend} backend" if getattr(args, "backend", None) else ""), file=sys.stderr)
         except MissionError as e:
             failed += 1
             results[path], warnings[path] = e.problems, e.warnings
@@ -494,6 +514,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("validate", help="check mission files; print every problem (exit 1 on any) and warning (exit 0)")
     p.add_argument("files", nargs="+")
     p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--backend", default=None, choices=hal.backend_names(),
+                   help="the backend to validate for (default: each mission's robot.backend): off the simulator, "
+                        "expectations and nodes needing ground truth are refused")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_validate)
 

@@ -66,8 +66,10 @@ class Check:
 # =========================================================================================
 
 def mission_requirements(mission, registry: Registry | None = None) -> dict:
-    """{device: [node paths]} for lidar, camera, forklift and ground_truth, and
-    {"places": {name: [node paths]}} for the named places its pose parameters use."""
+    """{device: [node paths]} for lidar, camera, forklift and ground_truth (the nodes, and the
+    expectations outside `expect.ground_truth` that need it), and {"places": {name: [node
+    paths]}} for the named places its pose parameters use."""
+    from .expect import truth_needs
     registry = registry or Registry.default()
     needs = {d: [] for d in DEVICES}
     places: dict[str, list[str]] = {}
@@ -90,6 +92,7 @@ def mission_requirements(mission, registry: Registry | None = None) -> dict:
                     if isinstance(v, str):
                         places.setdefault(v, []).append(node.path)
     needs = {d: sorted(set(paths)) for d, paths in needs.items()}
+    needs["ground_truth"] += truth_needs(mission.expect)
     needs["places"] = {k: sorted(set(v)) for k, v in places.items()}
     return needs
 
@@ -115,7 +118,10 @@ def unmet(needs: dict, available: dict, backend: str) -> list[str]:
         if needs.get(device) and not available.get(device):
             why = available.get(f"{device}_why")
             problems.append(f"{', '.join(needs[device])} need{'s' if len(needs[device]) == 1 else ''} "
-                            f"{what[device]}; the {backend} backend has none" + (f" ({why})" if why else ""))
+                            f"{what[device]}; the {backend} backend has none" + (f" ({why})" if why else "")
+                            + (" (expectations needing it go under expect.ground_truth: judged in sim only)"
+                               if device == "ground_truth" and any(n.startswith("expect.") for n in needs[device])
+                               else ""))
     known = available.get("places", set())
     for name, paths in needs.get("places", {}).items():
         if name not in known:

@@ -51,7 +51,7 @@ from .yamlsource import LocatedDict, LocatedList, Pos, YamlSourceError, load_loc
 TOP_KEYS = ("mission", "description", "robot", "parameters", "plugins", "include", "subtrees", "tree",
             "expect", "record")
 COMMON_NODE_KEYS = ("name", "remap")
-EXPECT_KEYS = ("status", "within", "final_pose_error", "pose_key", "max_collisions", "checks")
+EXPECT_KEYS = ("status", "within", "final_pose_error", "pose_key", "max_collisions", "checks", "ground_truth")
 RECORD_KEYS = ("poses", "keys")
 #: Keys the runner writes every tick (so reading them is never "read but never written").
 RUNNER_KEYS = ("/time", "/odometry", "/velocity", "/encoders", "/imu", "/scan", "/camera", "/forklift",
@@ -402,21 +402,42 @@ class Loader:
                 problems.add(expect.where(key), "expect", f"unknown key '{key}'{_suggest(key, EXPECT_KEYS)}")
         if "status" in expect and expect["status"] not in ("SUCCESS", "FAILURE"):
             problems.add(expect.where_value("status"), "expect.status", "must be SUCCESS or FAILURE")
+        self._expectations(expect, "expect", problems)
+        scoped = expect.get("ground_truth")
+        if scoped is not None:
+            from .expect import GROUND_TRUTH_KEYS
+            if not isinstance(scoped, LocatedDict):
+                problems.add(expect.where_value("ground_truth"), "expect.ground_truth",
+                             "expected a mapping of the expectations that need ground truth, e.g. "
+                             "{final_pose_error: 0.05, max_collisions: 0, checks: [...]}")
+            else:
+                for key in scoped:
+                    if key not in GROUND_TRUTH_KEYS:
+                        problems.add(scoped.where(key), "expect.ground_truth",
+                                     f"unknown key '{key}'{_suggest(key, GROUND_TRUTH_KEYS)} (only "
+                                     f"{', '.join(GROUND_TRUTH_KEYS)} go here)")
+                    elif key in expect and key != "checks":
+                        problems.add(scoped.where(key), f"expect.ground_truth.{key}",
+                                     f"also given at expect.{key}: keep one")
+                self._expectations(scoped, "expect.ground_truth", problems)
+        return _plain(expect)
+
+    def _expectations(self, expect, where: str, problems) -> None:
+        """The numbers and checks of an expect block (or of its ground_truth part)."""
         for key in ("within", "final_pose_error"):
             if key in expect and (isinstance(expect[key], bool) or not isinstance(expect[key], (int, float))
                                   or expect[key] <= 0):
-                problems.add(expect.where_value(key), f"expect.{key}", "must be a positive number")
+                problems.add(expect.where_value(key), f"{where}.{key}", "must be a positive number")
         if "checks" in expect:
             from .expect import parse_check
             checks = expect["checks"]
             if not isinstance(checks, list):
-                problems.add(expect.where_value("checks"), "expect.checks", "expected a list of expressions")
+                problems.add(expect.where_value("checks"), f"{where}.checks", "expected a list of expressions")
             else:
                 for i, check in enumerate(checks):
                     err = parse_check(check)
                     if err:
-                        problems.add(checks.where(i), f"expect.checks[{i}]", err)
-        return _plain(expect)
+                        problems.add(checks.where(i), f"{where}.checks[{i}]", err)
 
     def _record(self, doc, problems):
         record = doc.get("record") or {}

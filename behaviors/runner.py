@@ -39,7 +39,7 @@ from py_trees.common import Status
 import hal
 
 from .collisions import describe_stuck, with_leaves
-from .expect import evaluate
+from .expect import has_ground_truth, judge, truth_needs
 from .mission import Mission, build_tree
 from .nodes.base import Blackboard, Leaf, RunContext
 from .nodes.motion import MissionSetupError
@@ -180,6 +180,11 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
     trajectory: list = []          # t, estimate x y theta, truth x y theta (sim)
     recorder = None
     writes_pose = any(mission_node_writes(mission, registry, "/pose"))
+    if not has_ground_truth(backend) and truth_needs(mission.expect):
+        needs = truth_needs(mission.expect)
+        raise RunError(f"{mission.path}: cannot run on the {backend} backend (nothing moved): "
+                       f"{', '.join(needs)} need{'s' if len(needs) == 1 else ''} ground truth, which the {backend} "
+                       "backend does not have; move them under expect.ground_truth (judged in sim only)")
     try:
         robot = hal.connect(backend, **options)
     except hal.HalError as e:
@@ -194,7 +199,7 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
             tree.setup(timeout=15.0, context=ctx)
         except MissionSetupError as e:
             raise RunError(str(e)) from None
-        has_truth = backend == "sim"
+        has_truth = has_ground_truth(backend)
         if video and hasattr(robot.inner, "start_video"):
             robot.start_video(out / "run.avi", fps=10.0)
         if record:
@@ -333,23 +338,10 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
 
 
 def _expectations(expect: dict, summary: dict, has_truth: bool) -> dict:
-    """The expect block's failures. Without ground truth (a real robot) the expectations that
-    need it (final_pose_error, max_collisions, checks naming truth-only figures such as
-    `poses.X.error`) cannot be judged: they are listed under `skipped`, not failed."""
-    if has_truth:
-        return {"failures": evaluate(expect, summary)}
-    skipped = [key for key in ("final_pose_error", "max_collisions") if key in expect]
-    kept = {k: v for k, v in expect.items() if k not in skipped and k != "checks"}
-    checks = []
-    for check in expect.get("checks", []):
-        if any("cannot evaluate" in f for f in evaluate({"checks": [check]}, summary)):
-            skipped.append(check)
-        else:
-            checks.append(check)
-    if checks:
-        kept["checks"] = checks
-    return {"failures": evaluate(kept, summary), "skipped": skipped,
-            "skipped_why": f"no ground truth on the {summary['robot']['backend']} backend" if skipped else None}
+    """The expect block's failures (behaviors.expect.judge): every expectation is judged on every
+    backend, one that cannot be evaluated fails with the reason; without ground truth (a real
+    robot) the block's `ground_truth:` part is listed under `not_judged`."""
+    return judge(expect, summary, has_truth)
 
 
 def _trajectory_outputs(summary: dict, trajectory: list, out: Path) -> None:

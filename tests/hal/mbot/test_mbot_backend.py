@@ -337,6 +337,26 @@ def test_runner_ends_the_mission_cleanly_when_the_link_dies(emulated, tmp_path):
     assert (tmp_path / "run" / "summary.json").exists()
 
 
+def test_a_check_that_cannot_be_evaluated_fails_the_mission_on_the_robot_as_in_sim(emulated, tmp_path):
+    """A typo in a check (`link.telemetry_hzz`) fails the run with the reason; the expectations
+    under `ground_truth:` are not judged on the robot, and the summary says so."""
+    from behaviors.mission import load_mission
+    from behaviors.runner import run_mission
+    mission_file = tmp_path / "drive.yaml"
+    mission_file.write_text("mission: drive\nrobot: {backend: sim, world: empty}\n"
+                            "tree:\n  drive_to: {goal: [0.1, 0.0], max_speed: 0.2}\n"
+                            "expect:\n  status: SUCCESS\n  checks: ['link.telemetry_hz > 0', 'link.telemetry_hzz > 0']\n"
+                            "  ground_truth: {final_pose_error: 0.05}\n")
+    e = emulated()
+    summary = run_mission(load_mission(mission_file), tmp_path / "run", backend="mbot", view=False,
+                          robot_options={"port": e.pico.port, "lidar_port": False, "log": None}, timeout=30)
+    assert summary["status"] == "SUCCESS"
+    exp = summary["expectations"]
+    assert not exp["passed"] and exp["failures"] == [
+        "check 'link.telemetry_hzz > 0': cannot evaluate: no 'telemetry_hzz' in link"]
+    assert exp["not_judged"] == ["final_pose_error"] and "no ground truth on the mbot backend" in exp["not_judged_why"]
+
+
 def test_timesync_silence_trips_the_firmware_watchdog_after_one_second(emulated):
     e = emulated()
     robot = e.connect(wrapped=False, lidar_port=False)      # no host stall watchdog, no step(): only the firmware acts
