@@ -353,6 +353,15 @@ class PicoEmulator:
         self._tick()
         self._next_tick_us = self._virtual_us + PERIOD_US
 
+    def drain_input(self) -> None:
+        """Handle the bytes the host has written and the firmware has not read yet, at the
+        current Pico time (no tick runs): at shutdown, so that a report counts every command the
+        host sent before the emulator stopped. Not while the background thread runs."""
+        if self.running:
+            raise RuntimeError("drain_input() while the background thread runs")
+        if not self._closed:
+            self._receive()
+
     def close(self) -> None:
         """Stop and release the pty (safe to call twice)."""
         if self._closed:

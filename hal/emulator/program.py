@@ -113,11 +113,16 @@ def run(args) -> int:
                 failed = "the Pico emulator stopped"
                 break
     finally:
+        try:
+            pico.stop()
+            pico.drain_input()               # what the host wrote last (a stop) is in the report
+        except RuntimeError as e:
+            failed = f"{e}: {e.__cause__}"
         summary = report(pico, lidar, time.monotonic() - wall0)
         try:
             pico.close()
         except RuntimeError as e:
-            failed = f"{e}: {e.__cause__}"
+            failed = failed or f"{e}: {e.__cause__}"
         try:
             lidar.close()
         except RuntimeError as e:

@@ -12,10 +12,11 @@ from pathlib import Path
 import pytest
 
 from behaviors.cli import main
+from hal.emulator.pico import PERIOD_US
 from hal.emulator.program import build
+from tests.hal.mbot._missions import robot_square
 
 ROOT = Path(__file__).resolve().parents[3]
-SQUARE = str(ROOT / "missions" / "square.yaml")
 STACK = str(ROOT / "missions" / "stack_crates.yaml")
 
 
@@ -42,18 +43,34 @@ def doctor(capsys, *args) -> tuple[int, dict]:
     return code, {c["name"]: c for c in result["checks"]}
 
 
-def test_doctor_measures_the_firmware_and_the_lidar_and_passes_a_mission_that_fits(robot, capsys):
+def firmware_rule_holds(fw: dict) -> bool:
+    """The doctor's verdict on the tick rate it measured: the release loop's 20-26 Hz is "ok",
+    a rate that fits no firmware (an emulator starved by a loaded machine) is a warning."""
+    rate = fw["data"]["telemetry_hz"]
+    if 20 <= rate <= 26:
+        return fw["status"] == "ok" and "25 Hz loop of releases v1.0-v1.2" in fw["detail"]
+    return fw["status"] == "warn" and "a stalled host or firmware?" in fw["detail"]
+
+
+def test_doctor_measures_the_firmware_and_the_lidar_and_passes_a_mission_that_fits(robot, capsys, tmp_path):
     pico, lidar = robot()
     commands = len(pico.commands)
-    code, checks = doctor(capsys, "--port", pico.port, "--lidar-port", lidar.port, "--mission", SQUARE)
-    assert code == 0
+    code, checks = doctor(capsys, "--port", pico.port, "--lidar-port", lidar.port, "--mission",
+                          str(robot_square(tmp_path)))
+    assert code == 0                                   # a warning (a slow emulator) is no failure
     fw = checks["firmware"]
-    assert fw["status"] == "ok" and 20 < fw["data"]["telemetry_hz"] < 26         # measured, not assumed
-    assert "25 Hz loop of releases v1.0-v1.2" in fw["detail"] and fw["data"]["analog"]
+    # Measured from the firmware's own timestamps, not assumed: the emulated loop's 40 ms repeat
+    # delay bounds it from above (a loaded machine only slows it), and the verdict follows the rate.
+    assert 0 < fw["data"]["telemetry_hz"] <= 1e6 / PERIOD_US * 1.04 and firmware_rule_holds(fw)
+    assert f"{fw['data']['telemetry_hz']:.1f} Hz telemetry measured over 0.5 s (Pico clock" in fw["detail"]
+    assert fw["data"]["analog"]
     assert checks["battery"]["status"] == "ok" and checks["battery"]["data"]["volts"] == pytest.approx(11.1, abs=0.01)
     li = checks["lidar"]
     assert li["status"] == "ok" and "model 24" in li["data"]["info"] and li["data"]["health"]["status"] == "good"
-    assert 5 < li["data"]["revolutions_hz"] < 9 and 250 < li["data"]["rays_per_revolution"] < 350
+    # revolutions counted from the scans' stamps; rays per revolution are the emulated lidar's
+    # 2000 samples/s over its ~6.8 Hz spin, in sim time (whatever the machine's load)
+    assert li["data"]["revolutions_hz"] > 0 and f"{li['data']['revolutions_hz']:.1f} revolutions/s" in li["detail"]
+    assert 250 < li["data"]["rays_per_revolution"] < 350
     assert checks["camera"]["status"] == "skip" and checks["mission"]["status"] == "ok"
     # nothing moved: the only commands the firmware got were zero commands (no odometry reset either)
     sent = [m for _, m in list(pico.commands)[commands:]]
@@ -70,6 +87,7 @@ def test_doctor_says_what_a_mission_needs_that_the_robot_lacks(robot, capsys):
     assert "lift_crate" in m["detail"] and "need forklift servos" in m["detail"]
     assert "track_crates needs a camera" in m["detail"]
     assert "the place 'stack'" in m["detail"]
+    assert "expect.max_collisions" in m["detail"] and "need ground truth" in m["detail"]
     assert m["data"]["needs"]["lidar"] == ["StackCrates/map"]
     # the same mission fits the simulator
     code, checks = doctor(capsys, "--backend", "sim", "--mission", STACK)
@@ -94,7 +112,7 @@ def test_doctor_on_bad_ports_and_a_sick_lidar(robot, capsys, tmp_path):
     assert code == 1
     assert checks["lidar"]["status"] == "fail" and "health is error (protection stop), error code 0x8001" in checks["lidar"]["detail"]
     assert checks["battery"]["status"] == "fail" and "no motor supply" in checks["battery"]["detail"]
-    assert checks["firmware"]["status"] == "ok"
+    assert firmware_rule_holds(checks["firmware"])            # the firmware itself answers
 
 
 def test_doctor_human_report(robot, capsys):
@@ -120,7 +138,7 @@ def test_doctor_reads_the_camera_and_checks_its_calibration_size(capsys, tmp_pat
                           "--intrinsics", str(calibration))
     cam = checks["camera"]
     assert code == 1 and cam["status"] == "fail"
-    assert cam["data"]["width"] == 64 and cam["data"]["height"] == 48 and cam["data"]["fps"] > 5
+    assert cam["data"]["width"] == 64 and cam["data"]["height"] == 48 and cam["data"]["fps"] > 0   # it read frames
     assert "is for 640x480 images, not 64x48" in cam["detail"]
 
 

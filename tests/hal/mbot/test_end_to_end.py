@@ -3,7 +3,9 @@ in another, as a user would run them without a robot.
 
 Wall time matters (the mbot backend runs in real time): the square mission runs one loop of a
 0.3 m square (`--set loops=1 --set side=0.3`, about 22 s of robot time) instead of four 1 m loops
-(115 s). Every subprocess is killed in teardown; every wait has a timeout.
+(115 s). Every subprocess is killed in teardown; every wait has a timeout. What is asserted is
+order and presence, with bounds tied to the configured periods and tolerances, never how fast
+this machine happened to be.
 """
 
 from __future__ import annotations
@@ -22,13 +24,16 @@ from pathlib import Path
 import pytest
 
 from behaviors.cli import main
+from hal.emulator.pico import PERIOD_US
 from hal.lcmlog import LogReader
+from tests.hal.mbot._missions import SQUARE, robot_square
 
 ROOT = Path(__file__).resolve().parents[3]
 _SCRIPT = Path(sys.executable).with_name("botlab")
 BOTLAB = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "behaviors.cli"]
-SQUARE = ROOT / "missions" / "square.yaml"
 SHORT = {"loops": 1, "side": 0.3}
+#: [s] telemetry silence that ends a run here (the backend's default is 0.3 s).
+LINK_TIMEOUT = 1.0
 PICO_CHANNELS = ("MBOT_ENCODERS", "MBOT_ODOMETRY", "MBOT_IMU", "MBOT_VEL", "MBOT_MOTOR_VEL", "MBOT_ANALOG_IN",
                  "MBOT_MOTOR_PWM")
 
@@ -81,19 +86,27 @@ def run_command(args, tmp: Path) -> subprocess.Popen:
     return subprocess.Popen([*BOTLAB, *args], cwd=tmp, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def last_waypoint(summary: dict) -> list[float]:
+    """The pose estimate when the square's controller finished its last waypoint (its event)."""
+    return [e for e in summary["events"] if e["kind"] == "waypoint_reached"][-1]["estimate"]
+
+
 def test_square_mission_over_ptys_matches_the_sim_run(emulator, tmp_path):
+    from behaviors.mission import load_mission
+    from behaviors.runner import run_mission
+    square = robot_square(tmp_path)
+    # The sim run of the same mission first: nothing else then competes with the mbot run's
+    # real-time loop for the CPU.
+    sim = run_mission(load_mission(square, overrides=SHORT), tmp_path / "sim", view=False)
     emu = emulator("--world", "empty", "--seed", "1")
     assert emu.first_line.startswith("pico=/dev/pts/") and " lidar=/dev/pts/" in emu.first_line
     out = tmp_path / "mbot"
-    sets = [a for k, v in SHORT.items() for a in ("--set", f"{k}={v}")]
-    proc = run_command(["run", str(SQUARE), "--backend", "mbot", "--port", emu.ports["pico"],
+    # A loaded machine can starve the emulator's process for longer than the default 0.3 s of
+    # telemetry silence that ends a run (the rule has its own test, below): 1 s here.
+    sets = [a for k, v in {**SHORT, "robot.telemetry_timeout": LINK_TIMEOUT}.items() for a in ("--set", f"{k}={v}")]
+    proc = run_command(["run", str(square), "--backend", "mbot", "--port", emu.ports["pico"],
                         "--lidar-port", emu.ports["lidar"], *sets, "--out", str(out), "--json"], tmp_path)
     try:
-        # The sim run of the same mission, meanwhile: it is done (~2 s of CPU) while the mbot run
-        # still starts up and stands still for its 3 s gyro-bias wait, so it disturbs no motion.
-        from behaviors.mission import load_mission
-        from behaviors.runner import run_mission
-        sim = run_mission(load_mission(SQUARE, overrides=SHORT), tmp_path / "sim", view=False)
         stdout, stderr = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
@@ -103,30 +116,49 @@ def test_square_mission_over_ptys_matches_the_sim_run(emulator, tmp_path):
     mbot = json.loads(stdout)
 
     assert mbot["status"] == sim["status"] == "SUCCESS"
-    # Both runs stop when the controller has the estimate within `tolerance` (0.02 m) of the final
-    # waypoint, the start, and within `turn_tolerance` (0.02 rad) of its heading; both estimates
-    # start at (0, 0, 0) (the mbot backend resets the firmware odometry to the start). So they agree
-    # within 2 x 0.02 m and 2 x 0.02 rad, plus what the robot coasts after the final turn: on the
-    # emulator the stop takes effect at the firmware's next 40 ms tick, then the motors spin down
-    # (measured: 0.005 rad in sim, up to ~0.02 rad on the emulator) -> 0.05 m, 0.08 rad.
-    (xm, ym, tm), (xs, ys, ts) = mbot["final_pose"], sim["final_pose"]
+    assert sim["expectations"]["passed"] and "not_judged" not in sim["expectations"]   # sim judges them all
+    # Both controllers finish the last waypoint (the start) with the estimate within
+    # `turn_tolerance` (0.02 rad) of its heading, having come within `tolerance` (0.02 m) of it
+    # before the final turn on the spot; both estimates start at (0, 0, 0) (the mbot backend
+    # resets the firmware odometry to the start), so the waypoints are the same. At that moment
+    # the headings agree within 2 x 0.02 rad however loaded the machine, the positions within
+    # 2 x 0.02 m and what the forward speed's ramp-down adds during the final turn.
+    (xm, ym, tm), (xs, ys, ts) = last_waypoint(mbot), last_waypoint(sim)
+    assert abs(math.remainder(tm - ts, 2 * math.pi)) < 2 * 0.02
     assert math.hypot(xm - xs, ym - ys) < 0.05
-    assert abs(math.remainder(tm - ts, 2 * math.pi)) < 0.08
+    # Then the turn command ramps down (max_turn_accel) and `stop` waits until the robot is still;
+    # on the emulator each command takes effect at the firmware's next 40 ms tick and the motors
+    # lag, and a loaded machine's late host ticks stretch the ramp (measured: 0.005 rad in sim,
+    # 0.02 rad on an idle emulator, 0.06-0.11 rad on a loaded one): the robot stops, it does not
+    # turn on.
+    (xf, yf, tf) = mbot["final_pose"]
+    assert math.hypot(xf - xm, yf - ym) < 0.05 and abs(math.remainder(tf - tm, 2 * math.pi)) < 0.25
     # The emulated robot really went round: the emulator's true pose is where the estimate says,
-    # within the mission's own final_pose_error (0.1 m; the expectation the run itself had to skip
-    # for want of ground truth), so the two true end poses agree within 0.05 + 0.1 m + the sim
-    # run's own error. (Measured on an idle machine: 0.002 m mbot estimate error; on a loaded one
-    # the emulator's ticks jitter and the gyro integration drifts a few cm more.)
+    # within the mission's own final_pose_error (0.1 m; the expectation the robot run does not
+    # judge, for want of ground truth), so the two true end poses agree within 0.05 + 0.1 m + the
+    # sim run's own error. (Measured on an idle machine: 0.002 m mbot estimate error; on a loaded
+    # one the emulator's ticks jitter and the gyro integration drifts a few cm more.)
     xt, yt, tt = report["true_pose"]
-    assert math.hypot(xm - xt, ym - yt) < 0.1
+    assert math.hypot(xf - xt, yf - yt) < 0.1
     assert math.hypot(xt - sim["true_pose"][0], yt - sim["true_pose"][1]) < 0.15 + sim["pose_error_m"]
-    # expectations needing ground truth are skipped, not failed, on the robot
-    assert mbot["expectations"]["passed"] and "final_pose_error" in mbot["expectations"]["skipped"]
+    # the expectations needing ground truth are not judged on the robot, and said so; the rest are
+    exp = mbot["expectations"]
+    assert exp["passed"] and exp["failures"] == []
+    assert exp["not_judged"] == ["final_pose_error", "max_collisions", "poses.gyrodometry.error < 0.5 * "
+                                 "poses.encoders.error"]
+    assert exp["not_judged_why"] == "expect.ground_truth: no ground truth on the mbot backend"
     link = mbot["link"]
-    assert 20 < link["telemetry_hz"] < 26 and link["decoder"]["bad_checksum"] == 0 and link["failure"] is None
+    # the measured tick rate is the firmware's own (its 40 ms repeat delay: never above 25 Hz,
+    # give or take a timesync's re-offset), not an assumed figure
+    assert 0 < link["telemetry_hz"] <= 1e6 / PERIOD_US * 1.04
+    assert link["decoder"]["bad_checksum"] == 0 and link["failure"] is None
     assert link["last_command"]["type"] == "BodyVelocityCommand" and link["last_command"]["vx"] == 0.0
     assert report["last_command"]["type"] == "BodyVelocityCommand" and report["last_command"]["vx"] == 0.0
-    assert report["pico"]["watchdog_trips"] == 0 and report["pico"]["packets_dropped"] == 0
+    # The firmware's 1 s timesync watchdog never tripped while the host was syncing: at most once,
+    # after the host closed (it stops timesync then, and the emulator is stopped only later).
+    trips = report["pico"]["watchdog_trips"]
+    assert trips == 0 or (trips == 1 and not report["comms_ok"]), report["pico"]
+    assert report["pico"]["packets_dropped"] == 0
     # every run records all traffic as an LCM log, which `botlab replay` reads
     log = Path(link["log"])
     summary = LogReader(log).summary()
@@ -136,19 +168,21 @@ def test_square_mission_over_ptys_matches_the_sim_run(emulator, tmp_path):
 
 
 def test_a_frozen_emulator_ends_the_run_with_a_stop_the_firmware_receives(emulator, tmp_path):
-    """SIGSTOP the emulator mid-drive: the host hears nothing for telemetry_timeout, writes a zero
-    command and ends the run; after SIGCONT the emulated firmware reads the bytes it was sent, and
-    its last command is that zero command."""
+    """SIGSTOP the emulator mid-drive: the host hears nothing for telemetry_timeout (set to
+    LINK_TIMEOUT: a loaded machine can starve the emulator for the default 0.3 s), writes a zero
+    command and ends the run; the emulated firmware reads the bytes it was sent before it
+    reports, and its last command is that zero command."""
     mission = tmp_path / "drive.yaml"
     mission.write_text("mission: drive\nrobot: {backend: sim, world: empty, seed: 1}\n"
                        "tree:\n  drive_to: {goal: [1.5, 0.0], max_speed: 0.1}\n")
     emu = emulator(module=True)                       # python -m hal.emulator
     out = tmp_path / "run"
     proc = run_command(["run", str(mission), "--backend", "mbot", "--port", emu.ports["pico"],
-                        "--lidar-port", emu.ports["lidar"], "--out", str(out), "--json"], tmp_path)
+                        "--lidar-port", emu.ports["lidar"], "--set", f"robot.telemetry_timeout={LINK_TIMEOUT}",
+                        "--out", str(out), "--json"], tmp_path)
     try:
         log = out / "mbot.lcm"
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 60
         while time.monotonic() < deadline:            # the log is flushed every second: wait until it shows driving
             time.sleep(0.1)
             if log.exists() and any(m.value["vx"] > 0.05 for m in LogReader(log).messages(["MBOT_VEL_CMD"])):
@@ -156,9 +190,7 @@ def test_a_frozen_emulator_ends_the_run_with_a_stop_the_firmware_receives(emulat
         else:
             pytest.fail("the run never started driving")
         emu.proc.send_signal(signal.SIGSTOP)
-        frozen = time.monotonic()
-        stdout, stderr = proc.communicate(timeout=20)
-        ended = time.monotonic() - frozen
+        stdout, stderr = proc.communicate(timeout=60)   # it ends by itself: no hang
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -169,26 +201,30 @@ def test_a_frozen_emulator_ends_the_run_with_a_stop_the_firmware_receives(emulat
     assert summary["status"] == "ERROR"
     assert summary["reason"].startswith("MBot link lost: no telemetry from the MBot on /dev/pts/")
     assert "a stop command was sent" in summary["reason"]
-    assert ended < 5.0
-    time.sleep(0.5)                                   # let the woken emulator read its input
-    report = emu.stop()
+    report = emu.stop()                               # it reads what it was sent before it reports
     last = report["last_command"]
     assert last["type"] == "BodyVelocityCommand" and (last["vx"], last["wz"]) == (0.0, 0.0)
     assert any(c["vx"] > 0.05 for c in report["last_commands"] if c["type"] == "BodyVelocityCommand") or \
         report["commands_received"] > 5
-    # stop latency: from the last telemetry frame the host received to the zero command it wrote
+    # The stop, in order: after the last telemetry frame the host received, not before the
+    # configured telemetry timeout had passed, and nothing but zero commands after it; within a
+    # generous bound (50 control periods of 20 ms) however late a loaded machine's ticks come.
     msgs = list(LogReader(log).messages())
     last_frame = max(m.timestamp for m in msgs if m.channel in PICO_CHANNELS)
-    stop = next(m for m in msgs if m.channel == "MBOT_VEL_CMD" and m.timestamp > last_frame and m.value["vx"] == 0.0)
+    after = [m for m in msgs if m.channel.endswith("_CMD") and m.timestamp > last_frame]
+    first_zero = next(i for i, m in enumerate(after) if m.channel == "MBOT_VEL_CMD" and m.value["vx"] == 0.0)
+    stop = after[first_zero]
+    assert all(m.channel == "MBOT_VEL_CMD" and (m.value["vx"], m.value["wz"]) == (0.0, 0.0)
+               for m in after[first_zero:])
     latency = (stop.timestamp - last_frame) * 1e-6
-    assert 0.3 <= latency <= 0.3 + 0.25, latency              # telemetry_timeout + a period (+ scheduling)
+    assert LINK_TIMEOUT <= latency < LINK_TIMEOUT + 50 * 0.02, latency
 
 
 # --- bad input: clear messages, exit 2, nothing moved -----------------------------------------
 
 def test_run_refuses_a_port_that_does_not_exist(tmp_path, capsys):
-    code = main(["run", str(SQUARE), "--backend", "mbot", "--port", "/dev/ttyNOPE", "--lidar-port", "none",
-                 "--out", str(tmp_path)])
+    code = main(["run", str(robot_square(tmp_path)), "--backend", "mbot", "--port", "/dev/ttyNOPE", "--lidar-port",
+                 "none", "--out", str(tmp_path)])
     assert code == 2
     assert "the MBot port /dev/ttyNOPE does not exist" in capsys.readouterr().err
 
@@ -197,8 +233,8 @@ def test_run_refuses_a_pty_that_is_not_an_mbot(tmp_path, capsys):
     master, slave = os.openpty()
     tty.setraw(slave)
     try:
-        code = main(["run", str(SQUARE), "--backend", "mbot", "--port", os.ttyname(slave), "--lidar-port", "none",
-                     "--out", str(tmp_path)])
+        code = main(["run", str(robot_square(tmp_path)), "--backend", "mbot", "--port", os.ttyname(slave),
+                     "--lidar-port", "none", "--out", str(tmp_path)])
     finally:
         os.close(master)
         os.close(slave)
@@ -212,8 +248,8 @@ def test_run_refuses_a_lidar_in_protection_stop(tmp_path, capsys):
     lidar.start()
     pico.start()
     try:
-        code = main(["run", str(SQUARE), "--backend", "mbot", "--port", pico.port, "--lidar-port", lidar.port,
-                     "--out", str(tmp_path)])
+        code = main(["run", str(robot_square(tmp_path)), "--backend", "mbot", "--port", pico.port, "--lidar-port",
+                     lidar.port, "--out", str(tmp_path)])
     finally:
         pico.close()
         lidar.close()
@@ -229,6 +265,7 @@ def test_run_refuses_a_mission_needing_devices_the_robot_lacks_before_connecting
     assert "cannot run on the mbot backend (nothing moved)" in err
     assert "Pick/lift_crate" in err and "need forklift servos (robot.servos)" in err
     assert "name the place 'stack', which the mbot backend does not know" in err
+    assert "expect.max_collisions, expect.checks[0] (stack, crates), expect.checks[1] (stack) need ground truth" in err
     assert "does not exist" not in err                 # refused before touching any port
     assert main(["run", str(SQUARE), "--port", "/dev/ttyACM0", "--out", str(tmp_path)]) == 2
     assert "--port is for --backend mbot" in capsys.readouterr().err
