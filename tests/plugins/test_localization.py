@@ -378,12 +378,34 @@ def test_the_field_window_scores_as_the_whole_map_would(arena):
     assert np.allclose(f.lookup(xy, "bilinear"), want, atol=1e-5)
 
 
-def test_benchmark_rows():
-    rows = benchmark_filter(counts=(100, 1000), repeats=2)
-    print("\n" + format_benchmark(rows))
-    assert [r["particles"] for r in rows] == [100, 1000]
-    assert rows[1]["report_ms"] == 142.9 and rows[0]["beams"] == 300
-    assert all(r["ms"] > 0 and r["ms_stride7"] > 0 for r in rows)
+class StepTimer:
+    """An injected timer [s] whose every reading is `step` later than the last: each timed call
+    lasts exactly one step."""
+
+    def __init__(self, step: float):
+        self.now, self.step = 0.0, step
+
+    def __call__(self) -> float:
+        self.now += self.step
+        return self.now
+
+
+def test_benchmark_rows_put_each_timed_update_beside_report_table_iv():
+    # The timer is injected (4 ms a call), so the figures are what the rows make of the times they
+    # took: medians, minimums, the beam rate, the ratio to the report; how fast this machine is,
+    # is `botlab bench slam`'s.
+    rows = benchmark_filter(counts=(100, 1000, 2000), repeats=3, timer=StepTimer(0.004))
+    assert [r["particles"] for r in rows] == [100, 1000, 2000]
+    for r in rows:
+        assert r["beams"] == 300 and r["stride"] == 1
+        for key in ("ms", "ms_min", "ms_stride7", "ms_stride7_min", "numpy_ms"):
+            assert r[key] == pytest.approx(4.0), key
+        assert r["beam_evals_per_us"] == pytest.approx(r["particles"] * 300 / 4000.0)
+    assert [r["report_ms"] for r in rows] == [11.7, 142.9, None]      # Table IV has 100, 500, 1000
+    table = format_benchmark(rows)
+    lines = table.splitlines()
+    assert lines[2].split()[-1] == f"{11.7 / 4.0:.0f}x" and lines[3].split()[-1] == f"{142.9 / 4.0:.0f}x"
+    assert lines[4].split()[-2:] == ["4.0", "-"]                       # no report figure for 2000
 
 
 def test_update_skips_small_motion_predict_and_posterior(arena):

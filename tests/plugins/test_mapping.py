@@ -349,9 +349,14 @@ def test_box_room_map_matches_the_true_walls():
     assert not g.cells[outside].any()
 
 
-def test_benchmark_reports_scans_per_second():
-    result = benchmark_mapper(n_scans=20)
-    assert result["scans_per_second"] > 0 and result["rays_per_scan"] == 300
+def test_benchmark_reports_scans_per_second_of_its_clock():
+    # The clock is injected: 20 scans between two readings 0.02 s apart are 1000 scans per
+    # second and 1000 us each, exactly (how fast this machine is, is `botlab bench slam`'s).
+    readings = iter([10.0, 10.02])
+    result = benchmark_mapper(n_scans=20, clock=lambda: next(readings))
+    assert result["scans_per_second"] == pytest.approx(1000.0) and result["us_per_scan"] == pytest.approx(1000.0)
+    assert result["ratio_to_target"] == pytest.approx(1000.0 / result["target_scans_per_second"])
+    assert result["rays_per_scan"] == 300 and result["n_scans"] == 20
     assert result["grid"] == [800, 800] and result["cells_per_scan"] > 1000
 
 

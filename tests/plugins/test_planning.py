@@ -368,16 +368,32 @@ def test_path_is_valid_is_the_course_rule():
 
 # ---------------------------------------------------------------- the course's astar_test
 
-def test_course_astar_tests_pass_within_5_ms():
+class StepClock:
+    """An injected clock [ns] that advances `step_ns` at every reading: each timed call then
+    lasts exactly one step, however busy the machine."""
+
+    def __init__(self, step_ns: int):
+        self.now, self.step_ns = 0, step_ns
+
+    def __call__(self) -> int:
+        self.now += self.step_ns
+        return self.now
+
+
+def test_course_astar_tests_pass_and_every_plan_is_timed():
+    # How fast they are (each under 5 ms) is `botlab bench planning`'s target `course_ms`; here
+    # the clock is injected, so the times are the clock's and the buckets can be counted.
     directory = shared_file("botlab/astar/narrow.map").parent
-    result = run_astar_test(directory, robot_radius=0.1, repeats=2)
+    result = run_astar_test(directory, robot_radius=0.1, repeats=2, clock=StepClock(1500))
     names = [t["name"] for t in result["tests"]]
     assert names == ["empty", "filled", "narrow", "wide", "convex", "maze"]
     assert result["passed"], format_astar_test(result)
     assert result["problems"] == 27 and result["correct"] == 27
     for t in result["tests"]:
-        for prob in t["problems"]:
-            assert max(prob["times_us"]) < 5000.0, (t["name"], prob)
+        assert all(prob["times_us"] == [1.5, 1.5] for prob in t["problems"]), t["name"]
+        found = sum(2 for prob in t["problems"] if prob["found"])
+        assert (t["success_us"] or {"count": 0})["count"] == found
+        assert (t["fail_us"] or {"count": 0})["count"] == 2 * len(t["problems"]) - found
     narrow = result["tests"][2]["problems"]
     assert narrow[2]["reason"] == UNREACHABLE and narrow[2]["expanded"] == 0
     assert result["tests"][1]["success_us"] is None                      # filled: nothing found
