@@ -115,11 +115,15 @@ def test_a_batch_killed_half_way_resumes_to_the_same_results(reference, tmp_path
             break
         time.sleep(0.05)
     assert proc.poll() is None, "the batch finished before it could be killed"
+    # Frozen at once (SIGSTOP: it writes nothing more, however slow this test's next steps on a
+    # loaded machine), then killed: the table holds what it held when the test looked.
+    os.kill(proc.pid, signal.SIGSTOP)
     workers = _children(proc.pid)
+    kept = table.read_bytes().count(b"\n")
     os.kill(proc.pid, signal.SIGKILL)                     # the parent only
     proc.wait()
-    kept = table.read_bytes().count(b"\n")
-    assert 3 <= kept < 8
+    assert table.read_bytes().count(b"\n") == kept
+    assert 3 <= kept < 8                                  # some episodes of the 8 (2 seeds x 4 points), not all
     deadline = time.monotonic() + 20                      # its workers die with it (PR_SET_PDEATHSIG)
     while any(_alive(w) for w in workers) and time.monotonic() < deadline:
         time.sleep(0.1)

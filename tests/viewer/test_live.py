@@ -151,23 +151,30 @@ def test_a_page_that_never_reads_is_skipped_not_waited_for(mission, tmp_path):
 
 
 def test_a_slow_page_gets_the_newest_frame_and_skips_the_rest():
-    from behaviors.viewer.server import ViewerServer
+    """The tick loop never waits for a page: the page here holds its first acknowledgement until
+    all 200 frames are published; then it is sent the newest and never the ones in between
+    (at most ACK_WINDOW unacknowledged frames, then the newest)."""
+    from behaviors.viewer.server import ACK_WINDOW, ViewerServer
 
     class Source:
         def info(self):
             return {"mode": "live", "tree": []}
 
+    release, acked = threading.Event(), []
+
     async def slow_page(url, got):
         async with aiohttp.ClientSession() as session:
             async with session.ws_connect(url.replace("http", "ws", 1) + "ws?ack=1") as ws:
                 while True:
-                    msg = json.loads((await ws.receive(timeout=10)).data)
+                    msg = json.loads((await ws.receive(timeout=30)).data)
                     if msg["type"] == "frame":
                         got.append(msg["tick"])
                         if msg["tick"] == 199:
                             return
-                        await asyncio.sleep(0.05)           # a page that draws slowly ...
+                        while not release.is_set():          # a page that draws very slowly ...
+                            await asyncio.sleep(0.01)
                         await ws.send_str(json.dumps({"ack": msg["tick"]}))     # ... then says so
+                        acked.append(msg["tick"])
 
     with ViewerServer(port=0).start(Source()) as server:
         got = []
@@ -175,12 +182,13 @@ def test_a_slow_page_gets_the_newest_frame_and_skips_the_rest():
         page.start()
         wait_for(lambda: server.watchers == 1, what="the page")
         for tick in range(200):                             # the tick loop: never waits
-            t0 = time.perf_counter()
             server.publish({"tick": tick, "t": tick * 0.02, "big": "x" * 20000})
-            assert time.perf_counter() - t0 < 0.05
             time.sleep(0.002)
-        page.join(timeout=20)
-    assert got[-1] == 199 and len(got) < 100 and got == sorted(got)
+        assert server.frames_published == 200 and acked == []   # all handed over, none acknowledged
+        release.set()
+        page.join(timeout=30)
+    assert not page.is_alive() and got[-1] == 199 and got == sorted(got)
+    assert len(got) <= ACK_WINDOW + 1
 
 
 def test_pause_holds_sim_time_step_moves_one_tick_resume_runs_on(mission, tmp_path):
