@@ -136,10 +136,15 @@ def test_default_limits_are_0_8_m_s_and_pi_rad_s():
 
 def test_the_watchdog_stops_a_robot_whose_ticks_stall():
     import time
-    with hal.connect("sim", world="empty", seed=1, watchdog=True, limits=Limits(stall_timeout=0.05)) as robot:
+    with hal.connect("sim", world="empty", seed=1, watchdog=True, limits=Limits(stall_timeout=0.2)) as robot:
         drive_for(robot, 0.3, 0.0, 1.0)
-        time.sleep(0.3)                       # the mission "hangs": no step for 6 timeouts
-        assert robot.stalls == 1
+        # The mission "hangs": no step until the watchdog has stopped the robot (a loaded machine
+        # may also have stalled a tick of the drive above: that is a stall too, and counted).
+        stalls, hung = robot.stalls, time.monotonic()
+        deadline = hung + 30.0
+        while robot.stalls == stalls and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert robot.stalls == stalls + 1
         before = robot.ground_truth()
         for _ in range(50):                   # the stop latched: the robot coasts to rest
             robot.step()

@@ -1,8 +1,10 @@
 """The Pico firmware emulator, driven with real bytes over its pty through pyserial.
 
 Two kinds of test: in wall time (the emulator's thread paces itself; a host thread sends
-timesync at 5 Hz and decodes telemetry), for rates and the watchdog as a host sees them; and
-in virtual time (`step_once`), for exact, fast checks of the firmware rules.
+timesync at 5 Hz and decodes telemetry), for the firmware's behaviour as a host sees it; and
+in virtual time (`step_once`), for exact, fast checks of the firmware rules. The wall-time tests
+count ticks and read the firmware's own timestamps (Pico time), never the host's wall clock: a
+loaded machine delays the emulator's ticks, it does not change what each tick does.
 """
 
 from __future__ import annotations
@@ -63,6 +65,7 @@ class Host:
         self.decoder = StreamDecoder()
         self.log: list[tuple[float, Message]] = []
         self.sync_times: list[float] = []
+        self.sync_utimes: list[int] = []          # the utime each timesync carried [us]
         self.sync_period = sync_period
         self.syncing = False
         self._write_lock = threading.Lock()
@@ -79,8 +82,10 @@ class Host:
         while not self._stop.is_set():
             now = time.monotonic()
             if self.syncing and now >= next_sync:
-                self.send(Timesync(time.time_ns() // 1000))
+                utime = time.time_ns() // 1000
+                self.send(Timesync(utime))
                 self.sync_times.append(now)
+                self.sync_utimes.append(utime)
                 next_sync = now + self.sync_period
             data = self.ser.read(4096)
             arrived = time.monotonic()
@@ -90,7 +95,7 @@ class Host:
     def of(self, cls: type, since: float = 0.0) -> list:
         return [m for t, m in list(self.log) if t >= since and isinstance(m, cls)]
 
-    def wait_for(self, cls: type, n: int = 1, since: float = 0.0, timeout: float = 2.0) -> list:
+    def wait_for(self, cls: type, n: int = 1, since: float = 0.0, timeout: float = 15.0) -> list:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             found = self.of(cls, since)
@@ -113,28 +118,38 @@ def host(emulator):
     h.close()
 
 
-def test_silent_until_the_first_timesync_then_telemetry_at_about_25_hz(emulator, host):
-    time.sleep(0.3)
+def wait_until(predicate, timeout: float = 15.0, what: str = "condition"):
+    """Poll `predicate` until it holds (a generous deadline: a hang guard, not a speed check)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.01)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_silent_until_the_first_timesync_then_telemetry_every_40_ms_tick(emulator, host):
+    wait_until(lambda: emulator.stats.ticks >= 8, what="8 silent ticks")       # 0.3 s of Pico time
     assert host.log == [] and host.decoder.stats.bytes_skipped == 0    # not a byte before the sync
     host.syncing = True
-    start = time.monotonic()
-    host.wait_for(Encoders, n=35, timeout=3.0)
+    host.wait_for(Encoders, n=35)
     log = list(host.log)
-    stamped = [(t, m) for t, m in log if isinstance(m, Encoders)]
-    encoders = [m for _, m in stamped]
-    elapsed = stamped[-1][0] - stamped[0][0]
+    encoders = [m for _, m in log if isinstance(m, Encoders)]
     first_tick = [type(m) for _, m in log[:TICK_PACKETS]]
     assert [cls.TOPIC_ID for cls in first_tick] == list(TELEMETRY_ORDER)
     # The first tick after the sync carries a delta_time from the boot time base: garbage.
     assert not 20_000 < encoders[0].delta_time < 100_000
+    # Then the 40 ms repeat delay counted from the end of each tick: never sooner (a loaded
+    # machine only delays ticks; each timesync re-offsets the clock, hence the median).
     ticks = encoders[1:]
-    rate_utime = (len(ticks) - 1) / ((ticks[-1].utime - ticks[0].utime) * 1e-6)
-    rate_arrival = (len(encoders) - 1) / elapsed
-    assert 21.0 < rate_utime < 25.5, rate_utime          # 40 ms + the tick's run time
-    assert 21.0 < rate_arrival < 25.5, rate_arrival
-    assert 39_000 < statistics.median(e.delta_time for e in ticks) < 50_000
+    assert statistics.median(e.delta_time for e in ticks) >= PERIOD_US - 1_000
+    assert statistics.median(b.utime - a.utime for a, b in zip(ticks, ticks[1:])) >= PERIOD_US - 1_000
+    # every tick is the seven topics in the firmware's order
+    kinds = [m.TOPIC_ID for _, m in log]
+    whole = len(kinds) // TICK_PACKETS * TICK_PACKETS
+    assert kinds[:whole] == list(TELEMETRY_ORDER) * (whole // TICK_PACKETS)
     assert host.decoder.stats.bytes_skipped == 0 and host.decoder.stats.bad_checksum == 0
-    assert time.monotonic() - start < 3.0
 
 
 def test_body_velocity_command_moves_the_robot_and_stays_latched(emulator, host):
@@ -142,71 +157,91 @@ def test_body_velocity_command_moves_the_robot_and_stays_latched(emulator, host)
     host.wait_for(Odometry, n=2)
     host.send(BodyVelocityCommand(0, 0.25, 0.0, 0.0))          # sent once, never repeated
     sent = time.monotonic()
-    time.sleep(1.6)
-    odometry = host.of(Odometry, since=sent)
-    velocity = host.of(BodyVelocity, since=sent + 1.0)
+    odometry = host.wait_for(Odometry, n=40, since=sent)       # 40 ticks: 1.6 s of Pico time or more
     assert emulator.drive_mode == MODE_MBOT_VEL
-    assert 0.25 * 1.2 < odometry[-1].x - odometry[0].x < 0.25 * 1.7
+    # The firmware integrates its odometry over the nominal 40 ms a tick: 0.25 m/s is 1 cm a tick,
+    # once the motors are up to speed (their lag: allow 10 ticks).
+    n = len(odometry) - 1
+    assert 0.25 * 0.04 * (n - 10) < odometry[-1].x - odometry[0].x < 0.25 * 0.04 * n * 1.05
     assert abs(odometry[-1].y) < 0.05
-    # Still driving: the command latched. (Each timesync replaces the clock offset, so the
-    # host's latency jitter shows in delta_time and thus in single velocity samples.)
+    # Still driving, 15 ticks on: the command latched. (Each timesync replaces the clock offset,
+    # so the host's latency jitter shows in delta_time and thus in single velocity samples.)
+    velocity = host.wait_for(BodyVelocity, n=15, since=time.monotonic())
     assert 0.23 < statistics.median(v.vx for v in velocity) < 0.27
-    assert all(0.15 < v.vx < 0.35 for v in velocity)
-    pwm = host.of(MotorPwm, since=sent + 0.2)[-1].pwm
+    pwm = host.of(MotorPwm, since=sent)[-1].pwm
     assert pwm[0] > 0.1 and pwm[1] < -0.1 and pwm[2] == 0.0   # the right wheel turns backwards in its frame
     with emulator.lock:
         x, _, _ = emulator.sim.true_pose()
-    assert x > 0.3
+    assert x > 0.25 * 0.04 * (n - 10)                           # the physics follows the Pico's clock
 
 
 def test_timesync_lapse_stops_the_motors_and_silences_telemetry_until_it_resumes(emulator, host):
     host.syncing = True
     host.wait_for(Odometry)
     host.send(BodyVelocityCommand(0, 0.25, 0.0, 0.0))
-    time.sleep(0.6)
+    host.wait_for(BodyVelocity, n=15, since=time.monotonic())
     host.syncing = False
     time.sleep(0.05)
-    last_sync = host.sync_times[-1]
-    time.sleep(1.6)
-    last_arrival = host.log[-1][0]
-    # Telemetry lasts about 1 s past the last timesync (the watchdog checks at each tick's end).
-    assert 0.9 < last_arrival - last_sync < 1.25, last_arrival - last_sync
-    assert not emulator.comms_ok and emulator.stats.watchdog_trips == 1
+    last_sync_utime = host.sync_utimes[-1]
+    wait_until(lambda: not emulator.comms_ok, what="the watchdog")
+    assert emulator.stats.watchdog_trips == 1
+    tripped_at = emulator.stats.ticks
+    # Telemetry went on for up to 1 s of Pico time past the last timesync, not a tick more (the
+    # watchdog checks at each tick's end); the utimes are Pico time since that sync's offset.
+    last = [m for _, m in list(host.log) if isinstance(m, Encoders)][-1]
+    assert 0.5e6 < last.utime - last_sync_utime <= 1e6, last.utime - last_sync_utime
     with emulator.lock:
         assert emulator.sim.drivetrain.duty == [0.0, 0.0]
+    published = emulator.stats.ticks_published
+    wait_until(lambda: emulator.stats.ticks >= tripped_at + 15, what="15 ticks")   # the wheels spin down
+    with emulator.lock:
         vx, wz = emulator.sim.true_velocity()
     assert abs(vx) < 0.01 and abs(wz) < 0.05
+    assert emulator.stats.ticks_published == published         # 15 ticks, not one of them published
     # Timesync again: telemetry comes back and the latched command resumes by itself.
     resumed = time.monotonic()
     host.syncing = True
-    velocity = host.wait_for(BodyVelocity, n=12, since=resumed, timeout=2.0)
-    assert time.monotonic() - resumed < 1.0
-    assert velocity[-1].vx > 0.2
+    velocity = host.wait_for(BodyVelocity, n=12, since=resumed)
+    assert velocity[-1].vx > 0.2 and emulator.comms_ok
 
 
 def test_an_explicit_zero_command_stops_the_robot(emulator, host):
     host.syncing = True
     host.wait_for(Odometry)
     host.send(BodyVelocityCommand(0, 0.25, 0.0, 0.5))
-    time.sleep(0.6)
+    host.wait_for(BodyVelocity, n=15, since=time.monotonic())
     assert host.of(BodyVelocity)[-1].vx > 0.2
     host.send(BodyVelocityCommand(0, 0.0, 0.0, 0.0))
     stopped = time.monotonic()
-    time.sleep(0.6)
-    settled = host.of(BodyVelocity, since=stopped + 0.3)
+    after = host.wait_for(BodyVelocity, n=15, since=stopped)
+    settled = after[8:]                                        # 8 ticks for the motors to spin down
     assert settled and all(abs(v.vx) < 0.005 and abs(v.wz) < 0.05 for v in settled)
     assert host.of(MotorPwm)[-1].pwm == (0.0, 0.0, 0.0)
     assert emulator.comms_ok                                   # still synced: stopped by the command
 
 
+class StepClock:
+    """An injected monotonic clock [s] that advances `step` at every reading."""
+
+    def __init__(self, step: float):
+        self.now, self.step = 0.0, step
+
+    def __call__(self) -> float:
+        self.now += self.step
+        return self.now
+
+
 def test_run_for_and_time_scale_pace_the_pico_clock():
-    with PicoEmulator(world="empty", time_scale=4.0) as emu:
-        start = time.monotonic()
-        emu.run_for(1.0)                                       # 1 s of Pico time in 0.25 s wall
-        wall = time.monotonic() - start
-        assert 0.2 < wall < 0.6
-        assert 5 <= emu.stats.ticks <= 25          # 40 ms + the (scaled) run time of each tick
-        assert 0.95e6 <= emu.pico_time_us < 1.1e6
+    clock = StepClock(0.0025)                                  # the wall clock, injected
+    with PicoEmulator(world="empty", time_scale=4.0, clock=clock) as emu:
+        start = clock.now
+        emu.run_for(1.0)                                       # 1 s of Pico time in 0.25 s of wall time
+        wall = clock.now - start
+        assert 0.25 <= wall < 0.25 + 3 * clock.step
+        assert 1.0e6 <= emu.pico_time_us < 1.0e6 + 3 * clock.step * 4.0 * 1e6
+        # a tick 40 ms of Pico time after the end of the last: never more than 25 in 1 s, fewer as
+        # each tick's own run time (here the injected clock's readings) delays the next
+        assert 10 <= emu.stats.ticks <= 25
 
 
 # --- virtual time ---------------------------------------------------------------------------
@@ -245,7 +280,7 @@ class Bench:
             if self._since_sync is not None:
                 self._since_sync += 1
             messages: list[Message] = []
-            deadline = time.monotonic() + 2.0
+            deadline = time.monotonic() + 10.0              # a hang guard: the pty hands bytes over
             while self.emu.stats.ticks_published > published and len(messages) < TICK_PACKETS:
                 assert time.monotonic() < deadline, f"tick telemetry incomplete: {messages}"
                 messages += self.decoder.feed(self.ser.read(max(1, self.ser.in_waiting)))

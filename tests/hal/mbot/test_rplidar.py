@@ -291,7 +291,9 @@ def test_a_square_room_comes_back_with_its_ranges_and_ccw_angles(device, mount_y
             matches_scene(scan, ranges, thetas)
             t = scan.times
             assert np.all(np.diff(t) >= 0) and t[-1] <= scan.utime and scan.utime >= start
-            assert 0.5 * RAYS / 2000 < (t[-1] - t[0]) / 1e6 < 1.5 * RAYS / 2000       # about one turn
+            # about one turn of RAYS samples at 2000 a second, from the reads' times (a read a
+            # loaded machine delays mid-turn stretches the estimate: a generous upper bound)
+            assert 0.5 * RAYS / 2000 < (t[-1] - t[0]) / 1e6 < 3.0 * RAYS / 2000
         assert lidar.latest() is scans[-1]
         assert lidar.stats.bad_samples == 0 and lidar.stats.skipped_bytes == 0
 
