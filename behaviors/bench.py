@@ -17,7 +17,8 @@ tree in bare py_trees, the same sim stepping in both.
 mapper's scans per wall second.
 
 `bench planning`: A* against networkx and pyastar2d on the same problems (their path costs must
-agree), and the course's astar_test: every problem correct, each planned within 5 ms.
+agree), and the course's astar_test: every problem correct, each planned within 5 ms; beside
+them (figures only) `find_frontiers` on the course grid.
 """
 
 from __future__ import annotations
@@ -213,6 +214,51 @@ PLANNING_TARGETS = (
 )
 
 
+def _frontier_grids() -> tuple:
+    """The course grid (800 x 800 cells of 0.025 m, origin (-10, -10) m) two ways: a maze-sized
+    known area (3 x 3 m, a serpentine of 0.6 m corridors, 2 doors), and the worst case: free
+    space over the whole grid, half of it known, with 300 scattered wall stubs (seed 1)."""
+    free, wall = -60, 90                                  # log-odds of a free and a wall cell
+    maze = np.zeros((800, 800), np.int8)
+    maze[400:520, 400:520] = wall
+    maze[401:519, 401:519] = free
+    for i, r in enumerate(range(424, 520, 24)):
+        if i % 2 == 0:
+            maze[r, 401:490] = wall
+        else:
+            maze[r, 430:519] = wall
+    maze[440:470, 519] = free
+    maze[519, 420:450] = free
+    rng = np.random.default_rng(1)
+    full = np.full((800, 800), free, np.int8)
+    full[:, 400:] = 0
+    for r, c in rng.integers(0, 790, size=(300, 2)):
+        full[r:r + 8, c:c + 2] = wall
+    return maze, full
+
+
+def bench_frontiers(repeats: int = 15) -> dict:
+    """Median wall time [ms] of `find_frontiers` on the course grid (figures only: no target)."""
+    from plugins.exploration import find_frontiers
+    maze, full = _frontier_grids()
+    cases = {"maze_3x3_known_ms": lambda: find_frontiers(maze, (-10.0, -10.0), 0.025, clearance=0.1,
+                                                         robot_xy=(1.5, 1.5)),
+             "half_known_grid_ms": lambda: find_frontiers(full, (-10.0, -10.0), 0.025, clearance=0.1,
+                                                          robot_xy=(-5.0, 0.0)),
+             "half_known_grid_bare_ms": lambda: find_frontiers(full, (-10.0, -10.0), 0.025)}
+    out = {}
+    for name, fn in cases.items():
+        found = fn()                                      # compiled kernels loaded
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+        out[name] = round(1e3 * float(np.median(times)), 3)
+        out[name.replace("_ms", "_frontiers")] = len(found)
+    return out
+
+
 def default_astar_folder() -> "Path":
     import os
     from pathlib import Path
@@ -221,10 +267,12 @@ def default_astar_folder() -> "Path":
     return base / "botlab" / "astar"
 
 
-def bench_planning(data: str | None, targets: dict | None = None, **options) -> tuple[dict, str]:
+def bench_planning(data: str | None, targets: dict | None = None, frontier_repeats: int = 15,
+                   **options) -> tuple[dict, str]:
     """A* against its peers on generated grids and the course grids of `data` (default
-    ../shared/data/botlab/astar), and the course's astar_test. `options` go to
-    `benchmark_planning` (size, densities, problems, repeats, ...)."""
+    ../shared/data/botlab/astar), the course's astar_test, and `find_frontiers` timed
+    `frontier_repeats` times. `options` go to `benchmark_planning` (size, densities, problems,
+    repeats, ...)."""
     from pathlib import Path
     from plugins.planning.bench import benchmark_planning, format_planning_benchmark
     from .astar_test import run_astar_test
@@ -253,9 +301,14 @@ def bench_planning(data: str | None, targets: dict | None = None, **options) -> 
                                                       "fail_us": t["fail_us"]} for t in astar["tests"]}}
     elif course is None:
         result["notes"].append(f"course grids not found in {folder}: the astar_test targets are not measured")
+    result["frontiers"] = bench_frontiers(repeats=frontier_repeats)
     missed = judge(wanted, figures)
     payload = {**result, "bench": "planning", **report(wanted, figures, missed)}
     human = format_planning_benchmark(result)
+    f = result["frontiers"]
+    human += (f"\nfind_frontiers on the 800 x 800 course grid (median wall time): maze-sized known area "
+              f"{f['maze_3x3_known_ms']:.2f} ms; whole grid free, half known {f['half_known_grid_ms']:.2f} ms with "
+              f"clearance and reachability, {f['half_known_grid_bare_ms']:.2f} ms without")
     if astar is not None:
         human += (f"\ncourse astar_test: {astar['correct']}/{astar['problems']} correct; slowest problem "
                   f"{figures['course_ms']:.2f} ms (wall, median of {astar['repeats']} plans)")

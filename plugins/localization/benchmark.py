@@ -160,6 +160,6 @@ def format_benchmark(rows: list[dict]) -> str:
         a = f"{r['ms']:.2f} / {r['ms_min']:.2f}"
         b = f"{r['ms_stride7']:.2f} / {r['ms_stride7_min']:.2f}"
         lines.append(f"{r['particles']:>9} {a:>18} {b:>15} {(f'{rep:.1f}' if rep else '-'):>9} {npy:>9} {ratio:>9}")
-    lines.append(f"(one update = action + sensor ({beams}-ray scan) + posterior + resampling, one core; report = "
+    lines.append(f"(wall time of one update = action + sensor ({beams}-ray scan) + posterior + resampling, one core; report = "
                  f"the course's C++ filter; 'vs report' = report / our median at {first})")
     return "\n".join(lines)

@@ -1,4 +1,5 @@
-"""`benchmark_mapper`: scans per second integrated by `Mapper` (behind `botlab bench slam`).
+"""`benchmark_mapper`: scans per second (of `clock`, wall time by default) integrated by `Mapper`
+(behind `botlab bench slam`).
 
 The scans are synthetic: a robot drives and turns inside a 5 m x 4 m box room (so ranges reach
 ~3 m), 300 rays per revolution, each ray ray-cast exactly against the room's walls from the pose

@@ -325,7 +325,7 @@ def format_planning_benchmark(result: dict) -> str:
 
     head = (f"{'grid':<22} {'n':>2} {'ours8':>8} {'networkx':>9} {'nx/ours':>8} {'cost':>4}  "
             f"{'ours4':>7} {'pyastar4':>8} {'py/ours':>7} {'cost':>4}  {'pyastar8*':>9} {'planner':>8}")
-    lines = [f"planning bench (A* median us per problem; {result['repeats']} repeats, seed {result['seed']})",
+    lines = [f"planning bench (A* median wall-time us per problem; {result['repeats']} repeats, seed {result['seed']})",
              head, "-" * len(head)]
     for g in result["grids"]:
         m, r = g["medians_us"], g["ratios"]

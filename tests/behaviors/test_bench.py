@@ -99,12 +99,13 @@ def test_bench_slam_misses_an_update_time_out_of_reach_and_a_count_it_did_not_me
 
 def test_bench_planning_judges_the_peers_costs_and_the_course_astar_test():
     folder = shared_file("botlab/astar/narrow.map").parent
-    small = dict(size=64, densities=(0.2,), mazes=1, problems=2, repeats=1)
+    small = dict(size=64, densities=(0.2,), mazes=1, problems=2, repeats=1, frontier_repeats=1)
     payload, human = bench_planning(str(folder), targets={"course_ms": math.inf}, **small)
     assert payload["missed"] == [] and payload["meets_targets"]
     assert payload["judged"]["cost_mismatches"] == 0 and payload["judged"]["course_wrong"] == 0
     assert payload["astar_test"]["problems"] == 27 and payload["astar_test"]["correct"] == 27
     assert "course astar_test: 27/27 correct" in human
+    assert payload["frontiers"]["maze_3x3_known_frontiers"] == 2 and "find_frontiers on the 800 x 800" in human
     payload, _ = bench_planning(str(folder), targets={"course_ms": 1e-9}, **small)
     assert [m.split(":")[0] for m in payload["missed"]] == ["course_ms"]
     payload, _ = bench_planning(str(folder.parent / "no_such_folder"), **small)   # nothing to judge: a miss
