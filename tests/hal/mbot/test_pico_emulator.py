@@ -186,10 +186,12 @@ def test_timesync_lapse_stops_the_motors_and_silences_telemetry_until_it_resumes
     wait_until(lambda: not emulator.comms_ok, what="the watchdog")
     assert emulator.stats.watchdog_trips == 1
     tripped_at = emulator.stats.ticks
-    # Telemetry went on for up to 1 s of Pico time past the last timesync, not a tick more (the
-    # watchdog checks at each tick's end); the utimes are Pico time since that sync's offset.
+    # Telemetry went on for 1 s of Pico time past the last timesync, and one tick more: the
+    # watchdog checks at each tick's end, so the last tick published began after a check that
+    # passed (its delta_time before it). The utimes are Pico time since that sync's offset.
     last = [m for _, m in list(host.log) if isinstance(m, Encoders)][-1]
-    assert 0.5e6 < last.utime - last_sync_utime <= 1e6, last.utime - last_sync_utime
+    assert last.utime - last.delta_time - last_sync_utime <= 1e6, (last, last_sync_utime)
+    assert last.utime - last_sync_utime > 0.5e6, (last, last_sync_utime)
     with emulator.lock:
         assert emulator.sim.drivetrain.duty == [0.0, 0.0]
     published = emulator.stats.ticks_published
