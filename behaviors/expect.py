@@ -6,7 +6,7 @@
       final_pose_error: 0.05     # metres between the pose estimate (pose_key, default /pose) and the truth
       max_collisions: 0          # broken: names each collision (time, place, what, leaf)
       checks:                    # expressions over the summary (names are its keys)
-        - "distance_m > 3.0"
+        - "path_length_m < 5.0"
       ground_truth:              # judged only where the backend has ground truth (sim)
         final_pose_error: 0.05
         checks: ["poses.gyrodometry.error < 0.5 * poses.encoders.error"]
