@@ -1,11 +1,12 @@
 """The `botlab` command line.
 
     botlab sim [--world drive_maze] [--seed 1] [--out runs/sim] [--set robot.slip=0.1] [--json]
-    botlab bench sim [--duration 60] [--json]
+    botlab bench sim [--duration 60] [--target rtf_lidar=100] [--json]
     botlab check-backend [--backend sim] [--world empty]
 
-Exit status: 0 success, 1 the work failed (a drive timed out, a check did not pass), 2 bad
-usage or bad input. With `--json`, exactly one JSON object goes to stdout; human text to stderr.
+Exit status: 0 success, 1 the work failed (a drive timed out, a check did not pass, a bench
+missed a target it prints), 2 bad usage or bad input. With `--json`, exactly one JSON object
+goes to stdout; human text to stderr.
 """
 
 from __future__ import annotations
@@ -193,14 +194,18 @@ def cmd_run(args) -> int:
         lines.append(f"  map: {100 * m['precision']:.1f} % of occupied cells within one cell of a wall, "
                      f"{100 * m['recall']:.1f} % of seen wall cells mapped")
     if "waypoints_reached" in summary:
-        lines.append(f"  {summary['waypoints_reached']} waypoints reached, worst true error "
-                     f"{summary.get('waypoint_true_error_max_m', float('nan')):.4f} m; path {summary['path_length_m']:.2f} m, "
+        worst = summary.get("waypoint_true_error_max_m")
+        lines.append(f"  {summary['waypoints_reached']} waypoints reached"
+                     + (f", worst true error {worst:.4f} m" if worst is not None else "")
+                     + f"; path {summary['path_length_m']:.2f} m, "
                      f"lower bound {summary['time_lower_bound_s']:.1f} s at the speed limit")
     for label, p in summary["poses"].items():
         if "error" in p:
             lines.append(f"  {label:12s} final error {p['error']:.4f} m, heading {p['heading_error']:.4f} rad")
     if exp is not None:
         lines.append("  expectations: " + ("all met" if exp["passed"] else "BROKEN\n    " + "\n    ".join(exp["failures"])))
+        if exp.get("not_judged"):
+            lines.append(f"  not judged ({exp['not_judged_why']}): " + "; ".join(map(str, exp["not_judged"])))
     lines.append(f"  wrote {out / 'summary.json'}" + (f" and {summary['picture']}" if summary.get("picture") else ""))
     if summary.get("previous_run"):
         lines.append(f"  (the previous run in {out} is now {summary['previous_run']}; --overwrite deletes it instead)")
@@ -243,6 +248,9 @@ def cmd_worlds(args) -> int:
 
 
 def cmd_validate(args) -> int:
+    """Load each mission; with `--backend` (else each mission's `robot.backend`), also refuse what
+    that backend cannot give: expectations and nodes that need ground truth off the simulator."""
+    from .expect import has_ground_truth
     from .mission import MissionError, load_mission
     failed = 0
     results, warnings = {}, {}
@@ -252,9 +260,22 @@ def cmd_validate(args) -> int:
             results[path], warnings[path] = [], m.warnings
             for warning in m.warnings:
                 print(warning, file=sys.stderr)
+            backend = getattr(args, "backend", None) or m.robot.get("backend", "sim")
+            if not has_ground_truth(backend):
+                from .doctor import mission_requirements
+                truth = mission_requirements(m)["ground_truth"]
+                if truth:
+                    failed += 1
+                    results[path] = [f"{path}: {need}: needs ground truth, which the {backend} backend does not have"
+                                     + (" (move it under expect.ground_truth: judged in sim only)"
+                                        if need.startswith("expect.") else "") for need in truth]
+                    for line in results[path]:
+                        print(line, file=sys.stderr)
+                    continue
             n = len(m.warnings)
             print(f"{path}: ok ({sum(1 for _ in m.nodes())} nodes"
-                  + (f", {n} warning{'s' if n > 1 else ''})" if n else ")"), file=sys.stderr)
+                  + (f", {n} warning{'s' if n > 1 else ''})" if n else ")")
+                  + (f" for the {backend} backend" if getattr(args, "backend", None) else ""), file=sys.stderr)
         except MissionError as e:
             failed += 1
             results[path], warnings[path] = e.problems, e.warnings
@@ -456,6 +477,18 @@ def cmd_check_backend(args) -> int:
 
 # --- botlab bench ------------------------------------------------------------------------------
 def cmd_bench(args) -> int:
+    """Run one bench; exit 1 when it misses a target it prints (the misses go to stderr too, so
+    `--json` runs say which), 0 when it meets them all, 2 for a bad `--target`."""
+    from .targets import TargetError, parse_overrides
+    try:
+        args.target_values = parse_overrides(getattr(args, "targets", None))
+        return _run_bench(args)
+    except TargetError as e:
+        raise UsageError(f"{args.target}: {e}") from None
+
+
+def _run_bench(args) -> int:
+    overrides = args.target_values
     if args.target == "compete":
         from .compete.commands import cmd_bench_compete
         return cmd_bench_compete(args)
@@ -470,13 +503,21 @@ def cmd_bench(args) -> int:
         return cmd_bench_viewer(args)
     if args.target == "replay":
         from .bench_replay import bench_replay
-        payload, human = bench_replay(args.data)
-        emit(args, payload, human)
-        return EXIT_OK if payload["meets_targets"] else EXIT_FAILED
-    from .bench import run_bench
-    payload, human = run_bench(args.target, args)
+        payload, human = bench_replay(args.data, targets=overrides)
+    else:
+        from .bench import run_bench
+        payload, human = run_bench(args.target, args, overrides)
+    return emit_bench(args, payload, human)
+
+
+def emit_bench(args, payload: dict, human: str) -> int:
+    """Print a bench's result (`emit`), the missed targets also on stderr with --json; its exit status."""
+    from .targets import exit_status
     emit(args, payload, human)
-    return EXIT_OK
+    if getattr(args, "json", False) and payload.get("missed"):
+        print(f"botlab bench {args.target}: targets missed:\n" + "\n".join(f"  - {m}" for m in payload["missed"]),
+              file=sys.stderr)
+    return exit_status(payload)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -530,6 +571,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--include-dir", action="append", default=None, metavar="DIR",
                    help="a folder besides the mission's own that include: may read from (repeatable)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--backend", default=None, choices=hal.backend_names(),
+                   help="the backend to validate for (default: each mission's robot.backend): off the simulator, "
+                        "expectations and nodes needing ground truth are refused")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_validate)
 
@@ -619,7 +663,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_check_backend)
 
-    p = sub.add_parser("bench", help="benchmarks that print their figures (JSON with --json)")
+    p = sub.add_parser("bench", help="benchmarks that print their figures (JSON with --json); exit 1 when a target "
+                                     "is missed")
     p.add_argument("target", choices=["sim", "runner", "slam", "planning", "replay", "vision", "compete", "serial",
                                       "viewer"],
                    help="what to measure")
@@ -629,12 +674,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="bench vision: seed of the sweep")
     p.add_argument("--data", default=None, help="bench planning: folder of the course's A* grids (default "
                    "../shared/data/botlab/astar); bench replay: folder of LCM logs (default ../shared/data/lcm/real)")
-    p.add_argument("--duration", type=float, default=60.0, help="sim seconds per measurement (default 60)")
+    p.add_argument("--duration", type=float, default=60.0, help="sim seconds per measurement (default 60; bench "
+                   "runner: 60 s = 3000 ticks)")
     p.add_argument("--world", default="drive_maze", help="(bench compete: default maze:rows=2,cols=2)")
     p.add_argument("--episodes", type=int, default=100, help="bench compete: maze episodes per worker count (default 100)")
     p.add_argument("--workers", default="1,2", help="bench compete: worker counts to compare (default 1,2)")
     p.add_argument("--port", default=None, help="bench serial: a real robot's Pico port (default: the emulator; the wheels turn)")
     p.add_argument("--samples", type=int, default=20, help="bench serial: velocity commands timed (default 20)")
+    p.add_argument("--target", dest="targets", action="append", metavar="NAME=VALUE",
+                   help="replace a target's threshold (repeatable), e.g. --target overhead=1.5; an unknown NAME "
+                        "lists the bench's targets")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_bench)
 
