@@ -9,6 +9,7 @@ This module is the only part of `hal` that plugins may import: plain data, no I/
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 
@@ -175,8 +176,9 @@ class RobotInfo:
     """What a backend tells about itself: backend name, control period [s], whether it moves in
     wall time on its own (`realtime`: a real robot, or a paced simulator), geometry [m]:
     wheels, half track (`base_radius`), the chassis circle (`body_radius`) and the clearance
-    margin its paths keep beyond it (`clearance_margin`). The defaults are the MBot Classic's
-    (`hal.profiles.MBOT_CLASSIC`)."""
+    margin its paths keep beyond it (`clearance_margin`), and where the lidar's rays start in the
+    robot frame (`lidar_offset`: x forward, y left [m]; its yaw is in the scans' `thetas`
+    already). The defaults are the MBot Classic's (`hal.profiles.MBOT_CLASSIC`)."""
 
     backend: str
     period: float
@@ -186,6 +188,7 @@ class RobotInfo:
     body_radius: float = 0.10
     clearance_margin: float = 0.06
     ticks_per_rev: float = 3744.0
+    lidar_offset: tuple[float, float] = (0.0, 0.0)
     extras: dict = field(default_factory=dict)
 
     @property
@@ -202,3 +205,48 @@ def wrap_angle(theta: float) -> float:
     """Wrap an angle to (-pi, pi] [rad]."""
     wrapped = math.remainder(theta, 2.0 * math.pi)
     return math.pi if wrapped == -math.pi else wrapped
+
+
+def scan_to_world(scan: LidarScan, poses, lidar_offset: tuple[float, float] = (0.0, 0.0),
+                  every: int = 1) -> np.ndarray:
+    """Where the rays of `scan` that returned end, in the frame of `poses`: (N, 2) x, y [m].
+
+    The one scan-to-world transform of botlab's pictures (the web viewer, topdown.png, the
+    video): a scan drawn from an accurate estimate lands on the walls. Each ray `i` starts
+    from the robot pose at the ray's own time `scan.times[i]` [us] (a revolution lasts ~0.15 s:
+    a robot turning at 1 rad/s turns ~8 degrees meanwhile, so one pose for the whole scan smears
+    it off the walls), moved by `lidar_offset` (x forward, y left of the robot centre [m]), and
+    points `scan.thetas[i]` counter-clockwise from the robot's heading.
+
+    poses: a Pose2D, or Pose2D in increasing `utime` on the scan's clock (a trail of the
+    estimate: every control period's will do); each ray takes the pose interpolated at its time
+    (linear in x, y, the short way round in theta), clamped to the trail's first and last pose.
+    every: keep every k-th ray (before those without a return, range 0, are left out).
+    """
+    if isinstance(poses, Pose2D):
+        poses = [poses]
+    elif not isinstance(poses, (list, tuple)):
+        poses = list(poses)
+    if not len(poses):
+        raise ValueError("scan_to_world needs at least one pose")
+    if not (isinstance(every, int) and every >= 1):
+        raise ValueError(f"every must be an integer >= 1, got {every!r}")
+    ranges = np.asarray(scan.ranges, dtype=np.float64)[::every]
+    thetas = np.asarray(scan.thetas, dtype=np.float64)[::every]
+    times = np.asarray(scan.times, dtype=np.float64)[::every]
+    ok = np.isfinite(ranges) & (ranges > 0)
+    ranges, thetas, times = ranges[ok], thetas[ok], times[ok]
+    if not len(ranges):
+        return np.zeros((0, 2))
+    # The poses around the scan only: a long trail costs two bisections.
+    lo = bisect.bisect_left(poses, float(times.min()), key=lambda p: p.utime)
+    hi = bisect.bisect_right(poses, float(times.max()), key=lambda p: p.utime)
+    near = poses[max(lo - 1, 0):hi + 1]
+    t = np.array([p.utime for p in near], dtype=np.float64)
+    x = np.interp(times, t, [p.x for p in near])
+    y = np.interp(times, t, [p.y for p in near])
+    th = np.interp(times, t, np.unwrap([p.theta for p in near]))
+    c, s = np.cos(th), np.sin(th)
+    ox, oy = (float(v) for v in lidar_offset)
+    x0, y0 = x + c * ox - s * oy, y + s * ox + c * oy
+    return np.column_stack([x0 + ranges * np.cos(th + thetas), y0 + ranges * np.sin(th + thetas)])

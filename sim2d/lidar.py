@@ -6,10 +6,12 @@ time*, so a scan taken while the robot moves or turns is skewed exactly like a r
 A revolution is published when it completes, in the driver's layout
 (shared/reference/botlab_data_formats.md, section f):
 
-* `thetas` counter-clockwise in the robot frame, increasing through the scan, in [0, 2 pi);
+* `thetas` counter-clockwise in the robot frame (the mount's yaw included), increasing, in
+  [0, 2 pi);
 * `ranges` [m] quantised like the driver (dist_mm_q2 / 4000), 0 for no return (out of
   0.15-12 m, or a dropout);
-* `times` [us] of each ray; `utime` the end of the scan (when the driver read it);
+* `times` [us] of each ray (in array order unless the mount has a yaw: then the revolution's
+  start is where its angle is); `utime` the end of the scan (when the driver read it);
 * `intensities` the sample quality (0 for no return).
 
 The spin direction is counter-clockwise so that `times` are the true sample times (the real A1
@@ -42,8 +44,8 @@ class LidarParams:
     range_noise: float = 0.005      # constant part of the range std [m]
     range_noise_frac: float = 0.005 # part of the range std proportional to the range
     dropout: float = 0.02           # probability that a ray returns nothing
-    mount_x: float = 0.0            # sensor position forward of the robot centre [m]
-    mount_y: float = 0.0            # [m]
+    mount_x: float = 0.0            # sensor position forward of the robot centre [m] (the rays
+    mount_y: float = 0.0            # start there; hal: RobotInfo.lidar_offset) [m]
     mount_yaw: float = 0.0          # sensor zero angle relative to the robot's x axis [rad]
     quality: int = 47               # intensity reported for a good return
 
@@ -145,10 +147,14 @@ class Lidar:
         valid = np.isfinite(noisy) & (noisy >= p.min_range) & (noisy <= p.max_range) & ~drop
         ranges = np.where(valid, np.round(np.where(valid, noisy, 0.0) / RANGE_QUANTUM) * RANGE_QUANTUM, 0.0)
         utimes = np.round(times * 1e6).astype(np.int64)
+        # Robot-frame angles (the mount's yaw included), increasing as the driver publishes them:
+        # with a yaw the revolution's first rays are not the smallest angles, so sort.
+        thetas = np.mod(p.mount_yaw + phase, 2.0 * math.pi).astype(np.float32)
+        order = np.argsort(thetas, kind="stable") if p.mount_yaw else slice(None)
         return RawScan(
             utime=int(round(end * 1e6)),
-            ranges=ranges.astype(np.float32),
-            thetas=np.mod(phase, 2.0 * math.pi).astype(np.float32),
-            times=utimes,
-            intensities=np.where(valid, float(p.quality), 0.0).astype(np.float32),
+            ranges=ranges.astype(np.float32)[order],
+            thetas=thetas[order],
+            times=utimes[order],
+            intensities=np.where(valid, float(p.quality), 0.0).astype(np.float32)[order],
         )

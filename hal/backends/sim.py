@@ -154,6 +154,7 @@ class SimRobot(Robot):
                          wheel_radius=p.wheel_radius, base_radius=p.base_radius,
                          body_radius=p.body_radius, clearance_margin=MBOT_CLASSIC.clearance_margin,
                          ticks_per_rev=p.ticks_per_rev,
+                         lidar_offset=(self.config.lidar.mount_x, self.config.lidar.mount_y),
                          extras={"world": self.sim.world.name if self.sim else None, "seed": self.seed,
                                  "forklift": {"min_height": self.config.forklift.min_height,
                                               "max_height": self.config.forklift.max_height,

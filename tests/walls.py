@@ -1,0 +1,26 @@
+"""Geometry for the tests of pictures: how far drawn points lie from the true walls."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def square_edges(x: float, y: float, theta: float, size: float) -> np.ndarray:
+    """(4, 4) edges x1, y1, x2, y2 [m] of a square footprint (a crate) centred at x, y."""
+    c, s, h = math.cos(theta), math.sin(theta), size / 2.0
+    corners = np.array([[h, h], [-h, h], [-h, -h], [h, -h]]) @ np.array([[c, s], [-s, c]]) + (x, y)
+    return np.hstack([corners, np.roll(corners, -1, axis=0)])
+
+
+def distance_to_edges(points, edges) -> np.ndarray:
+    """(N,) distance [m] of each point (N, 2) to the nearest of the segments (M, 4)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    e = np.asarray(edges, dtype=np.float64).reshape(-1, 4)
+    if not len(p):
+        return np.zeros(0)
+    a, ab = e[:, :2], e[:, 2:] - e[:, :2]
+    t = ((p[:, None, :] - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12)
+    q = a + np.clip(t, 0.0, 1.0)[..., None] * ab
+    return np.linalg.norm(p[:, None, :] - q, axis=-1).min(axis=1)
