@@ -1,69 +1,101 @@
-"""Pictures of results, drawn with OpenCV: a trajectory against its reference with the error
-over time (in the manner of report Fig. 8)."""
+"""Charts, drawn with matplotlib (a dependency of botlab) on its Agg backend: no display, no
+pyplot state. Every chart of botlab comes from here: the trajectory of a run or a replay
+(`trajectory_plot`, in the manner of report Fig. 8) and the report's plots (`behaviors.report`).
+
+Axes carry their quantity and unit ("x [m]", "time [s]"); tick labels are plain numbers
+(`plain_ticks`: no offset, no 1e-16 for a zero), so what a chart reads is what it means.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-EST = (200, 90, 20)
-REF = (40, 160, 40)
-AXIS = (90, 90, 90)
+#: Colours: the estimate blue, the reference green (as topdown.png), the error red.
+EST = "#1f5fa8"
+REF = "#2e9a40"
+ERR = "#c8372d"
+#: Resolution of the PNGs [dots per inch].
+DPI = 110
 
 
-def _text(img, s, xy, scale=0.45, colour=(0, 0, 0)):
-    cv2.putText(img, s, (int(xy[0]), int(xy[1])), cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
+def figure(width_in: float, height_in: float):
+    """A matplotlib Figure on the Agg canvas (no display, no pyplot), ready for `save`."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(width_in, height_in))
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def plain_formatter():
+    """Plain tick labels: no offset ("+1.2e3"), no scientific notation between 1e-4 and 1e6,
+    a tick at zero labelled 0 whatever the float rounding left of it."""
+    from matplotlib.ticker import ScalarFormatter
+    fmt = ScalarFormatter(useOffset=False)
+    fmt.set_powerlimits((-4, 6))
+    return fmt
+
+
+def plain_ticks(ax) -> None:
+    """`plain_formatter` on both axes of `ax`."""
+    ax.xaxis.set_major_formatter(plain_formatter())
+    ax.yaxis.set_major_formatter(plain_formatter())
+
+
+def save(fig, path: str | Path) -> Path:
+    """Lay out and write `fig` as a PNG; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    return path
+
+
+def trajectory_figure(estimate: np.ndarray, reference: np.ndarray | None = None,
+                      errors: np.ndarray | None = None, times: np.ndarray | None = None, title: str = "",
+                      estimate_label: str = "estimate", reference_label: str = "reference"):
+    """The Figure of `trajectory_plot`: top, the paths in the plane (x [m], y [m], equal
+    scales, a grid); below, when `errors` [m] and `times` [s] are given, the position error
+    over time since the first time, with its maximum and RMS in the title."""
+    with_errors = errors is not None and times is not None and len(errors) > 0
+    fig = figure(7.5, 8.4 if with_errors else 6.4)
+    grid = fig.add_gridspec(2 if with_errors else 1, 1, height_ratios=[3, 1] if with_errors else [1])
+    ax = fig.add_subplot(grid[0])
+    if reference is not None and len(reference):
+        ref = np.asarray(reference, dtype=np.float64)
+        ax.plot(ref[:, 0], ref[:, 1], color=REF, lw=1.8, label=reference_label)
+    est = np.asarray(estimate, dtype=np.float64)
+    ax.plot(est[:, 0], est[:, 1], color=EST, lw=1.4, label=estimate_label)
+    ax.plot(est[:1, 0], est[:1, 1], "o", color=EST, ms=5, label="start")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, color="#e4e4e4")
+    ax.legend(loc="best", fontsize=9)
+    ax.set_title(title or "trajectory", fontsize=11)
+    plain_ticks(ax)
+    if with_errors:
+        e = np.asarray(errors, dtype=np.float64)
+        t = np.asarray(times, dtype=np.float64)
+        t = t - t[0]
+        bx = fig.add_subplot(grid[1])
+        bx.plot(t, e, color=ERR, lw=1.2)
+        bx.set_xlim(0.0, max(float(t[-1]), 1e-3))
+        bx.set_ylim(0.0, max(float(np.max(e)) * 1.1, 1e-3))
+        bx.set_xlabel("time [s]")
+        bx.set_ylabel("position error [m]")
+        bx.grid(True, color="#e4e4e4")
+        rms = float(np.sqrt(np.mean(e ** 2)))
+        bx.set_title(f"position error: max {np.max(e):.3f} m, RMS {rms:.3f} m", fontsize=10)
+        plain_ticks(bx)
+    return fig
 
 
 def trajectory_plot(path: str | Path, estimate: np.ndarray, reference: np.ndarray | None = None,
-                    errors: np.ndarray | None = None, times: np.ndarray | None = None, title: str = "") -> Path:
-    """Write a PNG: top, the estimated (blue) and reference (green) paths in metres with a grid;
-    bottom, the position error [m] over time [s] when given. estimate/reference: (N, 2+) x, y."""
-    w, h_top, h_bot = 800, 640, 220 if errors is not None else 0
-    img = np.full((h_top + h_bot + 40, w, 3), 255, np.uint8)
-    pts = [np.asarray(estimate)[:, :2]] + ([np.asarray(reference)[:, :2]] if reference is not None else [])
-    allp = np.vstack(pts)
-    lo, hi = allp.min(axis=0), allp.max(axis=0)
-    span = max(float((hi - lo).max()), 1e-3) * 1.1
-    centre = (lo + hi) / 2
-    scale = (min(w, h_top) - 80) / span
-
-    def px(p):
-        q = (np.asarray(p)[:, :2] - centre) * scale
-        return np.column_stack([w / 2 + q[:, 0], h_top / 2 + 20 - q[:, 1]]).round().astype(np.int32)
-
-    step = 10 ** np.floor(np.log10(span / 2))
-    step = step * (5 if span / step > 20 else (2 if span / step > 8 else 1))
-    for v in np.arange(np.floor((centre[0] - span / 2) / step) * step, centre[0] + span / 2, step):
-        x = int(w / 2 + (v - centre[0]) * scale)
-        cv2.line(img, (x, 30), (x, h_top), (235, 235, 235), 1)
-        _text(img, f"{v:g}", (x + 2, h_top - 4), 0.35, AXIS)
-    for v in np.arange(np.floor((centre[1] - span / 2) / step) * step, centre[1] + span / 2, step):
-        y = int(h_top / 2 + 20 - (v - centre[1]) * scale)
-        cv2.line(img, (30, y), (w - 10, y), (235, 235, 235), 1)
-        _text(img, f"{v:g}", (2, y - 2), 0.35, AXIS)
-    if reference is not None:
-        cv2.polylines(img, [px(reference)], False, REF, 2, cv2.LINE_AA)
-    cv2.polylines(img, [px(estimate)], False, EST, 2, cv2.LINE_AA)
-    _text(img, title or "trajectory [m]", (10, 18), 0.5)
-    _text(img, "estimate", (w - 230, 18), 0.45, EST)
-    if reference is not None:
-        _text(img, "reference", (w - 130, 18), 0.45, REF)
-    if errors is not None and times is not None and len(errors):
-        top = h_top + 30
-        x0, x1, y0, y1 = 50, w - 20, top + 10, top + h_bot - 20
-        cv2.rectangle(img, (x0, y0), (x1, y1), AXIS, 1)
-        t = np.asarray(times) - times[0]
-        emax = max(float(np.max(errors)), 1e-6)
-        xs = x0 + (t / max(t[-1], 1e-6)) * (x1 - x0)
-        ys = y1 - (np.asarray(errors) / emax) * (y1 - y0)
-        cv2.polylines(img, [np.column_stack([xs, ys]).round().astype(np.int32)], False, (40, 40, 220), 1, cv2.LINE_AA)
-        _text(img, f"position error [m], max {emax:.3f}", (x0, y0 - 4), 0.45)
-        _text(img, f"0 s", (x0, y1 + 14), 0.4, AXIS)
-        _text(img, f"{t[-1]:.0f} s", (x1 - 40, y1 + 14), 0.4, AXIS)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), img)
-    return path
+                    errors: np.ndarray | None = None, times: np.ndarray | None = None, title: str = "",
+                    estimate_label: str = "estimate", reference_label: str = "reference") -> Path:
+    """Write a PNG of a trajectory (see `trajectory_figure`): estimate / reference are (N, 2+)
+    x, y [m]; errors [m] at times [s]. Returns the path."""
+    return save(trajectory_figure(estimate, reference, errors, times, title, estimate_label, reference_label), path)

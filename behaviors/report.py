@@ -8,8 +8,7 @@ For each batch folder (one event each) it writes, into the first folder or `--ou
                 the time and pose-error distributions, the failures grouped by reason with each
                 episode's picture and the command that replays it, and every episode
   report.md     the same leaderboard and failure groups as Markdown
-  plots/*.png   the plots, drawn by matplotlib when it is installed; without it the plots are
-                inline SVG in the page (`plots="svg"` forces that)
+  plots/*.png   the plots (matplotlib, behaviors/plots.py), axes labelled with their units
 
 Ranking of sweep points: the higher success rate first, then the better mean score (the
 event's `score.better`), then more episodes. Statistics only (`wilson`, `leaderboard`) are plain
@@ -19,7 +18,6 @@ functions of result dicts, usable without writing anything.
 from __future__ import annotations
 
 import html
-import importlib.util
 import json
 import math
 import os
@@ -183,133 +181,56 @@ def _jitter(i: int, n: int) -> float:
     return 0.0 if n <= 1 else -0.25 + 0.5 * ((i * 0.618034) % 1.0)
 
 
-def _plots_matplotlib(folder: Path, stem: str, rows, results, event) -> list[dict]:
-    import matplotlib
-    matplotlib.use("Agg", force=False)
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+def _unit(metric: str) -> str:
+    """A summary figure's name with its unit, from the name's suffix: "time_s [s]"."""
+    for suffix, unit in (("_m_s", "m/s"), ("_s", "s"), ("_m", "m"), ("_rad", "rad")):
+        if metric.endswith(suffix):
+            return f"{metric} [{unit}]"
+    return metric
+
+
+def _plots(folder: Path, stem: str, rows, results, event) -> list[dict]:
+    """The event's plots as PNGs in `folder`: the success rate per sweep point with its
+    interval, and the time and pose-error distributions (matplotlib, behaviors/plots.py)."""
+    from .plots import figure, plain_formatter, save
     out = []
     labels = [r["point_label"] for r in rows]
     width = max(6.0, 0.9 * len(labels) + 2)
+    slanted = len(labels) > 3
 
-    def save(fig, name, title):
-        FigureCanvasAgg(fig)
-        fig.tight_layout()
-        path = folder / f"{stem}_{name}.png"
-        fig.savefig(path, dpi=110)
-        out.append({"title": title, "file": str(path)})
+    def ticks(ax, names):
+        ax.set_xticks(range(len(names)), names, rotation=30 if slanted else 0, ha="right" if slanted else "center")
+        ax.set_xlabel("sweep point (by rank)")
 
-    fig = Figure(figsize=(width, 3.6))
+    fig = figure(width, 3.8)
     ax = fig.add_subplot()
     rates = [100 * r["success_rate"] for r in rows]
     err = [[100 * (r["success_rate"] - r["ci95"][0]) for r in rows], [100 * (r["ci95"][1] - r["success_rate"]) for r in rows]]
     ax.bar(range(len(rows)), rates, color="#4c9a6a", yerr=err, capsize=4, ecolor="#333")
-    ax.set_xticks(range(len(rows)), labels, rotation=30 if len(labels) > 3 else 0, ha="right" if len(labels) > 3 else "center")
+    ticks(ax, labels)
     ax.set_ylim(0, 105)
     ax.set_ylabel("success [%]")
-    ax.set_title("success rate, 95 % Wilson interval (sweep points by rank)", fontsize=10)
-    save(fig, "success", "Success rate")
+    ax.set_title("success rate, 95 % Wilson interval", fontsize=10)
+    ax.yaxis.set_major_formatter("{x:.0f}")
+    out.append({"title": "Success rate", "file": str(save(fig, folder / f"{stem}_success.png"))})
     for key, title in (("time", "Time"), ("pose_error", "Pose error")):
         metric = event.report[key]
         series = _series(rows, results, metric)
         if not any(values for _, values in series):
             continue
-        fig = Figure(figsize=(width, 3.8))
+        fig = figure(width, 4.0)
         ax = fig.add_subplot()
         data = [[v for v, _ in values] or [float("nan")] for _, values in series]
         ax.boxplot(data, positions=range(len(series)), widths=0.5, showfliers=False)
         for i, (_, values) in enumerate(series):
             for j, (v, ok) in enumerate(values):
                 ax.plot(i + _jitter(j, len(values)), v, "o", ms=3.5, color="#2a6fb0" if ok else "#d2492a", alpha=0.75)
-        ax.set_xticks(range(len(series)), [s for s, _ in series], rotation=30 if len(series) > 3 else 0,
-                      ha="right" if len(series) > 3 else "center")
-        ax.set_ylabel(metric)
+        ax.yaxis.set_major_formatter(plain_formatter())
+        ticks(ax, [s for s, _ in series])
+        ax.set_ylabel(_unit(metric))
         ax.set_title(f"{metric} per sweep point (blue: success, red: failure)", fontsize=10)
-        save(fig, key, f"{title} distribution")
+        out.append({"title": f"{title} distribution", "file": str(save(fig, folder / f"{stem}_{key}.png"))})
     return out
-
-
-def _svg_axes(w, h, left, bottom, top, y_max, y_label, ticks=5) -> list[str]:
-    parts = [f'<line x1="{left}" y1="{top}" x2="{left}" y2="{h - bottom}" stroke="#555"/>',
-             f'<line x1="{left}" y1="{h - bottom}" x2="{w - 10}" y2="{h - bottom}" stroke="#555"/>',
-             f'<text x="12" y="{top + (h - bottom - top) / 2}" font-size="11" transform="rotate(-90 12 '
-             f'{top + (h - bottom - top) / 2})" text-anchor="middle">{html.escape(y_label)}</text>']
-    for i in range(ticks + 1):
-        v = y_max * i / ticks
-        y = h - bottom - (h - bottom - top) * i / ticks
-        parts.append(f'<line x1="{left - 4}" y1="{y:.1f}" x2="{w - 10}" y2="{y:.1f}" stroke="#eee"/>')
-        parts.append(f'<text x="{left - 6}" y="{y + 4:.1f}" font-size="10" text-anchor="end">{_fmt(v, 3)}</text>')
-    return parts
-
-
-def _nice_max(v: float) -> float:
-    if v <= 0:
-        return 1.0
-    e = 10 ** math.floor(math.log10(v))
-    for m in (1, 2, 2.5, 5, 10):
-        if m * e >= v:
-            return m * e
-    return 10 * e
-
-
-def _plots_svg(rows, results, event) -> list[dict]:
-    out = []
-    n = max(len(rows), 1)
-    w, h, left, bottom, top = max(420, 90 * n + 80), 300, 60, 70, 30
-    step = (w - left - 20) / n
-
-    def xlabel(i, text):
-        x = left + step * (i + 0.5)
-        return (f'<text x="{x:.1f}" y="{h - bottom + 14}" font-size="10" text-anchor="end" '
-                f'transform="rotate(-25 {x:.1f} {h - bottom + 14})">{html.escape(text)}</text>')
-
-    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif">',
-             f'<text x="{left}" y="18" font-size="13">{html.escape(event.title)}: success rate, 95 % Wilson interval</text>']
-    parts += _svg_axes(w, h, left, bottom, top, 100.0, "success [%]")
-    scale = (h - bottom - top) / 100.0
-    for i, r in enumerate(rows):
-        x = left + step * i + step * 0.2
-        y = h - bottom - 100 * r["success_rate"] * scale
-        parts.append(f'<rect x="{x:.1f}" y="{y:.1f}" width="{step * 0.6:.1f}" height="{h - bottom - y:.1f}" fill="#4c9a6a"/>')
-        cx = left + step * (i + 0.5)
-        y0, y1 = h - bottom - 100 * r["ci95"][0] * scale, h - bottom - 100 * r["ci95"][1] * scale
-        parts.append(f'<line x1="{cx:.1f}" y1="{y0:.1f}" x2="{cx:.1f}" y2="{y1:.1f}" stroke="#222"/>')
-        for yy in (y0, y1):
-            parts.append(f'<line x1="{cx - 5:.1f}" y1="{yy:.1f}" x2="{cx + 5:.1f}" y2="{yy:.1f}" stroke="#222"/>')
-        parts.append(xlabel(i, r["point_label"]))
-    parts.append("</svg>")
-    out.append({"title": "Success rate", "svg": "".join(parts)})
-    for key, title in (("time", "Time"), ("pose_error", "Pose error")):
-        metric = event.report[key]
-        series = _series(rows, results, metric)
-        values = [v for _, vs in series for v, _ in vs]
-        if not values:
-            continue
-        y_max = _nice_max(max(values))
-        scale = (h - bottom - top) / y_max
-        parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif">',
-                 f'<text x="{left}" y="18" font-size="13">{title} ({html.escape(metric)}) per sweep point; '
-                 f'blue: success, red: failure; line: median</text>']
-        parts += _svg_axes(w, h, left, bottom, top, y_max, metric)
-        for i, (label, vs) in enumerate(series):
-            cx = left + step * (i + 0.5)
-            for j, (v, ok) in enumerate(vs):
-                x = cx + _jitter(j, len(vs)) * step
-                parts.append(f'<circle cx="{x:.1f}" cy="{h - bottom - v * scale:.1f}" r="3" '
-                             f'fill="{"#2a6fb0" if ok else "#d2492a"}" fill-opacity="0.75"/>')
-            med = _quantile([v for v, _ in vs], 0.5)
-            if med is not None:
-                y = h - bottom - med * scale
-                parts.append(f'<line x1="{cx - step * 0.3:.1f}" y1="{y:.1f}" x2="{cx + step * 0.3:.1f}" y2="{y:.1f}" '
-                             f'stroke="#111" stroke-width="2"/>')
-            parts.append(xlabel(i, label))
-        parts.append("</svg>")
-        out.append({"title": f"{title} distribution", "svg": "".join(parts)})
-    return out
-
-
-def have_matplotlib() -> bool:
-    return importlib.util.find_spec("matplotlib") is not None
 
 
 # --------------------------------------------------------------------------- the page
@@ -385,10 +306,7 @@ def _section_html(b: dict, rows, plots, out: Path) -> str:
         parts.append("</table>")
     parts.append("<h2>Plots</h2>")
     for p in plots:
-        if "svg" in p:
-            parts.append(f"<div>{p['svg']}</div>")
-        else:
-            parts.append(f'<div><img src="{e(_rel(Path(p["file"]), out))}" alt="{e(p["title"])}"></div>')
+        parts.append(f'<div><img src="{e(_rel(Path(p["file"]), out))}" alt="{e(p["title"])}"></div>')
     groups = failure_groups(results)
     parts.append(f"<h2>Failures ({sum(len(g) for _, g in groups)} of {len(results)})</h2>")
     if not groups:
@@ -457,7 +375,7 @@ def _section_md(b: dict, rows, out: Path) -> str:
     return "\n".join(lines)
 
 
-def build_report(folders, out: str | Path | None = None, plots: str = "auto") -> dict:
+def build_report(folders, out: str | Path | None = None) -> dict:
     """Write report.html, report.md and the plots (see the module docstring); return
     {"html", "markdown", "plots", "events": [{"event", "folder", "episodes", "leaderboard"}]}."""
     batches = [load_batch(f) for f in folders]
@@ -465,20 +383,12 @@ def build_report(folders, out: str | Path | None = None, plots: str = "auto") ->
         raise ReportError("give at least one batch folder")
     out = Path(out) if out else batches[0]["folder"]
     out.mkdir(parents=True, exist_ok=True)
-    use_mpl = {"auto": have_matplotlib(), "matplotlib": True, "svg": False}.get(plots)
-    if use_mpl is None:
-        raise ReportError(f"--plots {plots}: one of auto, matplotlib, svg")
-    if use_mpl and not have_matplotlib():
-        raise ReportError("--plots matplotlib: matplotlib is not installed (pip install matplotlib), or use --plots svg")
     html_parts, md_parts, events, written = [], [], [], []
     for i, b in enumerate(batches):
         rows = leaderboard(b["results"], b["event"])
-        if use_mpl:
-            (out / "plots").mkdir(exist_ok=True)
-            figures = _plots_matplotlib(out / "plots", f"{i}_{b['event'].name}", rows, b["results"], b["event"])
-        else:
-            figures = _plots_svg(rows, b["results"], b["event"])
-        written += [p["file"] for p in figures if "file" in p]
+        (out / "plots").mkdir(exist_ok=True)
+        figures = _plots(out / "plots", f"{i}_{b['event'].name}", rows, b["results"], b["event"])
+        written += [p["file"] for p in figures]
         html_parts.append(_section_html(b, rows, figures, out))
         md_parts.append(_section_md(b, rows, out))
         events.append({"event": b["event"].name, "folder": str(b["folder"]), "episodes": len(b["results"]),
@@ -488,4 +398,4 @@ def build_report(folders, out: str | Path | None = None, plots: str = "auto") ->
     (out / "report.html").write_text(page)
     (out / "report.md").write_text("\n\n".join(md_parts) + "\n\nPlots and pictures: report.html\n")
     return {"html": str(out / "report.html"), "markdown": str(out / "report.md"), "plots": written,
-            "plot_engine": "matplotlib" if use_mpl else "svg", "events": events}
+            "events": events}

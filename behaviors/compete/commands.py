@@ -3,7 +3,7 @@
     botlab compete EVENT --mission M [--worlds W ...] [--seeds 1-100] [--workers N]
                    [--cluster ADDRESS] [--sweep key=v1,v2,...] [--set key=value] [--out DIR]
                    [--traces failed|all|none] [--min-success RATE] [--json]
-    botlab report DIR [DIR ...] [--out DIR] [--plots auto|matplotlib|svg] [--json]
+    botlab report DIR [DIR ...] [--out DIR] [--json]
     botlab bench compete [--episodes 100] [--workers 1,2] [--world maze:rows=2,cols=2] [--json]
 
 Exit status of compete: 0 when every episode has a result (robots may have failed the event:
@@ -58,8 +58,6 @@ def add_parsers(sub) -> None:
     p = sub.add_parser("report", help="HTML and Markdown report of compete folders: leaderboard, plots, failures")
     p.add_argument("folders", nargs="+", metavar="DIR")
     p.add_argument("--out", default=None, help="where to write report.html and report.md (default: the first DIR)")
-    p.add_argument("--plots", default="auto", choices=["auto", "matplotlib", "svg"],
-                   help="plot engine (auto: matplotlib when installed, else inline SVG)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_report)
 
@@ -160,7 +158,7 @@ def _human(plan, out: Path, done: dict, payload: dict) -> str:
 def cmd_report(args) -> int:
     from ..report import ReportError, build_report
     try:
-        written = build_report(args.folders, out=args.out, plots=args.plots)
+        written = build_report(args.folders, out=args.out)
     except ReportError as e:
         return _fail(args, str(e))
     if args.json:
@@ -172,7 +170,7 @@ def cmd_report(args) -> int:
             lines.append(f"{ev['event']}: {ev['episodes']} episodes in {ev['folder']}"
                          + (f"; best {top['point_label']} ({top['successes']}/{top['n']} succeeded)" if top else ""))
         lines.append(f"  wrote {written['html']} and {written['markdown']} "
-                     f"({len(written['plots']) or 'inline'} plots, {written['plot_engine']})")
+                     f"and {len(written['plots'])} plots")
         print("\n".join(lines))
     return EXIT_OK
 

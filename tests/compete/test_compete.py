@@ -6,7 +6,7 @@ once; the other scenarios are compared with it episode by episode:
 * SIGKILL the parent half way, re-run the same command: every episode exactly once, and every
   outcome identical to the reference (a torn last line is dropped on the way);
 * the same 20 episodes on a local Ray cluster give identical outcomes;
-* the report ranks the four sweep points and its plots are real PNG / SVG files;
+* the report ranks the four sweep points and its plots are real PNG files (matplotlib);
 * bad input exits 2 before any episode starts.
 """
 
@@ -192,16 +192,13 @@ def test_the_report_ranks_the_sweep_points_with_plots(reference, tmp_path):
     page = Path(written["html"]).read_text()
     assert "Leaderboard" in page and "Sweep grid: speed × tolerance" in page and "Wilson" in page
     assert "checkpoint_error_max_m out of bounds" in page and "replay: <code>botlab compete speed_run" in page
-    if written["plot_engine"] == "matplotlib":
-        assert len(written["plots"]) == 3
-        for plot in written["plots"]:
-            assert Path(plot).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-            assert os.path.relpath(plot, tmp_path / "mpl") in page
+    assert len(written["plots"]) == 3                    # matplotlib, always: no hand-drawn fallback
+    for plot in written["plots"]:
+        assert Path(plot).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert os.path.relpath(plot, tmp_path / "mpl") in page
+    assert "<svg" not in page
     md = Path(written["markdown"]).read_text()
     assert "| 1 | speed=" in md and "## Failures (10 of 20)" in md
-    assert main(["report", str(ref), "--out", str(tmp_path / "svg"), "--plots", "svg"]) == 0   # no matplotlib
-    page = (tmp_path / "svg" / "report.html").read_text()
-    assert page.count("<svg") == 3 and "</svg>" in page
 
 
 # --------------------------------------------------------------------- bad input: exit 2, nothing runs
