@@ -77,14 +77,20 @@ def cmd_sim(args) -> int:
     video = None
     with hal.connect("sim", world=args.world, **options) as robot:
         route = robot.route()
+        goals = route * args.laps                # the checkpoints in the order driven, numbered so
+
+        def layers():                            # the drive steers on the firmware's odometry
+            return {**robot.odometry_layers(), "waypoints": goals}
+
         if args.video:
             video = robot.start_video(out / "run.avi", fps=10.0)
         result = scripted_drive(robot, route, timeout=args.timeout, laps=args.laps,
-                                on_step=(lambda r: r.video_frame()) if video else None,
+                                on_step=(lambda r: r.video_frame(layers)) if video else None,
                                 max_collisions=args.max_collisions)
         summary = robot.summary()
         summary["collision_events"] = with_leaves(summary["collision_events"], result.collision_leaves)
-        picture = robot.render_topdown(out / "topdown.png", title=f"{summary['world']} seed {summary['seed']}")
+        picture = robot.render_topdown(out / "topdown.png", title=f"{summary['world']} seed {summary['seed']}",
+                                       **layers())
         if video:
             robot.stop_video()
     wall = time.monotonic() - wall0

@@ -13,14 +13,17 @@ Output folder:
   trace.jsonl    one line per tick: time, the nodes whose status changed (S, F, R, - for idle),
                  the blackboard keys that changed; every 100th tick (and the first) lists every
                  node ("full": true), so any tick's statuses can be rebuilt (`read_trace`)
-  topdown.png    the world, the true path, the estimate, each collision as a red mark (sim)
-  run.avi        with --video (sim)
+  topdown.png    the world, the true path, the mission's estimate (its pose key) and the last scan
+                 drawn from it, the mission's waypoints in visiting order, each collision as a red
+                 mark (sim); behaviors/pictures.py
+  run.avi        with --video (sim): the same, 10 frames per second of robot time
+  trajectory.png the estimate against the truth, and the position error over time (sim)
   view/          what `botlab view` replays beyond the trace (behaviors/viewer/record.py: the
                  walls and tree, the map as it grew); its poses, scan, path, ... ride in the
                  trace lines as "view" every few ticks
 
-Observers (`RunObserver`) watch a run from inside the loop: the replay recorder on every run,
-the web viewer with `botlab run --view` (pause, step, emergency stop).
+Observers (`RunObserver`) watch a run from inside the loop: the replay recorder and the pictures
+on every run, the web viewer with `botlab run --view` (pause, step, emergency stop).
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +46,7 @@ from .expect import evaluate
 from .mission import Mission, build_tree
 from .nodes.base import Blackboard, Leaf, RunContext
 from .nodes.motion import MissionSetupError
+from .pictures import RunPictures
 from .registry import Registry
 from .viewer.record import ReplayRecorder
 
@@ -73,6 +77,9 @@ class RunState:
     pose_key: str
     has_truth: bool
     context: RunContext
+    #: The estimate (the pose key's Pose2D) of every tick so far whose utime moved on, oldest
+    #: first: what pictures draw scans from (hal.messages.scan_to_world).
+    estimates: list = field(default_factory=list)
 
 
 class RunObserver:
@@ -178,7 +185,6 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
     status, reason = "RUNNING", ""
     ticks = 0
     pose_key = (mission.expect or {}).get("pose_key", "/pose")
-    estimate_path: list = []
     trajectory: list = []          # t, estimate x y theta, truth x y theta (sim)
     recorder = None
     writes_pose = any(mission_node_writes(mission, registry, "/pose"))
@@ -199,8 +205,6 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
         except MissionSetupError as e:
             raise RunError(str(e)) from None
         has_truth = backend == "sim"
-        if video and hasattr(robot.inner, "start_video"):
-            robot.start_video(out / "run.avi", fps=10.0)
         if record:
             from hal.recorder import RunRecorder
             recorder = RunRecorder(out / "run.lcm")
@@ -210,8 +214,10 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
         paths = list(by_path)
         last_statuses = [None] * len(paths)
         keys_to_trace = set(mission.record["keys"]) | set(mission.record["poses"].values()) | {pose_key}
-        watchers = [ReplayRecorder(), *(observers or ())]
+        pictures = RunPictures(video=video)
+        watchers = [ReplayRecorder(), pictures, *(observers or ())]
         run_state = RunState(mission, out, robot, bb, root, by_path, pose_key, has_truth, ctx)
+        estimates = run_state.estimates
         for w in watchers:
             w.start(run_state)
         halting = None                     # (reason, robot time limit) once an observer ended the run
@@ -264,19 +270,18 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
                 if changed:
                     line["bb"] = changed
                     versions.update({k: bb.version.get(k) for k in changed})
+                est = bb.get(pose_key)
+                utime = getattr(est, "utime", None)
+                if utime is not None and (not estimates or utime > estimates[-1].utime):
+                    estimates.append(est)
                 for w in watchers:
                     w.after_tick(line)
                 trace.write(json.dumps(line, separators=(",", ":")) + "\n")
-                est = bb.get(pose_key)
-                if est is not None:
-                    estimate_path.append((est.x, est.y, est.theta))
-                    if has_truth:
-                        gt = bb.get("/true_pose")
-                        trajectory.append((t, est.x, est.y, est.theta, gt.x, gt.y, gt.theta))
+                if est is not None and has_truth:
+                    gt = bb.get("/true_pose")
+                    trajectory.append((t, est.x, est.y, est.theta, gt.x, gt.y, gt.theta))
                 if recorder is not None:
                     recorder.record(robot)
-                if video:
-                    robot.video_frame()
                 terminal.show(t)
                 if halting is not None:
                     v = bb.get("/velocity")
@@ -317,13 +322,7 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
             summary["log"] = str(out / "run.lcm")
         _trajectory_outputs(summary, trajectory, out)
         _map_outputs(summary, bb.get("/map"), robot, out)
-        if hasattr(robot.inner, "render_topdown"):
-            picture = robot.render_topdown(out / "topdown.png", estimated=estimate_path or None,
-                                           title=f"{mission.name}: {status}")
-            summary["picture"] = str(picture)
-        if video and hasattr(robot.inner, "stop_video"):
-            robot.stop_video()
-            summary["video"] = str(out / "run.avi")
+        summary.update(pictures.write(f"{mission.name}: {status}", trajectory))
     summary["expectations"] = _expectations(mission.expect, summary, has_truth) if mission.expect else None
     if summary["expectations"] is not None:
         summary["expectations"]["passed"] = not summary["expectations"]["failures"]

@@ -24,3 +24,23 @@ def distance_to_edges(points, edges) -> np.ndarray:
     t = ((p[:, None, :] - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12)
     q = a + np.clip(t, 0.0, 1.0)[..., None] * ab
     return np.linalg.norm(p[:, None, :] - q, axis=-1).min(axis=1)
+
+
+def world_obstacles(world, crates=None) -> np.ndarray:
+    """(M, 4) edges of what a lidar sees in `world`: its walls and its crates, at their world-file
+    poses, or at `crates` [{"pose": [x, y, theta], "id"}] (a summary's) when given."""
+    size = {c.tag_id: c.size for c in world.crates}
+    if crates is None:
+        squares = [square_edges(c.pose.x, c.pose.y, c.pose.theta, c.size) for c in world.crates]
+    else:
+        squares = [square_edges(*c["pose"][:3], size.get(c["id"], 0.15)) for c in crates]
+    return np.vstack([np.asarray(world.edges, dtype=np.float64).reshape(-1, 4), *squares])
+
+
+def dot_centres(mask: np.ndarray) -> np.ndarray:
+    """(N, 2) pixel coordinates u, v of the cores of the dots in a boolean mask: the mask eroded
+    by a 3 x 3 square, which leaves the pixels within about one of each dot's centre."""
+    import cv2
+    core = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8))
+    v, u = np.nonzero(core)
+    return np.column_stack([u, v]).astype(np.float64)

@@ -36,13 +36,16 @@ from sim2d.mbot import MBotParams
 from sim2d.simulator import ImuParams, SimConfig, StuckRule
 
 from ..messages import (
-    CameraFrame, Encoders, Footprint, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D, wrap_angle,
+    CameraFrame, Encoders, Footprint, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D, scan_to_world,
+    wrap_angle,
 )
 from ..profiles import MBOT_CLASSIC
 from ..robot import Clock, HalError, NotConnectedError, Robot
 
 #: With `realtime`, how far [s] the sim may fall behind wall time before pacing starts afresh.
 MAX_PACE_LAG_S = 0.25
+#: Odometry poses kept to draw the last scan from (a revolution is ~8 control periods).
+ODOMETRY_TRAIL = 64
 OPTIONS = ("world", "seed", "dt", "substeps", "camera_rate", "realtime", "robot", "lidar", "imu", "forklift",
            "stuck")
 
@@ -125,6 +128,7 @@ class SimRobot(Robot):
         self._pace_start = self._wall_start       # realtime pacing: sim time t is due at _pace_start + t
         self.true_path: list[tuple[float, float, float]] = [self.sim.true_pose()]
         self.odometry_path: list[tuple[float, float, float]] = [world.start.as_tuple()]
+        self._odometry_trail: list[Pose2D] = []
         self.camera_frames = 0
 
     def close(self) -> None:
@@ -179,6 +183,9 @@ class SimRobot(Robot):
         self.true_path.append(sim.true_pose())
         o = sim.odometry_state
         self.odometry_path.append((o.x, o.y, o.theta))
+        self._odometry_trail.append(Pose2D(sim.utime, o.x, o.y, o.theta))
+        if len(self._odometry_trail) > 2 * ODOMETRY_TRAIL:
+            del self._odometry_trail[:-ODOMETRY_TRAIL]
         if self.realtime:
             lag = sim.time - (time.monotonic() - self._pace_start)
             if lag > 0:
@@ -302,24 +309,39 @@ class SimRobot(Robot):
                        for c in sim.crates()],
         }
 
-    def render_topdown(self, path: str | Path, estimated=None, title: str = "") -> Path:
-        """Write a PNG of the world with the true path, the odometry (or `estimated`) path, the
-        last scan and a red mark at each collision (labelled with its time); returns the path
-        written."""
+    def render_topdown(self, path: str | Path, title: str = "", **layers) -> Path:
+        """Write a PNG of the world with the true path, the robot (true pose), a red mark at each
+        collision (labelled with its time) and the run's `layers` (see `odometry_layers`, the
+        default: the firmware's odometry and the last scan drawn from it); returns the path.
+
+        layers: `estimated` (N, 2+) x, y [m] and its `estimate_label` for the legend,
+        `scan_points` (M, 2) world points [m] (hal.messages.scan_to_world) and its `scan_label`,
+        `waypoints` (x, y) [m] in visiting order. A layer not given is not drawn, nor in the legend.
+        """
         from sim2d.render import render_run
         sim = self._sim()
-        est = self.odometry_path if estimated is None else estimated
-        scan_points = None
-        if self._scan is not None:
-            r = np.asarray(self._scan.ranges, dtype=np.float64)
-            th = np.asarray(self._scan.thetas, dtype=np.float64)
-            ok = r > 0
-            x, y, t = sim.true_pose()
-            scan_points = np.column_stack([x + r[ok] * np.cos(t + th[ok]), y + r[ok] * np.sin(t + th[ok])])
-        return render_run(sim.world, path, true_path=np.array(self.true_path), estimated_path=np.array(est),
-                          crates=sim.crates(), scan_points=scan_points, robot_pose=sim.true_pose(),
-                          robot_radius=self.config.robot.body_radius, title=title,
+        return render_run(sim.world, path, **self._picture(layers or self.odometry_layers()), crates=sim.crates(),
+                          robot_pose=sim.true_pose(), robot_radius=self.config.robot.body_radius, title=title,
                           collisions=self._collision_marks())
+
+    def odometry_layers(self) -> dict:
+        """The picture layers of the robot's own estimate, the firmware's odometry: its path and
+        the last scan drawn from it (what `botlab sim` shows; a mission draws its own estimate)."""
+        layers = {"estimated": np.array(self.odometry_path), "estimate_label": "odometry"}
+        if self._scan is not None and self._odometry_trail:
+            layers["scan_points"] = scan_to_world(self._scan, self._odometry_trail, self.info.lidar_offset)
+            layers["scan_label"] = "scan (from odometry)"
+        return layers
+
+    def _picture(self, layers: dict) -> dict:
+        """`layers` (render_topdown's names) as sim2d.render's, with the true path."""
+        unknown = set(layers) - {"estimated", "estimate_label", "scan_points", "scan_label", "waypoints"}
+        if unknown:
+            raise TypeError(f"unknown picture layers: {', '.join(sorted(unknown))}")
+        out = {k: v for k, v in layers.items() if k != "estimated"}
+        if layers.get("estimated") is not None:
+            out["estimated_path"] = np.asarray(layers["estimated"])
+        return {"true_path": np.array(self.true_path), **out}
 
     def _collision_marks(self) -> list[tuple[float, float, float]]:
         return [(c.x, c.y, c.t) for c in self._sim().collision_log]
@@ -339,15 +361,17 @@ class SimRobot(Robot):
         self._video_next = self._sim().time
         return self._video
 
-    def video_frame(self) -> None:
-        """Add a frame if one is due; call after each step."""
+    def video_frame(self, layers=None) -> None:
+        """Add a frame if one is due; call after each step. `layers`: a callable that returns the
+        frame's layers (as `render_topdown` takes them), called only when a frame is due; None:
+        `odometry_layers()`."""
         video = getattr(self, "_video", None)
         sim = self._sim()
         if video is None or sim.time + 1e-9 < self._video_next:
             return
         self._video_next += self._video_period
-        video.add(true_path=np.array(self.true_path), estimated_path=np.array(self.odometry_path),
-                  crates=sim.crates(), robot_pose=sim.true_pose(), robot_radius=self.config.robot.body_radius,
+        video.add(**self._picture(layers() if layers is not None else self.odometry_layers()), crates=sim.crates(),
+                  robot_pose=sim.true_pose(), robot_radius=self.config.robot.body_radius,
                   collisions=self._collision_marks())
 
     def stop_video(self) -> None:
