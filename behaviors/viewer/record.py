@@ -5,7 +5,9 @@ A run observer (see `behaviors.runner.RunObserver`) that the runner attaches to 
 
     true, vel             true pose [x, y, theta], velocity [vx, wz]   every POSE_EVERY ticks
                           (the estimate is the traced pose key, in "bb" every tick)
-    scan                  {"th": [...], "r": [...]} (<= 72 rays)         every DETAIL_EVERY ticks
+    scan                  {"pts": [[x, y], ...], "t"} (<= 72 rays, world points drawn from the
+                          estimate at each ray's time, as snapshot.scan_world)
+                                                                         every DETAIL_EVERY ticks
     cov, particles        the cloud's spread and <= 30 particles         every DETAIL_EVERY ticks
     fb                    {node path: feedback} of the nodes whose feedback changed: those
                           that changed status (on any tick), all every DETAIL_EVERY ticks
@@ -36,7 +38,8 @@ POSE_EVERY = 10
 DETAIL_EVERY = 50
 #: The map at most every this many ticks (3 s at 50 Hz).
 MAP_EVERY = 150
-#: Particles and lidar rays kept per record (2 decimals: cm and 10 mrad).
+#: Particles and lidar rays kept per record (particles to 2 decimals, cm and 10 mrad; the scan's
+#: world points to mm).
 RECORD_PARTICLES = 30
 RECORD_RAYS = 72
 #: The folder (inside the run folder) of the recorder's files.
@@ -95,7 +98,7 @@ class ReplayRecorder:
         self._unless_same(view, "marks", snapshot.marks(bb))
         self._unless_same(view, "blacklist", snapshot.blacklist(bb))
         if detail:
-            scan = snapshot.scan_polar(bb.get("/scan"), RECORD_RAYS, digits=2)
+            scan = snapshot.scan_world(bb.get("/scan"), run.estimates, snapshot.lidar_offset(run.robot), RECORD_RAYS)
             if scan is not None:
                 view["scan"] = scan
             cov, sample = snapshot.particle_summary(bb.get("/particles"), RECORD_PARTICLES, digits=2)

@@ -173,10 +173,11 @@ class RunReplay:
             i = min(bisect.bisect_left(self._truth[:, 0], t - 1e-9), len(self._truth) - 1)
             if abs(self._truth[i, 0] - t) < 1e-6:
                 true = [round(float(x), 4) for x in self._truth[i, 1:4]]
-        scan_tick = self.view["scan"].tick_at(tick) if "scan" in self.view else None
-        scan_pose = None
-        if scan_tick is not None:
-            scan_pose = self.bb[self.pose_key].at(scan_tick) if self.pose_key in self.bb else None
+        scan, scan_pose = v.get("scan"), None
+        if scan is not None and "pts" not in scan and self.pose_key in self.bb:
+            # Recorded before the scan's world points (robot-frame rays): the page draws them
+            # from the estimate at the tick they were recorded, as it did then.
+            scan_pose = self.bb[self.pose_key].at(self.view["scan"].tick_at(tick))
         nodes = {}
         for node in self.tree:
             p = node["path"]
@@ -193,7 +194,7 @@ class RunReplay:
         return {
             "tick": tick, "t": round(t, 3), "true": true, "est": est,
             "cov": v.get("cov"), "particles": v.get("particles") or [], "vel": v.get("vel"),
-            "scan": v.get("scan"), "scan_pose": scan_pose,
+            "scan": scan, "scan_pose": scan_pose,
             "path": v.get("path") or [], "marks": v.get("marks") or {}, "blacklist": v.get("blacklist") or [],
             "crates": v.get("crates") or [], "true_crates": v.get("true_crates") or [],
             "nodes": nodes, "bb": bb, "map": self._map_at(tick), "trail": self._trail(tick),

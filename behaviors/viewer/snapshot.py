@@ -9,7 +9,9 @@ replay (`replay.py`), so a live frame and a replayed one have the same shape:
     cov                the estimate's spread from the particles: [sx m, sy m, rho, stheta rad]
     vel                measured body velocity [vx m/s, wz rad/s]
     particles          up to MAX_PARTICLES [[x, y, theta], ...]
-    scan               the last lidar revolution in the robot frame: {"th": [rad], "r": [m]}
+    scan               the last lidar revolution's returns in the world, each ray drawn from the
+                       estimate at its own time (hal.messages.scan_to_world, as topdown.png and
+                       the video): {"pts": [[x m, y m], ...], "t": the scan's time [s]}
     path               the planned path [[x, y], ...]
     marks              pose-like blackboard values (goals, frontier goal, approach) {key: [x, y, theta]}
     blacklist          frontier places already tried [[x, y], ...]
@@ -32,6 +34,8 @@ import math
 
 import numpy as np
 from py_trees.common import Status
+
+from hal.messages import scan_to_world
 
 LETTER = {Status.SUCCESS: "S", Status.FAILURE: "F", Status.RUNNING: "R", Status.INVALID: "-"}
 #: Particles sent per frame: enough to see the cloud's shape, few enough to draw at 15 Hz.
@@ -103,16 +107,21 @@ def particle_summary(particles, limit: int = MAX_PARTICLES, digits: int = 3) -> 
     return [round(sx, 4), round(sy, 4), round(rho, 3), round(sth, 4)], sample
 
 
-def scan_polar(scan, limit: int = MAX_RAYS, digits: int = 3) -> dict | None:
-    """The rays with a return, every k-th: {"th": [rad], "r": [m]} in the robot frame."""
-    if scan is None:
+def scan_world(scan, trail, lidar_offset=(0.0, 0.0), limit: int = MAX_RAYS, digits: int = 3) -> dict | None:
+    """The returns of `scan`, every k-th ray, as world points drawn from the estimate `trail`
+    (Pose2D in utime order, RunState.estimates) at each ray's time: {"pts": [[x, y], ...], "t"}.
+    None without a scan or an estimate."""
+    if scan is None or not trail:
         return None
-    r = np.asarray(scan.ranges, dtype=np.float64)
-    th = np.asarray(scan.thetas, dtype=np.float64)
-    step = max(1, int(math.ceil(len(r) / limit)))
-    r, th = r[::step], th[::step]
-    ok = r > 0
-    return {"th": np.round(th[ok], digits).tolist(), "r": np.round(r[ok], digits).tolist()}
+    step = max(1, int(math.ceil(len(scan.ranges) / limit)))
+    pts = scan_to_world(scan, trail, lidar_offset, every=step)
+    return {"pts": np.round(pts, digits).tolist(), "t": round(scan.utime * 1e-6, 3)}
+
+
+def lidar_offset(robot) -> tuple[float, float]:
+    """Where the robot's lidar rays start in its frame [m] (RobotInfo.lidar_offset)."""
+    info = getattr(robot, "info", None)
+    return tuple(getattr(info, "lidar_offset", (0.0, 0.0)))
 
 
 def path_points(path, limit: int = MAX_PATH_POINTS) -> list:
@@ -208,7 +217,7 @@ def frame(run, tick: int, t: float, behaviours: list, paths: list[str]) -> dict:
         "est": pose_of(bb.get(run.pose_key)),
         "cov": cov, "particles": sample,
         "vel": None if vel is None else [round(float(vel.vx), 4), round(float(vel.wz), 4)],
-        "scan": scan_polar(bb.get("/scan")),
+        "scan": scan_world(bb.get("/scan"), run.estimates, lidar_offset(robot)),
         "path": path_points(bb.get("/path")),
         "marks": marks(bb), "blacklist": blacklist(bb),
         "crates": tracked_crates(bb.get("/crates"), t),

@@ -39,7 +39,7 @@ def test_a_ticks_state_matches_the_trace(recorded_run):
         assert f["est"] is not None and f["true"] is not None
     assert replay.frame(10 ** 9)["tick"] == len(rebuilt) and replay.frame(-5)["tick"] == 1      # clamped
     late = replay.frame(len(rebuilt) - 1)
-    assert late["map"]["url"].startswith("/api/map?file=view/map_") and late["path"] and late["scan"]["r"]
+    assert late["map"]["url"].startswith("/api/map?file=view/map_") and late["path"] and late["scan"]["pts"]
     assert replay.map_png(late["map"]["file"]).startswith(b"\x89PNG")
     assert replay.map_png("../summary.json") is None and replay.map_png("view/world.json") is None
 

@@ -410,13 +410,10 @@ function draw() {
     g.fillStyle = "rgba(229,57,53,.55)";
     for (const p of f.particles || []) { const [x, y] = w2c(p[0], p[1]); g.fillRect(x - 1, y - 1, 2, 2); }
   }
-  const scanFrom = f.scan_pose || f.est;
-  if (L.scan && f.scan && scanFrom) {
+  if (L.scan && f.scan) {
     g.fillStyle = "rgba(255,87,34,.85)";
-    const th0 = scanFrom[2];
-    for (let i = 0; i < f.scan.r.length; i++) {
-      const a = th0 + f.scan.th[i], r = f.scan.r[i];
-      const [x, y] = w2c(scanFrom[0] + r * Math.cos(a), scanFrom[1] + r * Math.sin(a));
+    for (const [wx, wy] of scanPoints(f)) {
+      const [x, y] = w2c(wx, wy);
       g.fillRect(x - 1.5, y - 1.5, 3, 3);
     }
   }
@@ -426,6 +423,16 @@ function draw() {
     if (f.cov) ellipse(g, f.est, f.cov);
     robot(g, f.est, radius, null, "#1565c0");
   }
+}
+
+function scanPoints(f) {
+  // The server sends the scan as world points, each ray drawn from the estimate at its own time
+  // (hal.messages.scan_to_world, as topdown.png and the video). Runs recorded before that hold
+  // robot-frame rays, drawn here from the one pose they were recorded with.
+  if (f.scan.pts) return f.scan.pts;
+  const p = f.scan_pose || f.est;
+  if (!p || !f.scan.r) return [];
+  return f.scan.r.map((r, i) => [p[0] + r * Math.cos(p[2] + f.scan.th[i]), p[1] + r * Math.sin(p[2] + f.scan.th[i])]);
 }
 
 function polyline(g, pts, color, width) {
