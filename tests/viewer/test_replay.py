@@ -71,6 +71,25 @@ def test_a_run_recorded_before_the_viewer_still_replays(recorded_run, tmp_path):
     assert f["est"] and f["true"] and f["map"]["final"] and replay.map_png("map.map").startswith(b"\x89PNG")
 
 
+def test_the_scan_is_recorded_as_world_points_and_older_robot_frame_records_still_replay(recorded_run, tmp_path):
+    replay = RunReplay(recorded_run)
+    tick = 3 * DETAIL_EVERY + 1
+    f = replay.frame(tick + 5)                                  # the scan recorded at `tick`, as drawn
+    assert f["scan_pose"] is None and len(f["scan"]["pts"]) > 30 and 0 < f["scan"]["t"] <= f["t"]
+    # A run recorded before the world points kept rays in the robot frame: the page draws them
+    # from the estimate traced at the tick they were recorded.
+    old = tmp_path / "polar"
+    shutil.copytree(recorded_run, old)
+    lines = [json.loads(t) for t in (old / "trace.jsonl").read_text().splitlines()]
+    for line in lines:
+        if "scan" in line.get("view", {}):
+            line["view"]["scan"] = {"th": [0.0, 1.57], "r": [1.0, 2.0]}
+    (old / "trace.jsonl").write_text("".join(json.dumps(line) + "\n" for line in lines))
+    g = RunReplay(old).frame(tick + 5)
+    assert g["scan"] == {"th": [0.0, 1.57], "r": [1.0, 2.0]}
+    assert g["scan_pose"] == replay.bb[replay.pose_key].at(tick)
+
+
 @pytest.mark.parametrize("make, message", [
     (lambda d: d / "missing", "no such folder"),
     (lambda d: d, "not a run folder (no trace.jsonl"),
