@@ -8,7 +8,9 @@ run over `TIME_LIMIT_S`, or memory beyond `MEMORY_LIMIT_MB`.
     python -m tests.fuzz --missions 50 --worlds 20 --logs 5     # what the test suite runs
 
 Each case runs in its own forked child (so a hang is killed and memory is measured per case):
-`resource.getrusage(RUSAGE_CHILDREN)` gives its peak resident memory.
+the child's peak resident memory (`getrusage(RUSAGE_SELF)`) less what it had when forked (a
+forked child starts resident with the parent's pages: a test run's parent of 600 MB is no case
+that took 600 MB).
 """
 
 from __future__ import annotations
@@ -151,17 +153,18 @@ CHECKS = {"mission": _check_mission, "world": _check_world, "map": _check_map, "
 def _run_case(kind: str, path: Path) -> dict:
     """Run one case in a forked child: {outcome, seconds, peak_mb, error?}."""
     read, write = os.pipe()
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     t0 = time.monotonic()
     pid = os.fork()
     if pid == 0:                                   # the child: one case, its outcome on the pipe
         os.close(read)
+        start_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss      # the parent's pages, resident
         resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))     # a runaway cannot take the machine
         try:
             outcome = {"outcome": CHECKS[kind](path)}
         except BaseException as e:                 # noqa: BLE001 - a traceback is what we look for
             outcome = {"outcome": "traceback", "error": "".join(traceback.format_exception_only(type(e), e))[-400:],
                        "where": traceback.format_exc()[-1500:]}
+        outcome["grown_kb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - start_kb
         os.write(write, json.dumps(outcome).encode())
         os._exit(0)
     os.close(write)
@@ -182,10 +185,9 @@ def _run_case(kind: str, path: Path) -> dict:
         data += chunk
     os.close(read)
     seconds = time.monotonic() - t0
-    # RUSAGE_CHILDREN's maxrss is the largest child so far: the case's own when it grew it.
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     result = json.loads(data) if data else {"outcome": "crashed", "error": f"exit status {status}"}
-    result.update(seconds=round(seconds, 3), peak_mb=round(max(peak, before) / 1024, 1))
+    grown = result.pop("grown_kb", None)
+    result.update(seconds=round(seconds, 3), peak_mb=None if grown is None else round(grown / 1024, 1))
     return result
 
 

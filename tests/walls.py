@@ -21,9 +21,14 @@ def distance_to_edges(points, edges) -> np.ndarray:
     if not len(p):
         return np.zeros(0)
     a, ab = e[:, :2], e[:, 2:] - e[:, :2]
-    t = ((p[:, None, :] - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12)
-    q = a + np.clip(t, 0.0, 1.0)[..., None] * ab
-    return np.linalg.norm(p[:, None, :] - q, axis=-1).min(axis=1)
+    ab2 = np.maximum((ab * ab).sum(-1), 1e-12)
+    out = np.empty(len(p))
+    chunk = max(1, 2_000_000 // max(len(e), 1))              # (points x edges) arrays of ~16 MB
+    for i in range(0, len(p), chunk):
+        q = p[i:i + chunk, None, :]
+        t = np.clip(((q - a) * ab).sum(-1) / ab2, 0.0, 1.0)
+        out[i:i + chunk] = np.linalg.norm(q - (a + t[..., None] * ab), axis=-1).min(axis=1)
+    return out
 
 
 def world_obstacles(world, crates=None) -> np.ndarray:

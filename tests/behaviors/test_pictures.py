@@ -48,6 +48,7 @@ def above_footer(mask: np.ndarray, view: TopDown) -> np.ndarray:
 
 
 def video_frames(path, every: int = 1):
+    """(index, BGR frame) of every `every`-th frame of a video, one at a time."""
     cap = cv2.VideoCapture(str(path))
     i = 0
     while True:
@@ -58,6 +59,13 @@ def video_frames(path, every: int = 1):
             yield i, frame
         i += 1
     cap.release()
+
+
+def last_frame(path) -> np.ndarray:
+    frame = None
+    for _, frame in video_frames(path):
+        pass
+    return frame
 
 
 # --- the scan from an accurate estimate lands on the walls --------------------------------------
@@ -121,8 +129,8 @@ def estimate_pixels_lie_on_the_estimate(img, view, trajectory, firmware, toleran
     d = distance_to_edges(pts, path)
     assert d.max() < 0.01 + 2.5 / view.scale, f"an estimate pixel {d.max():.3f} m off the mission's estimate"
     # And where the firmware's odometry went alone is not drawn as the estimate.
-    nearest = np.min(np.hypot(away[:, None, 0] - pts[None, :, 0], away[:, None, 1] - pts[None, :, 1]), axis=1)
-    assert nearest.min() > 0.015
+    dots = np.hstack([pts, pts])                                  # the pixels as segments of no length
+    assert distance_to_edges(away, dots).min() > 0.015
 
 
 def test_topdown_and_video_draw_the_missions_estimate_not_the_firmware_odometry(square_run):
@@ -130,7 +138,7 @@ def test_topdown_and_video_draw_the_missions_estimate_not_the_firmware_odometry(
     world = sim2d.load_world("empty")
     estimate_pixels_lie_on_the_estimate(cv2.imread(str(out / "topdown.png")), TopDown(world),
                                         out / "trajectory.csv", firmware, tolerance=0)
-    _, last = list(video_frames(out / "run.avi"))[-1]
+    last = last_frame(out / "run.avi")
     estimate_pixels_lie_on_the_estimate(last, TopDown(world, max_pixels=VIDEO_PIXELS), out / "trajectory.csv",
                                         firmware, tolerance=40)
 
@@ -138,7 +146,7 @@ def test_topdown_and_video_draw_the_missions_estimate_not_the_firmware_odometry(
 def test_the_video_legend_lists_what_its_frames_draw(square_run):
     out, _, _ = square_run
     view = TopDown(sim2d.load_world("empty"), max_pixels=VIDEO_PIXELS)
-    _, frame = list(video_frames(out / "run.avi"))[-1]
+    frame = last_frame(out / "run.avi")
     footer = frame[view.height - view.footer:].astype(int)
     body = frame[:view.height - view.footer].astype(int)
 
