@@ -156,6 +156,7 @@ def _run_case(kind: str, path: Path) -> dict:
     pid = os.fork()
     if pid == 0:                                   # the child: one case, its outcome on the pipe
         os.close(read)
+        start_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss      # the parent's pages, resident
         resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))     # a runaway cannot take the machine
         start_kb = _reset_peak_rss_kb()
         try:
