@@ -135,12 +135,86 @@ class ForkliftState:
 @dataclass(frozen=True)
 class Limits:
     """Command limits the safety wrapper enforces: |vx| [m/s], |wz| [rad/s], |duty|,
-    and the longest gap between ticks before the robot is stopped [s]."""
+    the longest gap between ticks before the robot is stopped [s], and whether body and wheel
+    commands are scaled into the robot's wheel limits (`RobotInfo.wheel_limits`) keeping their
+    curvature (`scale_to_wheels`)."""
 
     max_vx: float = 0.8
     max_wz: float = math.pi
     max_duty: float = 1.0
     stall_timeout: float = 0.5
+    scale_to_wheels: bool = True
+
+
+@dataclass(frozen=True)
+class WheelLimits:
+    """The fastest each wheel's rim can move [m/s], forward and backward (all > 0), with the
+    motor at full duty through the calibration the firmware uses: what a body command may ask
+    of each wheel before a duty saturates. The MBot firmware does not scale a command that asks
+    more (it clamps each duty, so the robot curves off); the host does (`hal.safety`).
+
+    Rim speeds of a body command (vx [m/s], wz [rad/s]) on a half track B [m]: left
+    vx - B wz, right vx + B wz (`base_radius`).
+    """
+
+    left_forward: float
+    left_backward: float
+    right_forward: float
+    right_backward: float
+
+    def __post_init__(self):
+        for name in ("left_forward", "left_backward", "right_forward", "right_backward"):
+            v = getattr(self, name)
+            if not (v > 0 and math.isfinite(v)):
+                raise ValueError(f"WheelLimits.{name} must be finite and > 0 m/s, got {v}")
+
+    @classmethod
+    def from_calibration(cls, left, right, wheel_radius: float, max_duty: float = 1.0) -> "WheelLimits":
+        """From the firmware's duty = slope * omega + intercept lines (report Table II), given
+        per wheel as objects or mappings with slope_pos, intercept_pos, slope_neg, intercept_neg
+        (duty per rad/s, duty) in the wheel's outward-axis frame: the left wheel turns positive
+        when the robot drives forward, the right one negative."""
+        def get(line, key):
+            return float(line[key] if isinstance(line, dict) else getattr(line, key))
+
+        def pos(line):           # |omega| [rad/s] at +max_duty on the positive branch
+            return (max_duty - get(line, "intercept_pos")) / get(line, "slope_pos")
+
+        def neg(line):           # |omega| [rad/s] at -max_duty on the negative branch
+            return (max_duty + get(line, "intercept_neg")) / get(line, "slope_neg")
+
+        r = float(wheel_radius)
+        return cls(left_forward=pos(left) * r, left_backward=neg(left) * r,
+                   right_forward=neg(right) * r, right_backward=pos(right) * r)
+
+    def scale(self, vx: float, wz: float, base_radius: float) -> float:
+        """The factor in (0, 1] that brings (vx, wz) within the limits when both are multiplied
+        by it (the curvature wz / vx is kept); 1 when the command is within them."""
+        left, right = vx - base_radius * wz, vx + base_radius * wz
+        k = 1.0
+        for v, fwd, back in ((left, self.left_forward, self.left_backward),
+                             (right, self.right_forward, self.right_backward)):
+            limit = fwd if v > 0 else back
+            if abs(v) > limit:
+                k = min(k, limit / abs(v))
+        return k
+
+    def max_speed(self, curvature: float, base_radius: float) -> float:
+        """The fastest forward speed vx >= 0 [m/s] on a path of `curvature` [1/m] (wz = vx *
+        curvature) that no wheel refuses."""
+        out = math.inf
+        for sign, fwd, back in ((-1.0, self.left_forward, self.left_backward),
+                                (1.0, self.right_forward, self.right_backward)):
+            rim = 1.0 + sign * base_radius * curvature        # rim speed per m/s of vx
+            if rim > 0:
+                out = min(out, fwd / rim)
+            elif rim < 0:
+                out = min(out, back / -rim)
+        return out
+
+    def max_turn_rate(self, base_radius: float) -> float:
+        """The fastest turn on the spot [rad/s] (either way) that no wheel refuses."""
+        return min(self.left_forward, self.left_backward, self.right_forward, self.right_backward) / base_radius
 
 
 @dataclass(frozen=True)
@@ -165,8 +239,9 @@ class RobotInfo:
     """What a backend tells about itself: backend name, control period [s], whether it moves in
     wall time on its own (`realtime`: a real robot, or a paced simulator), geometry [m]:
     wheels, half track (`base_radius`), the chassis circle (`body_radius`) and the clearance
-    margin its paths keep beyond it (`clearance_margin`). The defaults are the MBot Classic's
-    (`hal.profiles.MBOT_CLASSIC`)."""
+    margin its paths keep beyond it (`clearance_margin`); `wheel_limits`, the fastest each wheel can
+    turn with the calibration the firmware uses (`WheelLimits`), when the backend knows it. The
+    defaults are the MBot Classic's (`hal.profiles.MBOT_CLASSIC`)."""
 
     backend: str
     period: float
@@ -177,6 +252,7 @@ class RobotInfo:
     clearance_margin: float = 0.06
     ticks_per_rev: float = 3744.0
     extras: dict = field(default_factory=dict)
+    wheel_limits: WheelLimits | None = None     # what the motors can give (None: not known)
 
     @property
     def footprint(self) -> Footprint:

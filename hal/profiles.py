@@ -108,6 +108,16 @@ class RobotProfile:
         return r * (omega_l + omega_r) / 2.0, r * (omega_r - omega_l) / (2.0 * b)
 
 
+#: The MBot Classic's motor calibration, the report's Table II (concrete floor): per wheel, the
+#: firmware's duty = slope * omega + intercept lines (duty per rad/s, duty) in the wheel's
+#: outward-axis frame, as its FRAM holds them (the same numbers as `sim2d.mbot.TABLE_II`). The
+#: mbot backend takes them as the robot's wheel limits unless its `motor_calibration` option
+#: gives the robot's own (`botlab calibrate` measures them).
+MBOT_CLASSIC_CALIBRATION = {
+    "left": {"slope_pos": 0.050927, "intercept_pos": 0.064994, "slope_neg": 0.058345, "intercept_neg": -0.043988},
+    "right": {"slope_pos": 0.062507, "intercept_pos": 0.061415, "slope_neg": 0.056040, "intercept_neg": -0.078355},
+}
+
 MBOT_CLASSIC = RobotProfile(
     name="mbot_classic",
     description="MBot Classic (2019-2025): wheel radius 0.04185 m, base radius 0.07786 m, 48 x 78 = 3744 ticks/rev",

@@ -2,6 +2,13 @@
 
 * Commands are clamped to `Limits` (defaults 0.8 m/s, pi rad/s, duty 1) and non-finite values
   are refused, never passed on.
+* Wheel saturation: a body command (vx, wz) that asks a wheel for more than its motor can give
+  (`RobotInfo.wheel_limits`, from the calibration the firmware uses: report Table II on the
+  MBot Classic) is scaled down, vx and wz by the same factor, so the robot keeps the curvature
+  it was asked for and only goes slower. The firmware does not: it clamps each duty on its own,
+  and a clamped wheel curves the robot off its line (at 0.8 m/s the right motor of Table II
+  saturates near 0.69 m/s). Wheel-rate commands are scaled the same way (their ratio kept).
+  `saturated` counts the commands scaled; `last_command` is the (vx, wz) last sent.
 * A watchdog thread stops the robot when `step()` has not been called for `stall_timeout`
   seconds of wall time (a mission stuck in heavy work, a debugger stop, a dead loop): the
   firmware's own watchdog only watches timesync, and commands latch, so without this a
@@ -37,6 +44,9 @@ class SafetyWrapper(Robot):
         self._thread: threading.Thread | None = None
         self.stalls = 0            # times the watchdog stopped the robot
         self.clamped = 0           # commands that were clamped to the limits
+        self.saturated = 0         # commands scaled into the wheel limits
+        self.last_command = (0.0, 0.0)   # the last body command sent (vx [m/s], wz [rad/s])
+        self._wheels = None        # (WheelLimits, base_radius [m], wheel_radius [m]) once connected
 
     # --- lifecycle ------------------------------------------------------------------------
     def connect(self) -> None:
@@ -44,6 +54,10 @@ class SafetyWrapper(Robot):
             return
         self.inner.connect()
         self._last_tick = time.monotonic()
+        info = self.inner.info
+        limits = getattr(info, "wheel_limits", None)
+        self._wheels = (limits, info.base_radius, info.wheel_radius) if (
+            limits is not None and self.limits.scale_to_wheels) else None
         enabled = self.inner.info.realtime if self._watchdog is None else self._watchdog
         if enabled and self.limits.stall_timeout > 0:
             self._stop_event.clear()
@@ -118,13 +132,21 @@ class SafetyWrapper(Robot):
         self._require("drive")
         vx = self._clamp("vx", vx, self.limits.max_vx)
         wz = self._clamp("wz", wz, self.limits.max_wz)
+        if self._wheels is not None:
+            wheels, base, _ = self._wheels
+            k = wheels.scale(vx, wz, base)
+            if k < 1.0:
+                self.saturated += 1
+                vx, wz = vx * k, wz * k
         with self._lock:
             self.inner.drive(vx, wz)
+        self.last_command = (vx, wz)
 
     def stop(self) -> None:
         self._require("stop")
         with self._lock:
             self.inner.stop()
+        self.last_command = (0.0, 0.0)
 
     def set_motor_pwm(self, left: float, right: float) -> None:
         self._require("set_motor_pwm")
@@ -136,8 +158,17 @@ class SafetyWrapper(Robot):
         self._require("set_wheel_velocity")
         # The wheel-rate limit that corresponds to max_vx on the Classic's wheels.
         limit = self.limits.max_vx / self.inner.info.wheel_radius
+        left, right = self._clamp("left", left, limit), self._clamp("right", right, limit)
+        if self._wheels is not None:
+            # Wheel frames: the left wheel turns positive forward, the right one negative.
+            wheels, base, radius = self._wheels
+            vx, wz = radius * (left - right) / 2.0, radius * (-left - right) / (2.0 * base)
+            k = wheels.scale(vx, wz, base)
+            if k < 1.0:
+                self.saturated += 1
+                left, right = left * k, right * k
         with self._lock:
-            self.inner.set_wheel_velocity(self._clamp("left", left, limit), self._clamp("right", right, limit))
+            self.inner.set_wheel_velocity(left, right)
 
     def set_forklift(self, height) -> None:
         """Fork target: a height [m] or a named height (`down`, `carry`, `stack_2`, ...). A height

@@ -65,6 +65,11 @@ Options:
                      its pose across host sessions otherwise)
   places             named places {name: [x, y, theta]}; `home` and `start` default to `start`
   log                LCM log path, "auto" (default) or None
+  motor_calibration  the duty/speed lines the Pico's FRAM holds, {left: {slope_pos, intercept_pos,
+                     slope_neg, intercept_neg}, right: {...}} (`botlab calibrate --json` prints
+                     them); they give `info.wheel_limits`, the wheel speeds the host's safety layer
+                     keeps body commands within (default: the report's Table II,
+                     `hal.profiles.MBOT_CLASSIC_CALIBRATION`; None: no wheel limits)
 
 Options a mission gives its simulator (world, seed, dt, substeps, camera_rate, realtime, robot,
 lidar, imu, forklift) are ignored, so `botlab run mission.yaml --backend mbot` runs a mission
@@ -92,18 +97,18 @@ from serial.tools import list_ports
 from ..forklift import ForkliftConfig
 from ..messages import (
     CameraFrame, Encoders, ForkliftState, Imu, LidarScan, MotorPwm, MotorVelocity, Pose2D, RobotInfo, Twist2D,
-    wrap_angle,
+    WheelLimits, wrap_angle,
 )
 from ..mbot import topics
 from ..mbot.protocol import StreamDecoder, encode_for_pico
-from ..profiles import MBOT_CLASSIC
+from ..profiles import MBOT_CLASSIC, MBOT_CLASSIC_CALIBRATION
 from ..robot import Clock, HalError, NotConnectedError, NotSupportedError, Robot, WallClock
 
 log = logging.getLogger(__name__)
 
 OPTIONS = ("port", "baudrate", "lidar_port", "lidar_options", "camera", "camera_options", "servos",
            "forklift_config", "period", "timesync_rate", "connect_timeout", "telemetry_timeout", "lidar_timeout",
-           "start", "reset_odometry", "places", "log")
+           "start", "reset_odometry", "places", "log", "motor_calibration")
 #: Options of the sim backend that a mission may carry; the mbot backend ignores them.
 SIM_OPTIONS = ("world", "seed", "dt", "substeps", "camera_rate", "realtime", "robot", "lidar", "imu", "forklift")
 
@@ -320,6 +325,13 @@ class MbotRobot(Robot):
         self._places = {"home": self.start, "start": self.start}
         for name, pose in (options.get("places") or {}).items():
             self._places[str(name)] = _pose3(pose, f"places.{name}")
+        cal = options.get("motor_calibration", MBOT_CLASSIC_CALIBRATION)
+        try:
+            self.wheel_limits = None if cal is None else WheelLimits.from_calibration(
+                cal["left"], cal["right"], MBOT_CLASSIC.wheel_radius)
+        except (KeyError, TypeError, ValueError, ZeroDivisionError) as e:
+            raise HalError(f"mbot option motor_calibration: expected {{left: {{slope_pos, intercept_pos, slope_neg, "
+                           f"intercept_neg}}, right: {{...}}}} with slopes > 0 and |intercepts| < 1 ({e})") from None
         log_opt = options.get("log", "auto")
         if log_opt == "auto":
             log_opt = Path("logs") / time.strftime("mbot-%Y%m%d-%H%M%S.lcm")
@@ -669,7 +681,7 @@ class MbotRobot(Robot):
         c = MBOT_CLASSIC
         return RobotInfo(backend="mbot", period=self.period, realtime=True, wheel_radius=c.wheel_radius,
                          base_radius=c.base_radius, body_radius=c.body_radius, clearance_margin=c.clearance_margin,
-                         ticks_per_rev=c.ticks_per_rev, extras=extras)
+                         ticks_per_rev=c.ticks_per_rev, wheel_limits=self.wheel_limits, extras=extras)
 
     # --- the wire -------------------------------------------------------------------------------
     def _send(self, msg: topics.Message) -> bool:

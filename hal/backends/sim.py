@@ -35,7 +35,8 @@ from sim2d.mbot import MBotParams
 from sim2d.simulator import ImuParams, SimConfig, StuckRule
 
 from ..messages import (
-    CameraFrame, Encoders, Footprint, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D, wrap_angle,
+    CameraFrame, Encoders, Footprint, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D, WheelLimits,
+    wrap_angle,
 )
 from ..profiles import MBOT_CLASSIC
 from ..robot import Clock, HalError, NotConnectedError, Robot
@@ -146,13 +147,21 @@ class SimRobot(Robot):
         body = _override(MBotParams, MBotParams(), options.get("robot"), "robot").body_radius
         return Footprint(body, MBOT_CLASSIC.clearance_margin, "mbot_classic in sim")
 
+    def _wheel_limits(self) -> WheelLimits:
+        """What the simulated motors can give through the calibration the simulated firmware
+        stores (`MBotParams.stored_calibration`, which differs from the true lines by
+        `calibration_error`), at `max_duty`: what a host that reads the robot's FRAM knows."""
+        p = self.config.robot
+        left, right = p.stored_calibration()
+        return WheelLimits.from_calibration(left, right, p.wheel_radius, p.max_duty)
+
     @property
     def info(self) -> RobotInfo:
         p = self.config.robot
         return RobotInfo(backend="sim", period=self.config.dt, realtime=self.realtime,
                          wheel_radius=p.wheel_radius, base_radius=p.base_radius,
                          body_radius=p.body_radius, clearance_margin=MBOT_CLASSIC.clearance_margin,
-                         ticks_per_rev=p.ticks_per_rev,
+                         ticks_per_rev=p.ticks_per_rev, wheel_limits=self._wheel_limits(),
                          extras={"world": self.sim.world.name if self.sim else None, "seed": self.seed,
                                  "forklift": {"min_height": self.config.forklift.min_height,
                                               "max_height": self.config.forklift.max_height,
