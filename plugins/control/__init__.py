@@ -5,7 +5,10 @@ Pure algorithms (arrays and `hal.messages` in, results out), robot-agnostic:
 * `WheelOdometry`, `Gyrodometry` (odometry.py): dead reckoning from encoders (+ gyro z).
 * `WheelSpeedController` (wheel_speed.py): calibrated feed-forward + per-wheel PID -> duties.
 * `CalibrationProcedure`, `Calibration`, `fit_line` (calibration.py): the duty <-> speed lines.
-* `MotionController`, `GoToPoseController` (motion.py): waypoints / a pose -> (vx, wz).
+* `MotionController`, `GoToPoseController`, `GoToPoseSequence` (motion.py): waypoints / a pose
+  -> (vx, wz), stopping at each waypoint.
+* `PursuitController`, `PursuitParams`, `plan_path` (pursuit.py): through waypoints without
+  stopping: rounded corners, a planned speed profile, pure pursuit on it.
 * `WaypointController` (waypoint.py): the minimal go-to-point controller.
 """
 
@@ -13,15 +16,17 @@ from .calibration import (
     Calibration, CalibrationProcedure, CalibrationSample, LineFit, MotorLine, fit_calibration, fit_line,
 )
 from .motion import (
-    GoToPoseController, GoToPoseParams, MotionController, MotionLimits, MotionParams, RateLimiter, Reached,
-    Waypoint,
+    GoToPoseController, GoToPoseParams, GoToPoseSequence, MotionController, MotionLimits, MotionParams, RateLimiter,
+    Reached, Waypoint,
 )
 from .odometry import Gyrodometry, WheelOdometry, integrate_pose, wheel_rotations, wheel_speeds
+from .pursuit import ObstacleMap, PlannedPath, PursuitController, PursuitParams, plan_path
 from .waypoint import WaypointController, WaypointParams
 from .wheel_speed import LowPass, PidGains, WheelSpeedController
 
 __all__ = [
     "Calibration", "CalibrationProcedure", "CalibrationSample", "GoToPoseController", "GoToPoseParams",
+    "GoToPoseSequence", "ObstacleMap", "PlannedPath", "PursuitController", "PursuitParams", "plan_path",
     "Gyrodometry", "LineFit", "LowPass", "MotionController", "MotionLimits", "MotionParams", "MotorLine",
     "PidGains", "RateLimiter", "Reached", "WaypointController", "WaypointParams", "Waypoint", "WheelOdometry",
     "WheelSpeedController", "fit_calibration", "fit_line", "integrate_pose", "wheel_rotations", "wheel_speeds",

@@ -366,3 +366,64 @@ class GoToPoseController:
         vx, wz = self._desired(x, y, th)
         self._last = self._limiter(vx, wz, dt)
         return self._last
+
+
+class GoToPoseSequence:
+    """The polar go-to-pose law (`GoToPoseController`) through waypoints in turn: each one is
+    driven to within d_end_crit (the law slows down as rho shrinks, so the robot all but stops
+    at every waypoint), its heading turned to when it has one, then the next. The commands stay
+    within the limits across the hand-over (the next goal starts from the last command).
+
+    State: `index`, `reached` (a `Reached` per finished waypoint), `done`, `status`.
+    """
+
+    def __init__(self, waypoints: Sequence = (), params: GoToPoseParams | None = None):
+        self.params = params or GoToPoseParams()
+        self.reset(waypoints)
+
+    def reset(self, waypoints: Sequence | None = None) -> None:
+        """Start over from the first waypoint (of `waypoints` if given), commands from zero."""
+        if waypoints is not None:
+            self.waypoints = [Waypoint.of(w) for w in waypoints]
+        self.index = 0
+        self.reached: list[Reached] = []
+        self._last = (0.0, 0.0)
+        self._ctrl = GoToPoseController(self.waypoints[0], self.params) if self.waypoints else None
+
+    @property
+    def done(self) -> bool:
+        return self.index >= len(self.waypoints) and self._last == (0.0, 0.0)
+
+    @property
+    def status(self) -> str:
+        if self.index >= len(self.waypoints):
+            return f"DONE ({len(self.reached)} waypoints)"
+        return f"{self._ctrl.status} (waypoint {self.index + 1}/{len(self.waypoints)})"
+
+    @property
+    def last_command(self) -> tuple[float, float]:
+        return self._last
+
+    def command(self, pose, dt: float) -> tuple[float, float]:
+        """One control period: pose (Pose2D or (x, y, theta)) and dt [s] -> (vx [m/s], wz [rad/s])."""
+        if not dt > 0:
+            raise ValueError(f"GoToPoseSequence.command: dt must be > 0 s, got {dt}")
+        x, y, th = _as_xyt(pose)
+        if self.index >= len(self.waypoints):
+            limiter = RateLimiter(self.params.limits)
+            limiter.reset(*self._last)
+            self._last = limiter(0.0, 0.0, dt)
+            return self._last
+        ctrl = self._ctrl
+        out = ctrl.command((x, y, th), dt)
+        if ctrl.state == "DONE":
+            w = ctrl.goal
+            herr = None if w.theta is None else abs(wrap_angle(w.theta - th))
+            self.reached.append(Reached(self.index, (x, y, th), math.hypot(w.x - x, w.y - y), herr))
+            self.index += 1
+            if self.index < len(self.waypoints):
+                self._ctrl = GoToPoseController(self.waypoints[self.index], self.params)
+                self._ctrl._limiter.reset(*out)
+                self._ctrl._last = out
+        self._last = out
+        return out
