@@ -25,6 +25,25 @@ MOTION_LIMITS = (
           maximum=0.3),
 )
 
+CONTROLLERS = ("turn_drive", "smooth", "pursuit")
+
+
+def controller_param(default: str = "turn_drive") -> Param:
+    return Param("controller", "str", default, "", "turn_drive: turn, drive straight, final turn, stopping at "
+                 "each waypoint; smooth: the polar go-to-pose law to each in turn; pursuit: through the waypoints "
+                 "without stopping (rounded corners, a planned speed profile, turns on the spot only where the path "
+                 "reverses)", choices=CONTROLLERS)
+
+
+#: The `pursuit` controller's own parameters (the limits above apply to it too).
+PURSUIT_PARAMS = (
+    Param("lateral_accel", "float", 1.5, "m/s^2", "pursuit: speed^2 x curvature limit on its curves", minimum=0.05,
+          maximum=10.0),
+)
+PURSUIT_CLEARANCE = Param("clearance", "float", ROBOT_CLEARANCE, "m", "pursuit: least distance its rounded corners "
+                          "keep from the obstacles of the map on role map (where the waypoints' own straight legs "
+                          "keep less, theirs)", minimum=0.0)
+
 MEMORY = Param("memory", "bool", REQUIRED, "",
                "true: resume at the running child; false: start from the first child every tick")
 
@@ -122,12 +141,14 @@ def register(registry: Registry) -> None:
                      "RUNNING for ever; run it in a parallel beside the task."))
     add(NodeSpec("drive_to", "leaf", motion.DriveTo, (
         Param("goal", "pose", REQUIRED, "m, rad", "[x, y] or [x, y, theta], or a place name"),
-        Param("controller", "str", "turn_drive", "", "turn-drive-turn, or the smooth polar law",
-              choices=("turn_drive", "smooth")),
-        *MOTION_LIMITS), reads=POSE_IN, doc="Drive to a pose on the pose estimate."))
+        controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE), reads=POSE_IN,
+        optional_reads={"map": "/map"}, doc="Drive to a pose on the pose estimate."))
     add(NodeSpec("follow_path", "leaf", motion.FollowPath, (
         Param("waypoints", "poses", REQUIRED, "m, rad", "points in order: [x, y], [x, y, theta] or place names"),
-        *MOTION_LIMITS), reads=POSE_IN, doc="Drive through waypoints in order (turn, drive, final turn at each)."))
+        controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE), reads=POSE_IN,
+        optional_reads={"map": "/map"},
+        doc="Drive through waypoints in order (controller turn_drive: turn, drive, final turn at each; pursuit: "
+            "through them without stopping)."))
     add(NodeSpec("turn", "leaf", motion.Turn, (
         Param("angle", "float", REQUIRED, "rad", "turn by this much, counter-clockwise positive",
               minimum=-4 * math.pi, maximum=4 * math.pi),
@@ -136,7 +157,8 @@ def register(registry: Registry) -> None:
         Param("side", "float", 1.0, "m", "side of the square", minimum=0.05, maximum=20.0),
         Param("loops", "int", 1, "", "times round", minimum=1),
         Param("direction", "str", "ccw", "", "turn left (ccw) or right (cw) at the corners", choices=("ccw", "cw")),
-        *MOTION_LIMITS), reads=POSE_IN, doc="Drive a square from the current pose (report Fig. 4-5)."))
+        controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE), reads=POSE_IN,
+        optional_reads={"map": "/map"}, doc="Drive a square from the current pose (report Fig. 4-5)."))
 
     add(NodeSpec("slam", "leaf", slam.SlamNode, (), reads={**SLAM_IN, "given_pose": "/true_pose"}, writes=SLAM_OUT,
                  plugin_kind="slam",
@@ -183,8 +205,9 @@ def register(registry: Registry) -> None:
         Param("replan_period", "float", 2.0, "s", "re-plan to the path's end this often (the map grows)",
               minimum=0.1),
         Param("robot_radius", "float", ROBOT_CLEARANCE, "m", "clearance of the re-planned path", minimum=0.0),
+        controller_param(),
         *[p if p.name != "tolerance" else Param("tolerance", "float", 0.05, "m", "waypoint reached within",
-                                                minimum=0.001) for p in MOTION_LIMITS]),
+                                                minimum=0.001) for p in MOTION_LIMITS], *PURSUIT_PARAMS),
         reads={"map": "/map", "pose": "/pose", "path": "/path"}, writes={"path": "/path"},
         doc="Drive the planned path, re-planning as the map grows; FAILURE when no way is left."))
 

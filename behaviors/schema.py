@@ -32,8 +32,9 @@ def mission_schema(registry: Registry | None = None) -> dict:
         for p in spec.params:
             prop = dict(_TYPES[p.type])
             prop["description"] = (p.doc + (f" [{p.unit}]" if p.unit else "")).strip()
-            if p.choices:
-                prop["enum"] = list(p.choices)
+            if p.choices:                # one of the choices, or a $parameter that holds one
+                prop = {"anyOf": [{"enum": list(p.choices)}, {"type": "string", "pattern": r"^\$"}],
+                        "description": prop["description"]}
             if isinstance(p.default, RobotDefault):      # the robot's: no fixed number
                 prop["description"] += f" (default: {p.default})"
             elif p.default is not REQUIRED:

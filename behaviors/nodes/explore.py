@@ -20,12 +20,12 @@ import math
 from py_trees.common import Status
 
 from hal.messages import Pose2D
-from plugins.control import MotionController, MotionParams
+from plugins.control import GoToPoseParams, GoToPoseSequence, MotionController, MotionParams
 from plugins.exploration import find_frontiers, hidden_area, reachable_goals
 from plugins.planning import Planner
 
 from .base import DrivingLeaf, Leaf
-from .motion import limits_from, resolve_pose
+from .motion import limits_from, make_pursuit, resolve_pose
 
 BLACKLIST_KEY = "/frontier_blacklist"
 MISSES_KEY = "/frontier_misses"
@@ -224,8 +224,17 @@ class FollowPlan(DrivingLeaf):
         self._last_plan = self.ctx.now()
         self._goal = None
 
-    def _start(self, poses) -> None:
+    def _start(self, poses, pose=None) -> None:
         points = [(p.x, p.y) for p in poses[1:]] or [(poses[-1].x, poses[-1].y)]
+        kind = self.params.get("controller", "turn_drive")
+        if kind == "pursuit":
+            # The plan's corners shape the path; only its end is a point to reach.
+            self.controller = make_pursuit(self, points, pose, checkpoints=False)
+            return
+        if kind == "smooth":
+            params = GoToPoseParams(d_end_crit=self.params["tolerance"], limits=limits_from(self.params))
+            self.controller = GoToPoseSequence(points, params)
+            return
         params = MotionParams(d_end_crit=self.params["tolerance"], fwd_kp=2.0, limits=limits_from(self.params))
         self.controller = MotionController(points, params)
 
@@ -234,9 +243,10 @@ class FollowPlan(DrivingLeaf):
         path = self.read("path")
         if pose is None or not path:
             return self.fail("no pose or path")
+        here = (pose.x, pose.y, pose.theta)
         if self.controller is None:
             self._goal = (path[-1].x, path[-1].y)
-            self._start(path)
+            self._start(path, here)
         now = self.ctx.now()
         if now - self._last_plan >= self.params["replan_period"]:
             self._last_plan = now
@@ -245,6 +255,6 @@ class FollowPlan(DrivingLeaf):
                 self.robot.stop()
                 return self.fail(f"re-plan to ({self._goal[0]:.2f}, {self._goal[1]:.2f}) failed: {reason}")
             self.write("path", result.poses)
-            self._start(result.poses)
+            self._start(result.poses, here)
         vx, wz = self.controller.command((pose.x, pose.y, pose.theta), self.robot.info.period)
         return self.send(vx, wz, self.controller)

@@ -1,6 +1,18 @@
 """Motion leaves: odometry as a service, and the nodes that drive (drive_to, follow_path, turn,
 drive_square). They read the pose estimate from the blackboard (role `pose`, default `/pose`)
-and command the robot through the HAL; the control laws live in `plugins.control`."""
+and command the robot through the HAL; the control laws live in `plugins.control`.
+
+The driving nodes take a `controller:` (`make_controller`):
+
+* `turn_drive` (default): the course's turn on the spot, drive straight, final turn, stopping
+  at every waypoint (`MotionController`);
+* `smooth`: the polar go-to-pose law to each waypoint in turn (`GoToPoseController`, chained by
+  `GoToPoseSequence`), which slows to a stop at each;
+* `pursuit`: through the waypoints without stopping (`PursuitController`): rounded corners that
+  pass over each waypoint, a speed profile planned along the whole path within the limits, the
+  robot's wheel limits and `lateral_accel`, and turns on the spot only where the path reverses.
+  The turns keep `clearance` from the obstacles of the map on role `map` when there is one.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +22,8 @@ from py_trees.common import Status
 
 from hal.messages import Pose2D
 from plugins.control import (
-    GoToPoseController, GoToPoseParams, MotionController, MotionLimits, MotionParams,
+    GoToPoseController, GoToPoseParams, GoToPoseSequence, MotionController, MotionLimits, MotionParams,
+    ObstacleMap, PursuitController, PursuitParams,
 )
 
 from .base import DrivingLeaf, Leaf
@@ -85,7 +98,14 @@ class _Driver(DrivingLeaf):
     def waypoints(self, pose) -> list:
         raise NotImplementedError
 
-    def make_controller(self, waypoints):
+    def make_controller(self, waypoints, pose=None):
+        """The controller named by the node's `controller` parameter (module docstring)."""
+        kind = self.params.get("controller", "turn_drive")
+        if kind == "pursuit":
+            return make_pursuit(self, waypoints, pose, checkpoints=True)
+        if kind == "smooth":
+            params = GoToPoseParams(d_end_crit=self.params["tolerance"], limits=limits_from(self.params))
+            return GoToPoseSequence(waypoints, params)
         params = MotionParams(d_end_crit=self.params["tolerance"], fwd_kp=self.params["approach_gain"],
                               min_vx=min(self.params["min_speed"], self.params["max_speed"]),
                               limits=limits_from(self.params))
@@ -101,7 +121,7 @@ class _Driver(DrivingLeaf):
             return self.fail(f"no pose on {self.keys['pose']}")
         if self.controller is None:
             points = self.waypoints(pose)
-            self.controller = self.make_controller(points)
+            self.controller = self.make_controller(points, pose)
             length = sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip([pose] + points[:-1], points))
             self.ctx.event(self.path, "path_started", length_m=round(length, 4),
                            lower_bound_s=round(length / self.params["max_speed"], 3),
@@ -119,7 +139,7 @@ class _Driver(DrivingLeaf):
 
 class DriveTo(_Driver):
     """Drive to `goal` (x, y[, theta] or a place). controller: `turn_drive` (turn, drive
-    straight, final turn) or `smooth` (the polar go-to-pose law)."""
+    straight, final turn), `smooth` (the polar go-to-pose law) or `pursuit`."""
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
@@ -128,11 +148,11 @@ class DriveTo(_Driver):
     def waypoints(self, pose):
         return [self.goal]
 
-    def make_controller(self, waypoints):
+    def make_controller(self, waypoints, pose=None):
         if self.params["controller"] == "smooth":
             params = GoToPoseParams(d_end_crit=self.params["tolerance"], limits=limits_from(self.params))
             return GoToPoseController(waypoints[0], params)
-        return super().make_controller(waypoints)
+        return super().make_controller(waypoints, pose)
 
 
 class FollowPath(_Driver):
@@ -171,6 +191,32 @@ class DriveSquare(_Driver):
                 heading = math.remainder(heading + turn, 2 * math.pi)
                 points.append((cx, cy, heading))
         return points
+
+
+def obstacles_from(leaf) -> ObstacleMap | None:
+    """The distance to the obstacles of the map on the leaf's role `map`, if it reads one and
+    a map is there (cells with log-odds > 0 are obstacles; unknown ones are not: a map still
+    being built must not wall the robot in)."""
+    if "map" not in leaf.keys:
+        return None
+    grid = leaf.read("map")
+    if grid is None:
+        return None
+    from plugins.planning import obstacle_distance
+    dist = obstacle_distance(grid.cells, grid.resolution, unknown_is_obstacle=False)
+    return ObstacleMap(dist, tuple(grid.origin), float(grid.resolution))
+
+
+def make_pursuit(leaf, waypoints, pose, checkpoints: bool = True) -> PursuitController:
+    """A `PursuitController` from a driving leaf's parameters and its robot's wheel limits,
+    the obstacles of its map (if any), from `pose` (x, y, theta)."""
+    info = leaf.robot.info if leaf.robot is not None else None
+    params = PursuitParams(
+        tolerance=leaf.params["tolerance"], lateral_accel=leaf.params.get("lateral_accel", 1.5),
+        clearance=leaf.params.get("clearance", leaf.params.get("robot_radius", 0.0)) or 0.0,
+        base_radius=info.base_radius if info is not None else PursuitParams.base_radius,
+        wheel_limits=getattr(info, "wheel_limits", None), limits=limits_from(leaf.params))
+    return PursuitController(waypoints, params, start=pose, obstacles=obstacles_from(leaf), checkpoints=checkpoints)
 
 
 def pose_tuple(pose: Pose2D) -> tuple[float, float, float]:
