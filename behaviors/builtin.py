@@ -60,13 +60,14 @@ SLAM_PARAMS = (
 
 def make_slam(mode: str = "full", map: str | None = None, particles: int = 1000, k1: float = 0.005,
               k2: float = 0.025, beam_stride: int = 1, hit_odds: int = 3, miss_odds: int = 2,
-              max_range: float = 5.0, global_start: bool = False, *, rng):
+              max_range: float = 5.0, global_start: bool = False, sigma_hit: float = 0.075, *, rng):
     """The `mcl_slam` plugin: a plugins.slam.Slam, on the map file when one is given."""
     from plugins.mapping import OccupancyGrid
     from plugins.slam import Slam
     grid = OccupancyGrid.load(map) if map else None
     return Slam(mode, grid=grid, particles=particles, rng=rng, k1=k1, k2=k2, beam_stride=beam_stride,
-                hit_odds=hit_odds, miss_odds=miss_odds, map_range=max_range, global_start=global_start)
+                sigma_hit=sigma_hit, hit_odds=hit_odds, miss_odds=miss_odds, map_range=max_range,
+                global_start=global_start)
 
 
 def register(registry: Registry) -> None:
@@ -164,6 +165,9 @@ def register(registry: Registry) -> None:
                  plugin_kind="slam",
                  doc="Service: SLAM with a mission plugin (full, localization or mapping mode); publishes the "
                      "pose, the map and the particles. RUNNING for ever."))
+    add(NodeSpec("freeze_map", "leaf", slam.FreezeMap, (), plugin_kind="slam",
+                 doc="Stop a SLAM plugin's mapping: from now on its slam service localizes on the map built so "
+                     "far. SUCCESS at once."))
     add(NodeSpec("localize", "leaf", slam.Localize, (
         Param("map", "path", REQUIRED, "", "the .map file to localize in"), *SLAM_PARAMS,
         Param("global_start", "bool", False, "", "unknown start: particles over all free space")),
@@ -334,5 +338,7 @@ def register(registry: Registry) -> None:
         Param("hit_odds", "int", 3, "", "mapper: log-odds added at a ray's end", minimum=1, maximum=127),
         Param("miss_odds", "int", 2, "", "mapper: log-odds taken along a ray", minimum=1, maximum=127),
         Param("max_range", "float", 5.0, "m", "mapper: longest ray that scores its end", minimum=0.1),
-        Param("global_start", "bool", False, "", "unknown start (localization)")),
+        Param("global_start", "bool", False, "", "unknown start (localization)"),
+        Param("sigma_hit", "float", 0.075, "m", "sensor model: std of a ray end's distance to the nearest obstacle "
+              "(the course's 0.075)", minimum=0.005, maximum=1.0)),
         doc="Particle-filter SLAM on an int8 log-odds grid (report II-B)."))

@@ -78,3 +78,23 @@ class Map(_SlamService):
     def make(self) -> Slam:
         return Slam("mapping", particles=1, rng=np.random.default_rng(0), hit_odds=self.params["hit_odds"],
                     miss_odds=self.params["miss_odds"], map_range=self.params["max_range"])
+
+
+class FreezeMap(Leaf):
+    """Stop a SLAM plugin's mapping (`Slam.freeze`): from the next scan on, the `slam` service
+    running it localizes on the map built so far, which no longer changes. SUCCESS at once;
+    FAILURE when the plugin is in mapping mode (it has no particle filter). The speed run's
+    timed lap drives on the map of its mapping lap this way."""
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        self.slam = self.ctx.plugins[self.params["plugin"]]
+
+    def update(self) -> Status:
+        try:
+            self.slam.freeze()
+        except ValueError as e:
+            return self.fail(str(e))
+        self.ctx.event(self.path, "map_frozen", scans=self.slam.scans)
+        self.feedback_message = f"mapping stopped after {self.slam.scans} scans; localizing on the map"
+        return Status.SUCCESS

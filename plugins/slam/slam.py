@@ -121,6 +121,15 @@ class Slam:
         self._odom_at_pose: Pose2D | None = None
         self.scans = 0
 
+    def freeze(self) -> None:
+        """Stop mapping: from now on, localize on the map as it is (mode `localization`). The
+        particles go on from where they are; a map given or built so far is kept unchanged.
+        Mapping mode (no particle filter) cannot be frozen: ValueError."""
+        if self.filter is None:
+            raise ValueError("a mapping-mode Slam has no particle filter to localize with")
+        self.mode = "localization"
+        self.mapper = None
+
     # --- feeding ----------------------------------------------------------------------------
     def start(self, pose: Pose2D | tuple, odometry: Pose2D) -> None:
         """Begin at map-frame `pose` (ignored with global_start) with the odometry now."""
