@@ -1,19 +1,30 @@
 mission: compete_speed_run
 description: >
   The course's event 1 as the competition runs it (`botlab compete speed_run`): full SLAM maps
-  the arena on a first, careful lap through the checkpoints; the timed lap then drives them again
-  as fast as the limits allow, localized in the map built so far, and ends at home. The event
-  (sim2d/events/speed_run.yaml) judges it, so it has no expect: block (it is not a pytest case).
+  the arena on a first lap through the checkpoints; then the map is frozen and the timed lap
+  drives them again localized in it, and ends at home. Both laps use the pursuit controller
+  (through the checkpoints without stopping, turning on the spot only at cp4 where the route
+  reverses) at the same limits: the map is as good at full speed as at 0.3 m/s once the sensor
+  model is sharp (sigma_hit one grid cell, 0.025 m, instead of the course's 0.075 m: checkpoint
+  errors went from 2-5 cm to about 2 cm). The event (sim2d/events/speed_run.yaml) judges it,
+  so it has no expect: block (it is not a pytest case).
 robot: {backend: sim, world: drive_maze, seed: 1}
 parameters:
-  map_speed: {default: 0.3, unit: m/s, doc: "speed limit of the mapping lap"}
-  speed: {default: 0.6, unit: m/s, doc: "speed limit of the timed lap"}
+  controller: {default: pursuit, doc: "path follower of both laps: turn_drive, smooth or pursuit"}
+  # 0.68 m/s: the right motor of Table II saturates near 0.69 m/s driving straight; the host's
+  # safety layer scales any command that asks more (curvature kept), in turns too.
+  map_speed: {default: 0.68, unit: m/s, doc: "speed limit of the mapping lap"}
+  speed: {default: 0.68, unit: m/s, doc: "speed limit of the timed lap"}
   turn_rate: {default: 3.14159, unit: rad/s, doc: "turn rate limit of the timed lap"}
-  accel: {default: 1.0, unit: m/s^2, doc: "forward acceleration limit of the timed lap"}
+  accel: {default: 1.5, unit: m/s^2, doc: "forward acceleration limit of the timed lap"}
+  turn_accel: {default: 12.0, unit: rad/s^2, doc: "turn acceleration limit of the timed lap"}
+  map_accel: {default: 1.5, unit: m/s^2, doc: "forward acceleration limit of the mapping lap"}
+  map_turn_rate: {default: 3.14159, unit: rad/s, doc: "turn rate limit of the mapping lap"}
+  map_turn_accel: {default: 12.0, unit: rad/s^2, doc: "turn acceleration limit of the mapping lap"}
   tolerance: {default: 0.02, unit: m, doc: "checkpoint reached within"}
   particles: {default: 500, doc: "SLAM particle count"}
 plugins:
-  slam: {use: mcl_slam, mode: full, particles: $particles, k1: 0.0005, k2: 0.001}
+  slam: {use: mcl_slam, mode: full, particles: $particles, k1: 0.0005, k2: 0.001, sigma_hit: 0.025}
 tree:
   parallel:
     name: SpeedRun
@@ -28,15 +39,21 @@ tree:
             - follow_path:
                 name: MappingLap
                 waypoints: [cp1, cp2, cp3, cp4, cp3, cp2, cp1, home]
+                controller: $controller
                 max_speed: $map_speed
+                max_turn_rate: $map_turn_rate
+                max_accel: $map_accel
+                max_turn_accel: $map_turn_accel
                 tolerance: $tolerance
+            - freeze_map: {plugin: slam}
             - follow_path:
                 name: TimedLap
                 waypoints: [cp1, cp2, cp3, cp4, cp3, cp2, cp1, home]
+                controller: $controller
                 max_speed: $speed
                 max_turn_rate: $turn_rate
                 max_accel: $accel
                 tolerance: $tolerance
                 approach_gain: 3.0
-                max_turn_accel: 6.0
+                max_turn_accel: $turn_accel
             - stop: {}
