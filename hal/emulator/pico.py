@@ -83,6 +83,7 @@ BATTERY_DIVIDER = 5.0              # ADC3 sees the battery through 1/5
 MAX_STEPS_PER_TICK = 10
 RX_FIFO_SIZE = 512            # TinyUSB CDC receive FIFO of the MBot pico-sdk fork [bytes]
 COMMAND_LOG_SIZE = 1000       # commands kept in `PicoEmulator.commands`
+TRUTH_LOG_SIZE = 90_000       # true poses kept in `PicoEmulator.truth` (an hour of 40 ms ticks)
 
 #: Ids the v1.2.0 Classic firmware registers (payload sizes); any other id faults it (Q3).
 REGISTERED_SIZES: dict[int, int] = {int(t): TOPICS[t].STRUCT.size for t in (
@@ -208,7 +209,7 @@ class PicoEmulator:
 
     def __init__(self, sim: sim2d.Simulator | None = None, *, world: str = "empty", seed: int | None = 0,
                  time_scale: float = 1.0, battery_volts: float = 11.1,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, record_truth: bool = False):
         if not time_scale > 0:
             raise ValueError(f"time_scale must be > 0, got {time_scale}")
         self.sim = sim if sim is not None else sim2d.Simulator(sim2d.load_world(world), seed=seed)
@@ -260,10 +261,18 @@ class PicoEmulator:
         #: The last COMMAND_LOG_SIZE commands the firmware accepted (every registered host id but
         #: timesync), oldest first, as (Pico time [us], message): what the host told the robot.
         self.commands: deque = deque(maxlen=COMMAND_LOG_SIZE)
+        #: With `record_truth`: the simulated robot's true pose at every published tick, as
+        #: (utime [us] of that tick's telemetry, x [m], y [m], theta [rad]): what a run's pose
+        #: estimates (stamped with the same utimes) are scored against. None otherwise.
+        self.truth: deque | None = deque(maxlen=TRUTH_LOG_SIZE) if record_truth else None
+        self._truth_before = (0.0, self.sim.true_pose())   # (sim time since start [s], pose) before the last step
         self._fault: str | None = None
         self._bootloader = False
 
         self._subscribers: list[queue.Queue] = []
+        #: Revolutions the simulator completed, held until the Pico clock reaches their end (the
+        #: simulator runs up to a step ahead): (Pico time [us] of the last ray, scan).
+        self._pending_scans: deque = deque()
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._error: BaseException | None = None
@@ -398,7 +407,18 @@ class PicoEmulator:
                     # The SDK's repeating timer counts its delay from the end of the callback.
                     self._next_tick_us = self._now_us() + PERIOD_US
                     continue
-                wake = self._next_tick_us if stop_at is None else min(self._next_tick_us, stop_at)
+                # Between ticks the world goes on: physics in its own steps, and each lidar
+                # revolution handed out when the clock reaches its last ray, as a device's
+                # samples go out when measured (not at the next 40 ms tick: at 3 rad/s that
+                # would turn a scan by up to 0.1 rad for a host that stamps it on arrival).
+                with self.lock:
+                    if now >= self._sim_reached_us():
+                        self._advance_physics(now)
+                    self._release_scans(now)
+                    due = [self._next_tick_us, max(self._sim_reached_us(), now + 1)]
+                    if self._pending_scans:
+                        due.append(self._pending_scans[0][0])
+                wake = min(due) if stop_at is None else min(*due, stop_at)
                 timeout = min((wake - now) / 1e6 / self.time_scale, 0.05)
                 ready, _, _ = select.select([self._master], [], [], max(timeout, 0.0))
                 if ready:
@@ -478,6 +498,8 @@ class PicoEmulator:
             if self._comms_ok:
                 self._drive(utime)
                 self._publish((encoders, odometry, imu, body_vel, motor_vel, analog, self._pwm_out))
+                if self.truth is not None:
+                    self.truth.append((utime, *self._true_pose_at(now)))
             if self._now_us() - self._last_sync_us > WATCHDOG_US:
                 self.sim.command_pwm(0.0, 0.0)
                 if self._comms_ok:
@@ -495,10 +517,37 @@ class PicoEmulator:
                 self._sim_skipped += target - (sim.time - self._sim_t0)
                 break
             self._before_step = (sim.time - self._sim_t0, sim.drivetrain.ticks())
+            if self.truth is not None:
+                self._truth_before = (sim.time - self._sim_t0, sim.true_pose())
             sim.step()
             steps += 1
         if steps:
-            self._hand_out_scans(sim.pop_scans())
+            for scan in sim.pop_scans():
+                end = int(scan.times[-1]) if len(scan.times) else int(scan.utime)
+                self._pending_scans.append((int(round(end - self._sim_t0 * 1e6 + self._sim_skipped * 1e6)), scan))
+        self._release_scans(now_us)
+
+    def _sim_reached_us(self) -> int:
+        """The Pico time [us] the simulator has been stepped to."""
+        return int((self.sim.time - self._sim_t0 + self._sim_skipped) * 1e6)
+
+    def _release_scans(self, now_us: int) -> None:
+        """Hand out the held revolutions whose last ray the Pico clock has reached."""
+        ready = []
+        while self._pending_scans and self._pending_scans[0][0] <= now_us:
+            ready.append(self._pending_scans.popleft()[1])
+        if ready:
+            self._hand_out_scans(ready)
+
+    def _true_pose_at(self, now_us: int) -> tuple[float, float, float]:
+        """The true pose at Pico time `now_us`, interpolated within the last physics step (the
+        simulator runs up to one step ahead of the Pico, as `_wheel_counts` allows for)."""
+        t0, (x0, y0, th0) = self._truth_before
+        t1 = self.sim.time - self._sim_t0
+        x1, y1, th1 = self.sim.true_pose()
+        f = 1.0 if t1 <= t0 else min(max((now_us * 1e-6 - self._sim_skipped - t0) / (t1 - t0), 0.0), 1.0)
+        th = th0 + f * math.remainder(th1 - th0, 2.0 * math.pi)
+        return x0 + f * (x1 - x0), y0 + f * (y1 - y0), math.remainder(th, 2.0 * math.pi)
 
     def _hand_out_scans(self, scans) -> None:
         for q in self._subscribers:

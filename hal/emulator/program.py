@@ -9,7 +9,9 @@ steps it in wall time, and an `RplidarEmulator` (the RPLidar A1's bytes on anoth
 revolutions it completes into samples. The first line on stdout is `pico=PATH lidar=PATH`
 (flushed), so a script can read the ports; then it runs until SIGINT or SIGTERM, and prints what
 happened to stderr (and, with `--report FILE`, writes it as JSON: the true pose, the firmware
-counters, the last commands the firmware accepted).
+counters, the last commands the firmware accepted; with `--truth FILE`, the true pose at every
+published tick as CSV, stamped with the telemetry's utimes, to score a run's pose estimates and
+checkpoints: `tools/emulated_checkpoints.py`).
 
 Also `python -m hal.emulator ...`. Exit status 0 after a signal, 1 if the emulator failed, 2 for
 bad input (an unknown world).
@@ -37,18 +39,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         help="what the lidar answers GET_HEALTH (error: it refuses to scan)")
     parser.add_argument("--battery", type=float, default=11.1, help="battery voltage MBOT_ANALOG_IN reports [V]")
     parser.add_argument("--report", metavar="FILE", default=None, help="on exit, write what happened as JSON here")
+    parser.add_argument("--truth", metavar="FILE", default=None,
+                        help="on exit, write the robot's true pose at every published tick here (CSV: utime_us, x_m, "
+                             "y_m, theta_rad; the utimes of the telemetry, so a run's estimates can be scored)")
     return parser
 
 
-def build(world: str = "empty", seed: int = 1, lidar_health: str = "ok", battery: float = 11.1):
+def build(world: str = "empty", seed: int = 1, lidar_health: str = "ok", battery: float = 11.1,
+          record_truth: bool = False):
     """(pico, lidar): the two emulators sharing one simulator, not started."""
     from hal.mbot.rplidar import DeviceHealth
     from .pico import PicoEmulator
     from .rplidar import RplidarEmulator, queue_source
-    pico = PicoEmulator(world=world, seed=seed, battery_volts=battery)
+    pico = PicoEmulator(world=world, seed=seed, battery_volts=battery, record_truth=record_truth)
     status = HEALTH[lidar_health]
+    # Each simulated revolution goes out as soon as it is complete, so its rays reach the host
+    # about when they were measured, as a device's do (RplidarEmulator's `pacing`).
     lidar = RplidarEmulator(queue_source(pico.subscribe_scans()),
-                            health=DeviceHealth(status, HEALTH_CODE if status else 0))
+                            health=DeviceHealth(status, HEALTH_CODE if status else 0), pacing="measured")
     return pico, lidar
 
 
@@ -81,11 +89,20 @@ def report(pico, lidar, wall: float) -> dict:
     }
 
 
+def write_truth(path, truth) -> None:
+    """The emulator's true poses (`PicoEmulator.truth`) as CSV: utime_us, x_m, y_m, theta_rad."""
+    with open(path, "w") as f:
+        f.write("utime_us,x_m,y_m,theta_rad\n")
+        for utime, x, y, th in truth or ():
+            f.write(f"{utime},{x:.6f},{y:.6f},{th:.6f}\n")
+
+
 def run(args) -> int:
     """Run the emulators until SIGINT/SIGTERM (the `botlab emulate` command)."""
     import sim2d
     try:
-        pico, lidar = build(args.world, args.seed, args.lidar_health, args.battery)
+        pico, lidar = build(args.world, args.seed, args.lidar_health, args.battery,
+                            record_truth=bool(getattr(args, "truth", None)))
     except sim2d.WorldError as e:
         print("botlab emulate: " + "\n".join(e.problems), file=sys.stderr)
         return 2
@@ -125,6 +142,8 @@ def run(args) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     summary["failed"] = failed
+    if getattr(args, "truth", None):
+        write_truth(args.truth, pico.truth)
     if args.report:
         with open(args.report, "w") as f:
             json.dump(summary, f, indent=2)
@@ -143,4 +162,4 @@ def main(argv=None) -> int:
     return run(parser.parse_args(argv))
 
 
-__all__ = ["add_arguments", "build", "main", "report", "run"]
+__all__ = ["add_arguments", "build", "main", "report", "run", "write_truth"]

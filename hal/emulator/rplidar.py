@@ -5,8 +5,8 @@
         ...
 
 It answers GET_INFO, GET_HEALTH (good, warning or error, settable with `set_health`), SCAN and
-FORCE_SCAN (5-byte samples paced in wall time at `sample_rate`, the start flag on the first
-sample of each revolution), STOP and RESET (which prints a boot text, as the device does). Any
+FORCE_SCAN (5-byte samples paced in wall time at `sample_rate`, or each revolution as soon as the
+source completed it with `pacing="measured"`; the start flag on the first sample of each revolution), STOP and RESET (which prints a boot text, as the device does). Any
 request ends a scan, as on the device; a device in protection stop (health error) ignores SCAN.
 Other requests (EXPRESS_SCAN, GET_SAMPLERATE, motor PWM, ...) are recorded in `requests` and
 not answered.
@@ -64,6 +64,9 @@ DEFAULT_QUALITY = 47
 
 #: Longest burst [s of samples] sent at once after the thread was held up; older samples are lost.
 _MAX_BURST = 0.25
+#: Revolutions a ScanRelay keeps for `take_new` (a reader held up loses older ones, as a device's
+#: host would).
+NEW_KEPT = 4
 
 
 def encode_revolution(ranges, thetas, mount_yaw: float = MBOT_MOUNT_YAW, quality: int = DEFAULT_QUALITY) -> bytes:
@@ -91,6 +94,15 @@ class RplidarEmulator:
     robot frame (use the driver's); `quality` of a return (0-63); `time_fn`, seconds (default a
     `hal.WallClock`), which paces the samples; `tick` [s], how often the thread wakes up.
 
+    `pacing`: "wall" (default) streams the source's latest revolution sample by sample at
+    `sample_rate`, as a device sends them; "measured" sends each new revolution of a `ScanRelay`
+    whole as soon as the source completes it (`ScanRelay.take_new`). A simulator completes a
+    revolution only at its end, so with "wall" its rays reach the host one to two revolutions
+    after they were measured (the host stamps them as they arrive: 0.15-0.3 s late at 6.8 Hz,
+    15-20 cm at 0.7 m/s for a SLAM); with "measured" they arrive together right after the last
+    one was measured, and the driver, which dates each read's samples back from the read at the
+    sample period, stamps them within a few milliseconds of their true times, as a device's.
+
     `start()` opens the pty and the thread, `port` is the path to open, `close()` ends both
     (idempotent) and re-raises an error the scene source raised in the thread.
     """
@@ -98,9 +110,14 @@ class RplidarEmulator:
     def __init__(self, revolution: Revolution, *, info: DeviceInfo = A1_INFO,
                  health: DeviceHealth = DeviceHealth(HEALTH_GOOD), sample_rate: float = 2000.0,
                  mount_yaw: float = MBOT_MOUNT_YAW, quality: int = DEFAULT_QUALITY,
-                 time_fn: Callable[[], float] | None = None, tick: float = 0.004):
+                 time_fn: Callable[[], float] | None = None, tick: float = 0.004, pacing: str = "wall"):
         if not sample_rate > 0:
             raise ValueError(f"sample_rate must be > 0 samples/s, got {sample_rate!r}")
+        if pacing not in ("wall", "measured"):
+            raise ValueError(f"pacing must be 'wall' or 'measured', got {pacing!r}")
+        if pacing == "measured" and not hasattr(revolution, "take_new"):
+            raise ValueError("pacing='measured' needs a source that tells new revolutions (a ScanRelay)")
+        self.pacing = pacing
         if not 0 <= int(quality) <= 63:
             raise ValueError(f"quality is 6 bits (0-63), got {quality!r}")
         self.revolution = revolution
@@ -284,6 +301,21 @@ class RplidarEmulator:
             if inject:
                 self._write(inject)
             self._t_stream = None
+            if self.pacing == "measured":
+                self.revolution.take_new()     # not scanning: these revolutions are never sent
+            return
+        if self.pacing == "measured":
+            out = bytearray()
+            for ranges, thetas in self.revolution.take_new():
+                rev = encode_revolution(ranges, thetas, self.mount_yaw, self.quality)
+                out += rev
+                self.revolutions_sent += 1
+                self.samples_sent += len(rev) // SAMPLE_SIZE
+            with self._lock:
+                out += self._inject
+                self._inject = bytearray()
+            if out:
+                self._write(bytes(out))
             return
         now = self.time_fn()
         if self._t_stream is None:
@@ -338,6 +370,7 @@ class ScanRelay:
             raise ValueError(f"rays must be >= 2, got {rays!r}")
         thetas = np.arange(int(rays)) * (2.0 * math.pi / int(rays))
         self._latest = (np.zeros(int(rays)), thetas)
+        self._new: list = []                 # revolutions pushed since the last take_new()
         self._pull = pull
         self._lock = threading.Lock()
         self.pushed = 0
@@ -350,6 +383,8 @@ class ScanRelay:
             raise ValueError(f"a revolution needs equal 1-D ranges and thetas (>= 2 rays), got {r.shape}, {th.shape}")
         with self._lock:
             self._latest = (r, th)
+            self._new.append(self._latest)
+            del self._new[:-NEW_KEPT]
             self.pushed += 1
 
     def push_scan(self, scan) -> None:
@@ -362,6 +397,16 @@ class ScanRelay:
                 self.push_scan(scan)
         with self._lock:
             return self._latest
+
+    def take_new(self) -> list:
+        """The revolutions pushed (or pulled now) since the last call, oldest first, as
+        (ranges, thetas); at most the last NEW_KEPT of them."""
+        if self._pull is not None:
+            for scan in self._pull():
+                self.push_scan(scan)
+        with self._lock:
+            out, self._new = self._new, []
+        return out
 
 
 def simulator_source(sim: "Simulator", rays: int = 294) -> ScanRelay:
