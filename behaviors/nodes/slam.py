@@ -9,7 +9,7 @@ import numpy as np
 from py_trees.common import Status
 
 from plugins.mapping import OccupancyGrid
-from plugins.slam import Slam
+from plugins.slam import Slam, scan_end
 
 from .base import Leaf
 
@@ -25,6 +25,7 @@ class _SlamService(Leaf):
         self.slam = self.make()
         self._started = False
         self._last_scan = None
+        self._pending = None       # (scan, robot time it arrived) waiting for odometry to cover it
 
     def update(self) -> Status:
         odom = self.read("odometry")
@@ -40,8 +41,11 @@ class _SlamService(Leaf):
             self._offset = start
         slam.add_odometry(odom)
         scan = self.read("scan")
-        if scan is not None and scan is not self._last_scan:
+        if scan is not None and scan is not self._last_scan and self._pending is None:
             self._last_scan = scan
+            self._pending = (scan, self.ctx.now())
+        if self._pending is not None and self._ready(odom):
+            scan, self._pending = self._pending[0], None
             given = self.read("given_pose") if "given_pose" in self.keys else None
             slam.update(scan, given_pose=given)
             self.write("map", slam.grid)
@@ -52,6 +56,26 @@ class _SlamService(Leaf):
             self.write("pose", pose)
             self.feedback_message = f"{slam.mode}: ({pose.x:.3f}, {pose.y:.3f}, {pose.theta:.3f}), {slam.scans} scans"
         return Status.RUNNING
+
+
+    def _ready(self, odom) -> bool:
+        """Whether to process the pending scan now: once the odometry covers its time (its
+        utime), so the scan's end pose is interpolated, not the last odometry held on: on a
+        robot the scan is often newer than the latest telemetry (25 Hz), and holding a moving
+        robot's pose for those 0-40 ms puts it v x 40 ms behind (2.7 cm at 0.68 m/s, 0.13 rad
+        in a turn at pi rad/s) as the scan is matched. It waits at most SCAN_WAIT_S of robot
+        time, and not at all when the odometry is further behind than that (a log whose
+        channels keep other clocks) or in mapping mode (the given pose is the tick's)."""
+        scan, since = self._pending
+        lag = (scan_end(scan) - odom.utime) * 1e-6
+        if lag <= 0.0 or lag > SCAN_WAIT_S or self.slam.mode == "mapping":
+            return True
+        return self.ctx.now() - since >= SCAN_WAIT_S
+
+
+#: The longest a scan waits for the odometry to reach its time [s] (the MBot firmware publishes
+#: odometry at 25 Hz: 40 ms between messages, plus the link's latency).
+SCAN_WAIT_S = 0.1
 
 
 class SlamNode(_SlamService):

@@ -47,6 +47,24 @@ def relative(a: Pose2D | tuple, b: Pose2D | tuple) -> tuple[float, float, float]
     return c * dx + s * dy, -s * dx + c * dy, math.remainder(bt - at, 2 * math.pi)
 
 
+#: A scan read more than this after its last ray [us] is taken to end at its last ray instead.
+READ_LAG_US = 5000
+
+
+def scan_end(scan: LidarScan) -> int:
+    """The time [us] a scan is matched at: its `utime` (when it was read, a fraction of a
+    millisecond after its last ray from a device that streams its samples, or the revolution's
+    end in sim), unless it was read more than READ_LAG_US after its last ray: a driver that
+    closes a revolution when the next one's first sample comes (the rays of a revolution sent
+    at once, as by `hal.emulator`'s lidar) reads it a whole revolution late, and matching it at
+    that time would deskew its rays with the motion of the revolution after them."""
+    if len(scan.times):
+        last = int(np.max(scan.times))
+        if scan.utime - last > READ_LAG_US:
+            return last
+    return int(scan.utime)
+
+
 class OdometryHistory:
     """The last second or so of odometry poses, to read the pose at any scan time [us]."""
 
@@ -149,8 +167,12 @@ class Slam:
         self.history.add(odometry)
 
     def update(self, scan: LidarScan, given_pose: Pose2D | None = None) -> Pose2D:
-        """Process one scan; returns the map-frame pose at the scan's end. `given_pose` (the
-        pose at the scan's end) is required in mapping mode and ignored otherwise."""
+        """Process one scan; returns the map-frame pose at the scan's end (`scan_end`).
+        `given_pose` (the pose at the scan's end) is required in mapping mode and ignored
+        otherwise."""
+        end_utime = scan_end(scan)
+        if end_utime != scan.utime:
+            scan = LidarScan(end_utime, scan.ranges, scan.thetas, scan.times, scan.intensities)
         odom_end = self.history.at(scan.utime)
         if odom_end is None:
             raise RuntimeError("Slam.update before any odometry: call start() first")
