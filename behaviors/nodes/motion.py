@@ -93,6 +93,7 @@ class _Driver(DrivingLeaf):
 
     def pose_now(self):
         pose = self.read("pose")
+        self._pose_utime = getattr(pose, "utime", None)
         return None if pose is None else (pose.x, pose.y, pose.theta)
 
     def waypoints(self, pose) -> list:
@@ -132,7 +133,7 @@ class _Driver(DrivingLeaf):
             for r in reached[self._reached:]:
                 goal = self.controller.waypoints[r.index]
                 self.ctx.event(self.path, "waypoint_reached", index=r.index, goal=[goal.x, goal.y],
-                               estimate=[round(v, 5) for v in r.pose])
+                               estimate=[round(v, 5) for v in r.pose], estimate_utime=self._pose_utime)
             self._reached = len(reached)
         return self.send(vx, wz, self.controller)
 
