@@ -17,32 +17,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
+from pathlib import Path
 
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))      # run from a checkout
 
-
-def true_errors(summary: dict, truth: np.ndarray) -> list[dict]:
-    """One row per waypoint_reached event: node, index, goal, true pose, true error [m], estimate
-    error [m]. `truth`: (N, 4) utime_us, x, y, theta, utimes increasing."""
-    rows = []
-    t = truth[:, 0]
-    for e in summary.get("events", []):
-        if e.get("kind") != "waypoint_reached":
-            continue
-        u = e.get("estimate_utime")
-        if u is None or not t[0] <= u <= t[-1]:
-            raise ValueError(f"event {e.get('node')} #{e.get('index')}: estimate_utime {u} outside the truth "
-                             f"({int(t[0])}..{int(t[-1])} us)")
-        x = float(np.interp(u, t, truth[:, 1]))
-        y = float(np.interp(u, t, truth[:, 2]))
-        gx, gy = e["goal"]
-        ex, ey = e["estimate"][:2]
-        rows.append({"node": e["node"], "index": e["index"], "t": e["t"], "goal": [gx, gy],
-                     "true_pose": [round(x, 4), round(y, 4)], "true_error_m": round(math.hypot(x - gx, y - gy), 4),
-                     "estimate_error_m": round(math.hypot(ex - x, ey - y), 4)})
-    return rows
+from behaviors.emulated import load_truth, true_errors  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -52,7 +32,7 @@ def main(argv=None) -> int:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
     summary = json.load(open(args.summary))
-    truth = np.loadtxt(args.truth, delimiter=",", skiprows=1, ndmin=2)
+    truth = load_truth(args.truth)
     try:
         rows = true_errors(summary, truth)
     except ValueError as e:
