@@ -199,25 +199,31 @@ class Turn:
 def _half_turn(turn: Turn, ds: float, n: int | None = None) -> tuple[np.ndarray, ...]:
     """The second half of a symmetric turn from its midpoint, in the frame where the midpoint is
     the origin with heading 0: arrays s, x, y, theta, kappa at spacing <= ds (s from 0), or at
-    `n` steps when given (a coarse shape, for the layout's iterations)."""
+    `n` steps when given (a coarse shape, for the candidates' clearance checks)."""
     half = turn.arc / 2.0 + turn.ramp
     if n is None:
         n = max(int(math.ceil(half / ds)), 1)
     s = np.linspace(0.0, half, n + 1)
-    k = np.where(s <= turn.arc / 2.0, turn.kappa,
-                 turn.kappa * np.clip((half - s) / max(turn.ramp, 1e-12), 0.0, 1.0))
-    # Heading: the integral of kappa, exactly (kappa is piecewise linear).
-    th = np.zeros_like(s)
-    th[1:] = np.cumsum((k[1:] + k[:-1]) * 0.5 * np.diff(s))
-    # Position: integrate cos/sin of the heading with the midpoint rule on a finer grid.
+    k, th = _half_profile(turn, s)
+    # Position: the midpoint rule on a finer grid of the exact heading.
     sub = 8
     fine_s = np.linspace(0.0, half, n * sub + 1)
-    fine_th = np.interp(fine_s, s, th)
-    mid = 0.5 * (fine_th[1:] + fine_th[:-1])
+    mid = _half_profile(turn, 0.5 * (fine_s[1:] + fine_s[:-1]))[1]
     step = np.diff(fine_s)
     fx = np.concatenate([[0.0], np.cumsum(np.cos(mid) * step)])
     fy = np.concatenate([[0.0], np.cumsum(np.sin(mid) * step)])
     return s, fx[::sub], fy[::sub], th, k
+
+
+def _half_profile(turn: Turn, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Curvature [1/m] and heading [rad] at arc lengths `s` [m] from a turn's midpoint: the arc
+    (kappa constant) to arc/2, then the clothoid (kappa falling linearly to 0 over `ramp`)."""
+    a2, L, k0 = turn.arc / 2.0, turn.ramp, turn.kappa
+    u = np.clip(s - a2, 0.0, L)
+    on_arc = s <= a2
+    k = np.where(on_arc, k0, k0 * (1.0 - u / max(L, 1e-12)))
+    th = np.where(on_arc, k0 * s, k0 * a2 + k0 * (u - u * u / (2.0 * max(L, 1e-12))))
+    return k, th
 
 
 _GL = tuple(zip(*(v.tolist() for v in np.polynomial.legendre.leggauss(12))))   # (node, weight) on [-1, 1]
@@ -969,8 +975,15 @@ class PursuitController:
         return vx, wz
 
     def _end_of_run(self, pose: tuple, run: PlannedRun, dt: float):
-        """Stopped (or stopping) at a run's end: declare its waypoints, turn to the next run."""
+        """At a run's end: declare its waypoints on arriving there (the closest approach: the
+        robot then brakes the last millimetres), stop, turn to the next run."""
         p = self.params
+        ids = [i for i in run.end if i >= self._next]
+        if ids and not run.passes:
+            w = self.waypoints[ids[0]]
+            if math.hypot(w.x - pose[0], w.y - pose[1]) <= p.tolerance:
+                for i in ids:
+                    self._declare(i, pose)
         if abs(self._last[0]) > 1e-9 or abs(self._last[1]) > 1e-9:
             return self._limit_turn(0.0, 0.0, dt)       # brake to a stop first
         if run.passes:                                   # a pass left undeclared: return to it
