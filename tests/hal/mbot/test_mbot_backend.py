@@ -305,6 +305,26 @@ def test_the_port_vanishing_mid_run_is_a_clear_error_and_close_still_works(emula
     robot.close()
 
 
+def test_commands_beyond_the_wheels_reach_the_firmware_scaled_keeping_their_curvature(emulated):
+    from hal.mbot.topics import MotorVelocityCommand
+    e = emulated()
+    robot = e.connect(lidar_port=False)
+    wl, base = robot.info.wheel_limits, robot.info.base_radius
+    assert wl.right_forward == pytest.approx(0.6883, abs=1e-4)       # Table II, the backend's default
+    robot.drive(0.8, 1.0)                                            # the right wheel would need 0.878 m/s
+    steps(robot, 0.1)
+    last = e.pico.last_command
+    assert isinstance(last, BodyVelocityCommand)
+    assert last.wz / last.vx == pytest.approx(1.0 / 0.8) and last.vx + base * last.wz == pytest.approx(wl.right_forward)
+    robot.set_wheel_velocity(19.0, -19.0)                            # 0.795 m/s ahead, in the wheels' frames
+    steps(robot, 0.1)
+    last = e.pico.last_command
+    assert isinstance(last, MotorVelocityCommand)
+    left, right = last.velocity[0], last.velocity[1]
+    assert left == pytest.approx(-right) and -right * robot.info.wheel_radius == pytest.approx(wl.right_forward)
+    robot.stop()
+
+
 def test_runner_ends_the_mission_cleanly_when_the_link_dies(emulated, tmp_path):
     from behaviors.mission import load_mission
     from behaviors.runner import run_mission
