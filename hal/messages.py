@@ -240,8 +240,10 @@ class RobotInfo:
     wall time on its own (`realtime`: a real robot, or a paced simulator), geometry [m]:
     wheels, half track (`base_radius`), the chassis circle (`body_radius`) and the clearance
     margin its paths keep beyond it (`clearance_margin`); `wheel_limits`, the fastest each wheel can
-    turn with the calibration the firmware uses (`WheelLimits`), when the backend knows it. The
-    defaults are the MBot Classic's (`hal.profiles.MBOT_CLASSIC`)."""
+    turn with the calibration the firmware uses (`WheelLimits`), when the backend knows it;
+    `response_lag` [s], how long after a drive command the robot's measured motion answers it,
+    plus the age of its odometry when read (what a path follower predicts its pose over), when
+    the backend knows it. The defaults are the MBot Classic's (`hal.profiles.MBOT_CLASSIC`)."""
 
     backend: str
     period: float
@@ -253,6 +255,7 @@ class RobotInfo:
     ticks_per_rev: float = 3744.0
     extras: dict = field(default_factory=dict)
     wheel_limits: WheelLimits | None = None     # what the motors can give (None: not known)
+    response_lag: float | None = None           # [s] command -> motion, plus the odometry's age
 
     @property
     def footprint(self) -> Footprint:

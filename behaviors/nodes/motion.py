@@ -209,11 +209,13 @@ def obstacles_from(leaf) -> ObstacleMap | None:
 
 
 def make_pursuit(leaf, waypoints, pose, checkpoints: bool = True) -> PursuitController:
-    """A `PursuitController` from a driving leaf's parameters and its robot's wheel limits,
-    the obstacles of its map (if any), from `pose` (x, y, theta)."""
+    """A `PursuitController` from a driving leaf's parameters and its robot's wheel limits and
+    response lag, the obstacles of its map (if any), from `pose` (x, y, theta)."""
     info = leaf.robot.info if leaf.robot is not None else None
+    lag = getattr(info, "response_lag", None)
     params = PursuitParams(
         tolerance=leaf.params["tolerance"], lateral_accel=leaf.params.get("lateral_accel", 1.5),
+        latency=PursuitParams.latency if lag is None else lag,
         clearance=leaf.params.get("clearance", leaf.params.get("robot_radius", 0.0)) or 0.0,
         base_radius=info.base_radius if info is not None else PursuitParams.base_radius,
         wheel_limits=getattr(info, "wheel_limits", None), limits=limits_from(leaf.params))

@@ -70,6 +70,10 @@ Options:
                      them); they give `info.wheel_limits`, the wheel speeds the host's safety layer
                      keeps body commands within (default: the report's Table II,
                      `hal.profiles.MBOT_CLASSIC_CALIBRATION`; None: no wheel limits)
+  response_lag       [s] from a drive command to the motion it asks for showing in the odometry
+                     read, as `info.response_lag` (default 0.1: the firmware acts on it at its
+                     next 40 ms tick, 20 ms on average; the motors' lag, ~50 ms; the telemetry
+                     read is 0-40 ms old; `botlab bench serial` measures the link's part)
 
 Options a mission gives its simulator (world, seed, dt, substeps, camera_rate, realtime, robot,
 lidar, imu, forklift) are ignored, so `botlab run mission.yaml --backend mbot` runs a mission
@@ -108,7 +112,7 @@ log = logging.getLogger(__name__)
 
 OPTIONS = ("port", "baudrate", "lidar_port", "lidar_options", "camera", "camera_options", "servos",
            "forklift_config", "period", "timesync_rate", "connect_timeout", "telemetry_timeout", "lidar_timeout",
-           "start", "reset_odometry", "places", "log", "motor_calibration")
+           "start", "reset_odometry", "places", "log", "motor_calibration", "response_lag")
 #: Options of the sim backend that a mission may carry; the mbot backend ignores them.
 SIM_OPTIONS = ("world", "seed", "dt", "substeps", "camera_rate", "realtime", "robot", "lidar", "imu", "forklift")
 
@@ -122,6 +126,7 @@ FORBIDDEN_BAUDRATE = 1200                      # reboots the Pico into BOOTSEL (
 MIN_TIMESYNC_RATE = 2.0                        # Hz: the firmware's watchdog is 1 s (§4.2)
 FORK_PERIOD = 0.05                             # [s] the forklift thread's step
 LOG_FLUSH_PERIOD = 0.25                        # [s] the recording reaches the disk at least this often
+DEFAULT_RESPONSE_LAG = 0.1                     # [s] see the response_lag option
 
 #: Pico -> host topic class -> LCM channel and type of the recording.
 TELEMETRY_CHANNELS = {
@@ -332,6 +337,9 @@ class MbotRobot(Robot):
         except (KeyError, TypeError, ValueError, ZeroDivisionError) as e:
             raise HalError(f"mbot option motor_calibration: expected {{left: {{slope_pos, intercept_pos, slope_neg, "
                            f"intercept_neg}}, right: {{...}}}} with slopes > 0 and |intercepts| < 1 ({e})") from None
+        self.response_lag = float(options.get("response_lag", DEFAULT_RESPONSE_LAG))
+        if not 0.0 <= self.response_lag <= 1.0:
+            raise HalError(f"mbot option response_lag must be in [0, 1] s, got {self.response_lag}")
         log_opt = options.get("log", "auto")
         if log_opt == "auto":
             log_opt = Path("logs") / time.strftime("mbot-%Y%m%d-%H%M%S.lcm")
@@ -681,7 +689,8 @@ class MbotRobot(Robot):
         c = MBOT_CLASSIC
         return RobotInfo(backend="mbot", period=self.period, realtime=True, wheel_radius=c.wheel_radius,
                          base_radius=c.base_radius, body_radius=c.body_radius, clearance_margin=c.clearance_margin,
-                         ticks_per_rev=c.ticks_per_rev, wheel_limits=self.wheel_limits, extras=extras)
+                         ticks_per_rev=c.ticks_per_rev, wheel_limits=self.wheel_limits,
+                         response_lag=self.response_lag, extras=extras)
 
     # --- the wire -------------------------------------------------------------------------------
     def _send(self, msg: topics.Message) -> bool:

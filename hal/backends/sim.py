@@ -162,6 +162,8 @@ class SimRobot(Robot):
                          wheel_radius=p.wheel_radius, base_radius=p.base_radius,
                          body_radius=p.body_radius, clearance_margin=MBOT_CLASSIC.clearance_margin,
                          ticks_per_rev=p.ticks_per_rev, wheel_limits=self._wheel_limits(),
+                         # a command acts from the next physics step, through the motors' lag
+                         response_lag=self.config.dt + p.motor_time_constant,
                          extras={"world": self.sim.world.name if self.sim else None, "seed": self.seed,
                                  "forklift": {"min_height": self.config.forklift.min_height,
                                               "max_height": self.config.forklift.max_height,
