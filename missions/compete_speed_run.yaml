@@ -4,23 +4,26 @@ description: >
   the arena on a first lap through the checkpoints; then the map is frozen and the timed lap
   drives them again localized in it, and ends at home. Both laps use the pursuit controller
   (through the checkpoints without stopping, turning on the spot only at cp4 where the route
-  reverses) at the same limits: the map is as good at full speed as at 0.3 m/s once the sensor
-  model is sharp (sigma_hit one grid cell, 0.025 m, instead of the course's 0.075 m: checkpoint
-  errors went from 2-5 cm to about 2 cm). The event (sim2d/events/speed_run.yaml) judges it,
-  so it has no expect: block (it is not a pytest case).
+  reverses). The timed lap runs at the limits the robot allows; the mapping lap at 0.5 m/s and
+  the course's 2 pi / 3 rad/s turn rate: in sim the map is as good at full speed, but on the
+  emulated robot, whose lidar and telemetry reach the host with real delays, turns on the spot at
+  pi rad/s while mapping twisted the map by up to 0.8 rad. The SLAM sensor model is sharp
+  (sigma_hit one grid cell, 0.025 m, instead of the course's 0.075 m): checkpoint errors went
+  from 2-5 cm to about 2 cm. The event (sim2d/events/speed_run.yaml) judges it, so it has no
+  expect: block (it is not a pytest case).
 robot: {backend: sim, world: drive_maze, seed: 1}
 parameters:
   controller: {default: pursuit, doc: "path follower of both laps: turn_drive, smooth or pursuit"}
   # 0.68 m/s: the right motor of Table II saturates near 0.69 m/s driving straight; the host's
   # safety layer scales any command that asks more (curvature kept), in turns too.
-  map_speed: {default: 0.68, unit: m/s, doc: "speed limit of the mapping lap"}
+  map_speed: {default: 0.5, unit: m/s, doc: "speed limit of the mapping lap"}
   speed: {default: 0.68, unit: m/s, doc: "speed limit of the timed lap"}
   turn_rate: {default: 3.14159, unit: rad/s, doc: "turn rate limit of the timed lap"}
   accel: {default: 1.5, unit: m/s^2, doc: "forward acceleration limit of the timed lap"}
   turn_accel: {default: 12.0, unit: rad/s^2, doc: "turn acceleration limit of the timed lap"}
   map_accel: {default: 1.5, unit: m/s^2, doc: "forward acceleration limit of the mapping lap"}
-  map_turn_rate: {default: 3.14159, unit: rad/s, doc: "turn rate limit of the mapping lap"}
-  map_turn_accel: {default: 12.0, unit: rad/s^2, doc: "turn acceleration limit of the mapping lap"}
+  map_turn_rate: {default: 2.0944, unit: rad/s, doc: "turn rate limit of the mapping lap"}
+  map_turn_accel: {default: 6.0, unit: rad/s^2, doc: "turn acceleration limit of the mapping lap"}
   tolerance: {default: 0.02, unit: m, doc: "checkpoint reached within"}
   particles: {default: 500, doc: "SLAM particle count"}
 plugins:
