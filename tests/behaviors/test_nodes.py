@@ -13,6 +13,7 @@ from behaviors.runner import run_mission
 
 def run(tmp_path, tree: str, world="empty", **kw):
     text = f"mission: t\nrobot: {{world: {world}, seed: 1}}\ntree:\n" + textwrap.indent(textwrap.dedent(tree), "  ")
+    tmp_path.mkdir(parents=True, exist_ok=True)
     path = tmp_path / "t.yaml"
     path.write_text(text)
     return run_mission(load_mission(path), tmp_path / "run", view=False, **kw)
@@ -34,6 +35,35 @@ def test_follow_path_visits_every_waypoint_and_records_true_errors(tmp_path):
     assert all(math.dist(e["estimate"][:2], e["goal"]) <= 0.02 for e in reached)
     assert all(e["true_error_m"] < 0.15 for e in reached)
     assert s["path_length_m"] == pytest.approx(0.5 + 0.5 + math.hypot(0.5, 0.5), abs=1e-3)
+
+
+@pytest.mark.parametrize("controller", ["turn_drive", "smooth", "pursuit"])
+def test_follow_path_takes_each_controller(tmp_path, controller):
+    s = run(tmp_path, f"follow_path: {{waypoints: [[0.6, 0.0], [0.6, 0.6], [0.0, 0.6]], controller: {controller}, "
+                      f"max_speed: 0.4}}\n")
+    assert s["status"] == "SUCCESS" and s["waypoints_reached"] == 3
+    reached = [e for e in s["events"] if e["kind"] == "waypoint_reached"]
+    assert all(math.dist(e["estimate"][:2], e["goal"]) <= 0.02 for e in reached)
+    assert all(e["estimate_utime"] > 0 for e in reached)     # the estimate's own time, for the emulator
+
+
+def test_pursuit_passes_its_waypoints_without_stopping(tmp_path):
+    times = {}
+    for controller in ("turn_drive", "pursuit"):
+        s = run(tmp_path / controller, f"follow_path: {{waypoints: [[0.8, 0.0], [0.8, 0.8], [0.0, 0.8]], "
+                                       f"controller: {controller}, max_speed: 0.5, max_accel: 1.0}}\n")
+        assert s["status"] == "SUCCESS" and s["collisions"] == 0
+        reached = [e for e in s["events"] if e["kind"] == "waypoint_reached"]
+        times[controller] = reached[-1]["t"] - s["events"][0]["t"]
+    assert times["pursuit"] < 0.75 * times["turn_drive"]
+
+
+def test_drive_to_and_drive_square_take_the_pursuit_controller(tmp_path):
+    s = run(tmp_path / "to", "drive_to: {goal: [0.8, 0.3, 1.57], controller: pursuit}\n")
+    assert s["status"] == "SUCCESS"
+    assert math.dist(s["final_pose"][:2], (0.8, 0.3)) <= 0.02 and abs(s["final_pose"][2] - 1.57) < 0.03
+    s = run(tmp_path / "square", "drive_square: {side: 0.5, controller: pursuit, max_speed: 0.4}\n")
+    assert s["status"] == "SUCCESS" and s["waypoints_reached"] == 4
 
 
 def test_at_pose_is_a_condition_on_the_estimate(tmp_path):
