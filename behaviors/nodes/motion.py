@@ -115,6 +115,7 @@ class _Driver(DrivingLeaf):
     def initialise(self) -> None:
         self.controller = None
         self._reached = 0
+        self._missed = 0
 
     def update(self) -> Status:
         pose = self.pose_now()
@@ -135,6 +136,12 @@ class _Driver(DrivingLeaf):
                 self.ctx.event(self.path, "waypoint_reached", index=r.index, goal=[goal.x, goal.y],
                                estimate=[round(v, 5) for v in r.pose], estimate_utime=self._pose_utime)
             self._reached = len(reached)
+        missed = getattr(self.controller, "missed", None)
+        if missed is not None and len(missed) > self._missed:
+            for index, closest in missed[self._missed:]:
+                goal = self.controller.waypoints[index]
+                self.ctx.event(self.path, "waypoint_missed", index=index, goal=[goal.x, goal.y], closest_m=closest)
+            self._missed = len(missed)
         return self.send(vx, wz, self.controller)
 
 

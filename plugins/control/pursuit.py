@@ -705,7 +705,8 @@ class PursuitController:
     State: `state` ("ROTATE", "FOLLOW", "APPROACH", "FINAL_TURN", "DONE"), `path` (the
     `PlannedPath` being driven), `reached` (a `Reached` per waypoint, in order), `done`,
     `status`, `last_command`, `returns` (drives back to a waypoint missed on the move or stopped
-    short of, each followed by a re-plan of the rest from there).
+    short of, each followed by a re-plan of the rest from there), `missed` ((waypoint index,
+    closest approach [m]) of each waypoint passed farther off than the tolerance).
     """
 
     def __init__(self, waypoints: Sequence = (), params: PursuitParams | None = None, start=None,
@@ -729,6 +730,7 @@ class PursuitController:
         self.path: PlannedPath | None = None
         self.state = "DONE" if not self.waypoints else "PLAN"
         self.returns = 0                # drives back to a waypoint missed or stopped short of
+        self.missed: list[tuple[int, float]] = []   # (waypoint, closest approach [m]) of each pass missed
         self._last = (0.0, 0.0)
         # The next waypoint to declare (without checkpoints, only the last one is).
         self._next = 0 if self.checkpoints else max(len(self.waypoints) - 1, 0)
@@ -738,6 +740,7 @@ class PursuitController:
         self._retries: dict[int, int] = {}
         self._approach: MotionController | None = None
         self._approach_for: list[int] = []
+        self._prev_pose: tuple | None = None     # the pose estimate of the previous period
 
     # --- bookkeeping --------------------------------------------------------------------------
     @property
@@ -791,10 +794,12 @@ class PursuitController:
         for _ in range(4):                              # a few state changes may happen in a period
             out = self._step(pose, dt)
             if out is not None:
-                self._last = out
-                return out
-        self._last = self._limit_turn(0.0, 0.0, dt)
-        return self._last
+                break
+        else:
+            out = self._limit_turn(0.0, 0.0, dt)
+        self._last = out
+        self._prev_pose = pose
+        return out
 
     def _step(self, pose: tuple, dt: float):
         p = self.params
@@ -945,6 +950,13 @@ class PursuitController:
                 self._declare(i, pose)
             run.passes.pop(0)
             return None
+        if d > p.tolerance and self._passed_within(w, pose):
+            # The estimate jumped over the closest approach (a robot's odometry comes at 25 Hz:
+            # 2.7 cm apart at 0.68 m/s): it passed within the tolerance between two readings.
+            for i in ids:
+                self._declare(i, pose)
+            run.passes.pop(0)
+            return None
         passed = self._i > k + int(0.05 / p.ds) and not closer_next
         if passed:
             n = self._retries.get(ids[0], 0)
@@ -955,9 +967,27 @@ class PursuitController:
                 run.passes.pop(0)
                 return None
             self._retries[ids[0]] = n + 1
+            self.missed.append((ids[0], round(self._closest[0], 4)))
             self._start_approach(ids)
             return self._approach_command(pose, dt)
         return None
+
+    def _passed_within(self, w: Waypoint, pose: tuple) -> bool:
+        """Whether the straight line from the previous pose estimate to this one passed within
+        the tolerance of `w`, at a point strictly between the two (so the closest approach is
+        behind the robot now)."""
+        prev = self._prev_pose
+        if prev is None:
+            return False
+        ax, ay = prev[0], prev[1]
+        dx, dy = pose[0] - ax, pose[1] - ay
+        seg = dx * dx + dy * dy
+        if seg < 1e-12:
+            return False
+        t = ((w.x - ax) * dx + (w.y - ay) * dy) / seg
+        if not 0.0 < t < 1.0:
+            return False
+        return math.hypot(ax + t * dx - w.x, ay + t * dy - w.y) <= self.params.tolerance
 
     def _start_approach(self, ids: list[int]) -> None:
         p = self.params
