@@ -25,6 +25,25 @@ MOTION_LIMITS = (
           maximum=0.3),
 )
 
+CONTROLLERS = ("turn_drive", "smooth", "pursuit")
+
+
+def controller_param(default: str = "turn_drive") -> Param:
+    return Param("controller", "str", default, "", "turn_drive: turn, drive straight, final turn, stopping at "
+                 "each waypoint; smooth: the polar go-to-pose law to each in turn; pursuit: through the waypoints "
+                 "without stopping (rounded corners, a planned speed profile, turns on the spot only where the path "
+                 "reverses)", choices=CONTROLLERS)
+
+
+#: The `pursuit` controller's own parameters (the limits above apply to it too).
+PURSUIT_PARAMS = (
+    Param("lateral_accel", "float", 1.5, "m/s^2", "pursuit: speed^2 x curvature limit on its curves", minimum=0.05,
+          maximum=10.0),
+)
+PURSUIT_CLEARANCE = Param("clearance", "float", ROBOT_CLEARANCE, "m", "pursuit: least distance its rounded corners "
+                          "keep from the obstacles of the map on role map (where the waypoints' own straight legs "
+                          "keep less, theirs)", minimum=0.0)
+
 MEMORY = Param("memory", "bool", REQUIRED, "",
                "true: resume at the running child; false: start from the first child every tick")
 
@@ -47,13 +66,14 @@ UNKNOWN_PARAM = Param("unknown", "str", "obstacle", "", "unknown map cells: an o
 
 def make_slam(mode: str = "full", map: str | None = None, particles: int = 1000, k1: float = 0.005,
               k2: float = 0.025, beam_stride: int = 1, hit_odds: int = 3, miss_odds: int = 2,
-              max_range: float = 5.0, global_start: bool = False, *, rng):
+              max_range: float = 5.0, global_start: bool = False, sigma_hit: float = 0.075, *, rng):
     """The `mcl_slam` plugin: a plugins.slam.Slam, on the map file when one is given."""
     from plugins.mapping import OccupancyGrid
     from plugins.slam import Slam
     grid = OccupancyGrid.load(map) if map else None
     return Slam(mode, grid=grid, particles=particles, rng=rng, k1=k1, k2=k2, beam_stride=beam_stride,
-                hit_odds=hit_odds, miss_odds=miss_odds, map_range=max_range, global_start=global_start)
+                sigma_hit=sigma_hit, hit_odds=hit_odds, miss_odds=miss_odds, map_range=max_range,
+                global_start=global_start)
 
 
 def register(registry: Registry) -> None:
@@ -128,12 +148,14 @@ def register(registry: Registry) -> None:
                      "RUNNING for ever; run it in a parallel beside the task."))
     add(NodeSpec("drive_to", "leaf", motion.DriveTo, (
         Param("goal", "pose", REQUIRED, "m, rad", "[x, y] or [x, y, theta], or a place name"),
-        Param("controller", "str", "turn_drive", "", "turn-drive-turn, or the smooth polar law",
-              choices=("turn_drive", "smooth")),
-        *MOTION_LIMITS), reads=POSE_IN, doc="Drive to a pose on the pose estimate."))
+        controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE), reads=POSE_IN,
+        optional_reads={"map": "/map"}, doc="Drive to a pose on the pose estimate."))
     add(NodeSpec("follow_path", "leaf", motion.FollowPath, (
         Param("waypoints", "poses", REQUIRED, "m, rad", "points in order: [x, y], [x, y, theta] or place names"),
-        *MOTION_LIMITS), reads=POSE_IN, doc="Drive through waypoints in order (turn, drive, final turn at each)."))
+        controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE), reads=POSE_IN,
+        optional_reads={"map": "/map"},
+        doc="Drive through waypoints in order (controller turn_drive: turn, drive, final turn at each; pursuit: "
+            "through them without stopping)."))
     add(NodeSpec("turn", "leaf", motion.Turn, (
         Param("angle", "float", REQUIRED, "rad", "turn by this much, counter-clockwise positive",
               minimum=-4 * math.pi, maximum=4 * math.pi),
@@ -142,12 +164,16 @@ def register(registry: Registry) -> None:
         Param("side", "float", 1.0, "m", "side of the square", minimum=0.05, maximum=20.0),
         Param("loops", "int", 1, "", "times round", minimum=1, maximum=1000),
         Param("direction", "str", "ccw", "", "turn left (ccw) or right (cw) at the corners", choices=("ccw", "cw")),
-        *MOTION_LIMITS), reads=POSE_IN, doc="Drive a square from the current pose (report Fig. 4-5)."))
+        controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE), reads=POSE_IN,
+        optional_reads={"map": "/map"}, doc="Drive a square from the current pose (report Fig. 4-5)."))
 
     add(NodeSpec("slam", "leaf", slam.SlamNode, (), reads={**SLAM_IN, "given_pose": "/true_pose"}, writes=SLAM_OUT,
                  plugin_kind="slam",
                  doc="Service: SLAM with a mission plugin (full, localization or mapping mode); publishes the "
                      "pose, the map and the particles. RUNNING for ever."))
+    add(NodeSpec("freeze_map", "leaf", slam.FreezeMap, (), plugin_kind="slam",
+                 doc="Stop a SLAM plugin's mapping: from now on its slam service localizes on the map built so "
+                     "far. SUCCESS at once."))
     add(NodeSpec("localize", "leaf", slam.Localize, (
         Param("map", "path", REQUIRED, "", "the .map file to localize in"), *SLAM_PARAMS,
         Param("global_start", "bool", False, "", "unknown start: particles over all free space")),
@@ -192,8 +218,9 @@ def register(registry: Registry) -> None:
               minimum=0.1),
         Param("robot_radius", "float", ROBOT_CLEARANCE, "m", "clearance of the re-planned path", minimum=0.0),
         UNKNOWN_PARAM,
+        controller_param(),
         *[p if p.name != "tolerance" else Param("tolerance", "float", 0.05, "m", "waypoint reached within",
-                                                minimum=0.001) for p in MOTION_LIMITS]),
+                                                minimum=0.001) for p in MOTION_LIMITS], *PURSUIT_PARAMS),
         reads={"map": "/map", "pose": "/pose", "path": "/path"}, writes={"path": "/path"},
         doc="Drive the planned path, re-planning as the map grows; FAILURE when no way is left."))
 
@@ -320,5 +347,7 @@ def register(registry: Registry) -> None:
         Param("hit_odds", "int", 3, "", "mapper: log-odds added at a ray's end", minimum=1, maximum=127),
         Param("miss_odds", "int", 2, "", "mapper: log-odds taken along a ray", minimum=1, maximum=127),
         Param("max_range", "float", 5.0, "m", "mapper: longest ray that scores its end", minimum=0.1),
-        Param("global_start", "bool", False, "", "unknown start (localization)")),
+        Param("global_start", "bool", False, "", "unknown start (localization)"),
+        Param("sigma_hit", "float", 0.075, "m", "sensor model: std of a ray end's distance to the nearest obstacle "
+              "(the course's 0.075)", minimum=0.005, maximum=1.0)),
         doc="Particle-filter SLAM on an int8 log-odds grid (report II-B)."))
