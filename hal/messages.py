@@ -146,6 +146,16 @@ class Limits:
     stall_timeout: float = 0.5
     scale_to_wheels: bool = True
 
+    def __post_init__(self):
+        # A limit that is NaN or infinite would switch clamping off (every comparison with NaN
+        # is false); a stall timeout of 0, below 0, NaN or infinite would switch the watchdog off.
+        for name in ("max_vx", "max_wz", "max_duty", "stall_timeout"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"Limits.{name} must be a finite number > 0, got {v!r}")
+        if self.max_duty > 1.0:
+            raise ValueError(f"Limits.max_duty is a duty, at most 1.0, got {self.max_duty!r}")
+
 
 @dataclass(frozen=True)
 class WheelLimits:
@@ -216,16 +226,6 @@ class WheelLimits:
     def max_turn_rate(self, base_radius: float) -> float:
         """The fastest turn on the spot [rad/s] (either way) that no wheel refuses."""
         return min(self.left_forward, self.left_backward, self.right_forward, self.right_backward) / base_radius
-
-    def __post_init__(self):
-        # A limit that is NaN or infinite would switch clamping off (every comparison with NaN
-        # is false); a stall timeout of 0, below 0, NaN or infinite would switch the watchdog off.
-        for name in ("max_vx", "max_wz", "max_duty", "stall_timeout"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"Limits.{name} must be a finite number > 0, got {v!r}")
-        if self.max_duty > 1.0:
-            raise ValueError(f"Limits.max_duty is a duty, at most 1.0, got {self.max_duty!r}")
 
 
 @dataclass(frozen=True)
