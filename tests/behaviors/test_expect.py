@@ -108,7 +108,7 @@ def test_validate_for_the_robot_refuses_truth_expectations_and_names_where_they_
         """)
     assert main(["validate", path]) == 0                       # for its own backend, sim
     capsys.readouterr()
-    assert main(["validate", path, "--backend", "mbot", "--json"]) == 1
+    assert main(["validate", path, "--backend", "mbot", "--json"]) == 2
     out, err = capsys.readouterr()
     assert json.loads(out)["files"][path] == [
         f"{path}: expect.final_pose_error: needs ground truth, which the mbot backend does not have (move it "

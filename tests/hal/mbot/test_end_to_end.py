@@ -261,7 +261,7 @@ def test_a_frozen_emulator_ends_the_run_with_a_stop_the_firmware_receives(emulat
 
 def test_run_refuses_a_port_that_does_not_exist(tmp_path, capsys):
     code = main(["run", str(robot_square(tmp_path)), "--backend", "mbot", "--port", "/dev/ttyNOPE", "--lidar-port",
-                 "none", "--out", str(tmp_path)])
+                 "none", "--out", str(tmp_path / "run")])
     assert code == 2
     assert "the MBot port /dev/ttyNOPE does not exist" in capsys.readouterr().err
 
@@ -271,7 +271,7 @@ def test_run_refuses_a_pty_that_is_not_an_mbot(tmp_path, capsys):
     tty.setraw(slave)
     try:
         code = main(["run", str(robot_square(tmp_path)), "--backend", "mbot", "--port", os.ttyname(slave),
-                     "--lidar-port", "none", "--out", str(tmp_path)])
+                     "--lidar-port", "none", "--out", str(tmp_path / "run")])
     finally:
         os.close(master)
         os.close(slave)
@@ -286,7 +286,7 @@ def test_run_refuses_a_lidar_in_protection_stop(tmp_path, capsys):
     pico.start()
     try:
         code = main(["run", str(robot_square(tmp_path)), "--backend", "mbot", "--port", pico.port, "--lidar-port",
-                     lidar.port, "--out", str(tmp_path)])
+                     lidar.port, "--out", str(tmp_path / "run")])
     finally:
         pico.close()
         lidar.close()
@@ -296,7 +296,7 @@ def test_run_refuses_a_lidar_in_protection_stop(tmp_path, capsys):
 
 def test_run_refuses_a_mission_needing_devices_the_robot_lacks_before_connecting(tmp_path, capsys):
     code = main(["run", str(ROOT / "missions" / "stack_crates.yaml"), "--backend", "mbot", "--port", "/dev/ttyNOPE",
-                 "--lidar-port", "none", "--out", str(tmp_path)])
+                 "--lidar-port", "none", "--out", str(tmp_path / "run")])
     assert code == 2
     err = capsys.readouterr().err
     assert "cannot run on the mbot backend (nothing moved)" in err
@@ -304,7 +304,7 @@ def test_run_refuses_a_mission_needing_devices_the_robot_lacks_before_connecting
     assert "name the place 'stack', which the mbot backend does not know" in err
     assert "expect.max_collisions, expect.checks[0] (stack, crates), expect.checks[1] (stack) need ground truth" in err
     assert "does not exist" not in err                 # refused before touching any port
-    assert main(["run", str(SQUARE), "--port", "/dev/ttyACM0", "--out", str(tmp_path)]) == 2
+    assert main(["run", str(SQUARE), "--port", "/dev/ttyACM0", "--out", str(tmp_path / "run")]) == 2
     assert "--port is for --backend mbot" in capsys.readouterr().err
 
 
