@@ -163,7 +163,7 @@ MBOT_BBB = RobotProfile(
 
 PROFILES: dict[str, RobotProfile] = {p.name: p for p in (MBOT_CLASSIC, MBOT_BBB, MAEBOT, MAEBOT_EECS467)}
 
-#: The robot that recorded each message generation's logs (hal.lcmlog.GENERATIONS).
+#: The robot that recorded each message generation's logs (hal.lcm.GENERATIONS).
 GENERATION_PROFILES = {"mbot_lcm_msgs": MBOT_CLASSIC, "botlab2019": MBOT_BBB, "maebot2018": MAEBOT,
                        "eecs467_2014": MAEBOT_EECS467}
 

@@ -29,7 +29,7 @@ from __future__ import annotations
 from collections import Counter
 from pathlib import Path
 
-from .lcmlog import LogWriter
+from .lcm import LogWriter
 from .messages import Twist2D
 from .robot import NotSupportedError, Robot
 

@@ -87,7 +87,7 @@ def _log_seed(folder: Path) -> Path:
 
     import numpy as np
 
-    from hal.lcmlog import LogWriter
+    from hal.lcm import LogWriter
     from hal.messages import LidarScan, Pose2D
     path = folder / "seed.log"
     t0 = 1_678_117_365_000_000

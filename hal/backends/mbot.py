@@ -479,7 +479,7 @@ class MbotRobot(Robot):
         self._mono0 = time.monotonic()
         self._epoch0_us = int(time.time() * 1e6)
         if self.log_path is not None:
-            from ..lcmlog import LogWriter
+            from ..lcm import LogWriter
             self.log_path.parent.mkdir(parents=True, exist_ok=True)
             self._log = LogWriter(self.log_path)
         self._reader_stop.clear()

@@ -15,7 +15,7 @@ Options:
   channels       read only these channels (names; None = all)
   ignore         leave these channels out (names), as if the log did not have them
   channel_types  extra channel -> LCM type entries for the reader, e.g. {"MY_POSE": "pose2D_t"}
-  generation     the log's message generation (`hal.lcmlog.GENERATIONS`; default: detected)
+  generation     the log's message generation (`hal.lcm.GENERATIONS`; default: detected)
 
 Which channel is which (`channel`): by the HAL message its type converts to, preferring the
 course's names: the scan is the LidarScan channel (LIDAR, RPLIDAR_LASER, MAEBOT_LASER_SCAN, else the
@@ -66,7 +66,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..lcmlog import GENERATIONS, LcmError, LogReader, Message, hal_class, to_hal
+from ..lcm import GENERATIONS, LcmError, LogReader, Message, hal_class, to_hal
 from ..logclock import ClockPlan, align_sensors, plan_clocks
 from ..messages import CameraFrame, Encoders, Footprint, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D, wrap_angle
 from ..profiles import MBOT_CLASSIC, EncoderOdometry, RobotProfile, get_profile, profile_for

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from behaviors.bench_replay import TARGET_ATE_M, bench_replay
-from hal.lcmlog import LogReader, LogWriter
+from hal.lcm import LogReader, LogWriter
 from hal.messages import Pose2D
 from tests.conftest import SHARED_DATA, shared_file
 

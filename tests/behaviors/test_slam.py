@@ -57,7 +57,7 @@ def test_a_recorded_run_replays_with_slam_and_its_error(slam_run, tmp_path):
 
 def test_replay_of_a_damaged_log_skips_what_it_cannot_read_and_goes_on(slam_run, tmp_path):
     out, _ = slam_run
-    from hal.lcmlog import LogReader
+    from hal.lcm import LogReader
     data = bytearray((out / "run.lcm").read_bytes()[:2_000_000])
     middle = [e.offset for e, _ in zip(LogReader(out / "run.lcm").events(), range(3000))][2000]
     data[middle:middle + 4] = b"\x00\x00\x00\x00"          # a corrupted event in the middle

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import hal
-from hal.lcmlog import TYPES, LogReader, LogWriter, detect_generation
+from hal.lcm import TYPES, LogReader, LogWriter, detect_generation
 from hal.messages import LidarScan, Pose2D
 from plugins.slam import Slam
 

@@ -25,7 +25,7 @@ from hal.backends.mbot import (
 )
 from hal.emulator.pico import PERIOD_US, PicoEmulator
 from hal.emulator.rplidar import RplidarEmulator, queue_source
-from hal.lcmlog import LogReader
+from hal.lcm import LogReader
 from hal.mbot.rplidar import HEALTH_ERROR
 from hal.mbot.servos import PwmServo, PwmServoBus
 from hal.mbot.topics import BodyVelocityCommand, MotorPwmCommand, MotorVelocityCommand, OdometryReset

@@ -1,4 +1,4 @@
-"""hal.lcmlog: fingerprints, the message codec, reading and writing LCM event logs."""
+"""hal.lcm: fingerprints, the message codec, reading and writing LCM event logs."""
 
 from __future__ import annotations
 
@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 import hal
-from hal import lcmlog
-from hal.lcmlog import (
+from hal import lcm
+from hal.lcm import types as lcm_types
+from hal.lcm import (
     TYPES, UNDECODABLE_FINGERPRINTS, LogReader, LogWriter, decode, from_hal, get_type, parse_lcm, to_hal,
 )
 from hal.messages import Encoders, Imu, LidarScan, MotorPwm, MotorVelocity, Pose2D, Twist2D
@@ -73,18 +74,18 @@ def test_fingerprint_matches_the_formats_reference(name):
 def test_joy_t_is_known_by_fingerprint_only():
     # The reference gives joy_t's fingerprint but not its fields ("see lcmtypes").
     assert UNDECODABLE_FINGERPRINTS == {0x823AB9F4BE9F4706: "mbot_lcm_msgs.joy_t"}
-    assert "mbot_lcm_msgs.joy_t (layout unknown)" in lcmlog.type_names_for(0x823AB9F4BE9F4706)
+    assert "mbot_lcm_msgs.joy_t (layout unknown)" in lcm.type_names_for(0x823AB9F4BE9F4706)
 
 
 def test_shared_fingerprints_are_told_apart_by_channel():
     fp = TYPES["mbot_lcm_msgs.pose2D_t"].fingerprint
-    assert lcmlog.resolve("MBOT_ODOMETRY", fp).qualified_name == "mbot_lcm_msgs.pose2D_t"
-    assert lcmlog.resolve("ODOMETRY", fp).qualified_name == "botlab2019.odometry_t"
-    assert lcmlog.resolve("ODOMETRY", TYPES["maebot2018.odometry_t"].fingerprint).qualified_name == \
+    assert lcm.resolve("MBOT_ODOMETRY", fp).qualified_name == "mbot_lcm_msgs.pose2D_t"
+    assert lcm.resolve("ODOMETRY", fp).qualified_name == "botlab2019.odometry_t"
+    assert lcm.resolve("ODOMETRY", TYPES["maebot2018.odometry_t"].fingerprint).qualified_name == \
         "maebot2018.odometry_t"
-    assert lcmlog.resolve("MBOT_VEL", fp) is None
+    assert lcm.resolve("MBOT_VEL", fp) is None
     lidar = TYPES["mbot_lcm_msgs.lidar_t"].fingerprint
-    assert lcmlog.resolve("RPLIDAR_LASER", lidar).qualified_name == "maebot2018.rplidar_laser_t"
+    assert lcm.resolve("RPLIDAR_LASER", lidar).qualified_name == "maebot2018.rplidar_laser_t"
 
 
 def _lcm_gen():
@@ -101,7 +102,7 @@ def lcm_gen_classes(tmp_path_factory):
     exe = _lcm_gen()
     out = tmp_path_factory.mktemp("lcmgen")
     files = []
-    for gen, src in lcmlog.LCM_SOURCES.items():
+    for gen, src in lcm.LCM_SOURCES.items():
         f = out / f"{gen}.lcm"
         f.write_text(f"package {gen};\n{src}")
         files.append(str(f))
@@ -116,7 +117,7 @@ def lcm_gen_classes(tmp_path_factory):
         yield classes
     finally:
         sys.path.remove(str(out / "py"))
-        for gen in lcmlog.LCM_SOURCES:
+        for gen in lcm.LCM_SOURCES:
             for mod in [m for m in sys.modules if m == gen or m.startswith(gen + ".")]:
                 del sys.modules[mod]
 
@@ -184,8 +185,8 @@ def _sample(t, type_name, shape, rng):
         if type_name in ("float", "double"):
             x = rng.normal() * 100
             return float(np.float32(x)) if type_name == "float" else float(x)
-        if type_name in lcmlog.PRIMITIVES:
-            info = np.iinfo(np.dtype(lcmlog.PRIMITIVES[type_name][1]))
+        if type_name in lcm_types.PRIMITIVES:
+            info = np.iinfo(np.dtype(lcm_types.PRIMITIVES[type_name][1]))
             return int(rng.integers(info.min, info.max, endpoint=True))
         return sample_value(t.child(type_name), rng)
 
@@ -193,10 +194,10 @@ def _sample(t, type_name, shape, rng):
         return one()
     n = int(np.prod(shape))
     items = [one() for _ in range(n)]
-    if type_name in lcmlog.PRIMITIVES and type_name != "string":
-        dtype = np.dtype(lcmlog.PRIMITIVES[type_name][1]).newbyteorder("=")
+    if type_name in lcm_types.PRIMITIVES and type_name != "string":
+        dtype = np.dtype(lcm_types.PRIMITIVES[type_name][1]).newbyteorder("=")
         return np.array(items, dtype=bool if type_name == "boolean" else dtype).reshape(shape)
-    return lcmlog._nest(items, shape)
+    return lcm_types._nest(items, shape)
 
 
 def assert_same(a, b, where="value"):
@@ -229,27 +230,27 @@ def test_every_type_round_trips_through_encode_and_decode(name):
 def test_decoding_rejects_short_trailing_and_foreign_payloads():
     t = get_type("pose2D_t")
     data = t.encode({"utime": 1, "x": 0.5, "y": 0.0, "theta": 1.0})
-    with pytest.raises(lcmlog.DecodeError):
+    with pytest.raises(lcm.DecodeError):
         t.decode(data[:-1])
-    with pytest.raises(lcmlog.DecodeError, match="trailing"):
+    with pytest.raises(lcm.DecodeError, match="trailing"):
         t.decode(data + b"\0")
-    with pytest.raises(lcmlog.DecodeError, match="fingerprint"):
+    with pytest.raises(lcm.DecodeError, match="fingerprint"):
         get_type("twist2D_t").decode(data)
     lidar = get_type("lidar_t")
     bad = bytearray(lidar.encode({"utime": 1, "num_ranges": 0, "ranges": [], "thetas": [], "times": [],
                                   "intensities": []}))
     bad[16:20] = struct.pack(">i", -5)                           # negative array size
-    with pytest.raises(lcmlog.DecodeError):
+    with pytest.raises(lcm.DecodeError):
         lidar.decode(bytes(bad))
 
 
 def test_encoding_errors_name_the_field():
-    with pytest.raises(lcmlog.EncodeError, match="'theta' is missing"):
+    with pytest.raises(lcm.EncodeError, match="'theta' is missing"):
         get_type("pose2D_t").encode({"utime": 1, "x": 0.0, "y": 0.0})
-    with pytest.raises(lcmlog.EncodeError, match="ranges"):
+    with pytest.raises(lcm.EncodeError, match="ranges"):
         get_type("lidar_t").encode({"utime": 1, "num_ranges": 2, "ranges": [1.0], "thetas": [0, 1], "times": [0, 1],
                                     "intensities": [0, 0]})
-    with pytest.raises(lcmlog.LcmError, match="did you mean 'pose2D_t'"):
+    with pytest.raises(lcm.LcmError, match="did you mean 'pose2D_t'"):
         get_type("pose2d_t")
 
 
