@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
 
 import hal
 from hal.backends.replay import ReplayRobot
-from hal.lcmlog import LogWriter
+from hal.lcm import LogWriter
 from hal.messages import Pose2D
 from hal.profiles import MAEBOT, MBOT_CLASSIC, EncoderOdometry, get_profile, profile_for
 from tests.conftest import shared_file
-from tests.hal.test_lcmlog import f32, record_sim_run
+from tests.hal.test_lcm import f32, record_sim_run
 
 
 def connect_replay(**options):
@@ -218,12 +217,34 @@ def test_the_replay_window_and_real_time_pacing(recorded):
             steps += 1
         assert steps == 25 and robot.clock.now() == pytest.approx(1.5)
         assert robot.odometry().utime == seen["odometry"][0].utime + 1_500_000
+
+
+
+class FakeTime:
+    """A monotonic clock that moves only when slept on: real-time pacing judged without a wall clock."""
+
+    def __init__(self):
+        self.now = 1000.0
+        self.slept = 0.0
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += seconds
+        self.slept += seconds
+
+
+def test_real_time_pacing_waits_for_the_wall_clock_at_the_rate_asked(recorded, monkeypatch):
+    path, _ = recorded
+    fake = FakeTime()
+    monkeypatch.setattr("hal.backends.replay.time", fake)
     with connect_replay(log=path, rate=4.0, end=0.4) as robot:
         assert robot.info.realtime
-        began = time.monotonic()
         while not robot.finished:
             robot.step()
-        assert time.monotonic() - began >= 0.09              # 0.4 s of log at 4x real time
+            assert robot.clock.now() / 4.0 <= fake.now - 1000.0 + 1e-9    # never ahead of the wall
+    assert fake.slept == pytest.approx(0.4 / 4.0)                          # 0.4 s of log at 4x
 
 
 def test_bad_options_are_refused_with_a_clear_error(tmp_path):
