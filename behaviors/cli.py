@@ -507,7 +507,10 @@ def _run_bench(args) -> int:
     if args.target == "viewer":
         from .viewer.bench import cmd_bench_viewer
         return cmd_bench_viewer(args)
-    if args.target == "replay":
+    if args.target == "emulated":
+        from .bench_emulated import bench_emulated
+        payload, human = bench_emulated(seed=1 if args.seed is None else args.seed, targets=overrides)
+    elif args.target == "replay":
         from .bench_replay import bench_replay
         payload, human = bench_replay(args.data, targets=overrides)
     else:
@@ -672,12 +675,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmarks that print their figures (JSON with --json); exit 1 when a target "
                                      "is missed")
     p.add_argument("target", choices=["sim", "runner", "slam", "planning", "replay", "vision", "compete", "serial",
-                                      "viewer"],
+                                      "viewer", "emulated"],
                    help="what to measure")
     p.add_argument("--mission", default=None, help="bench viewer: the mission (default missions/maze_explore.yaml)")
     p.add_argument("--quick", action="store_true", help="bench vision: a 72-frame sweep and smaller scene and clutter sets (~12 s)")
     p.add_argument("--backend", action="append", choices=["apriltag", "opencv"], help="bench vision: backends")
-    p.add_argument("--seed", type=int, default=0, help="bench vision: seed of the sweep")
+    p.add_argument("--seed", type=int, default=None, help="bench vision: seed of the sweep (default 0); bench "
+                   "emulated: the emulator's seed (default 1)")
     p.add_argument("--data", default=None, help="bench planning: folder of the course's A* grids (default "
                    "../shared/data/botlab/astar); bench replay: folder of LCM logs (default ../shared/data/lcm/real)")
     p.add_argument("--duration", type=float, default=60.0, help="sim seconds per measurement (default 60; bench "

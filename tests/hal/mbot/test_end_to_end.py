@@ -25,7 +25,7 @@ import pytest
 
 from behaviors.cli import main
 from hal.emulator.pico import PERIOD_US
-from hal.lcmlog import LogReader
+from hal.lcm import LogReader
 from tests.hal.mbot._missions import SQUARE, robot_square
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -167,41 +167,8 @@ def test_square_mission_over_ptys_matches_the_sim_run(emulator, tmp_path):
     assert main(["replay", str(log), "--slam", "none", "--out", str(tmp_path / "replay"), "--json"]) == 0
 
 
-SPEED_RUN = ROOT / "missions" / "compete_speed_run.yaml"
-#: drive_maze's checkpoints: the emulated robot knows the world's places only through options.
-CHECKPOINTS = {"cp1": [1.75, 0.05], "cp2": [1.25, -0.55], "cp3": [1.2, -1.2], "cp4": [-0.1, -1.35]}
-
-
-def test_the_speed_run_over_ptys_passes_its_mapping_lap_checkpoints_within_5_cm(emulator, tmp_path):
-    """The event-1 mission as on the robot, in real time: SLAM on the emulated lidar, the pursuit
-    controller through the checkpoints. One lap (the mapping lap, 23-31 s here) is scored: the
-    emulator's true pose at each checkpoint's estimate time (`--truth`) is within the event's 5 cm.
-    Measured on this 2-core machine shared at a load of 5-11: worst checkpoints 4.1-4.9 cm;
-    the emulated robot's timing (its lidar and telemetry reach a loaded host late) makes its
-    SLAM about twice as far off as the simulator's."""
-    from behaviors.emulated import load_truth, true_errors
-    truth_file = tmp_path / "truth.csv"
-    emu = emulator("--world", "drive_maze", "--seed", "1", "--truth", str(truth_file))
-    out = tmp_path / "mbot"
-    places = [a for name, xy in CHECKPOINTS.items() for a in ("--set", f"robot.places.{name}={xy}")]
-    proc = run_command(["run", str(SPEED_RUN), "--backend", "mbot", "--port", emu.ports["pico"],
-                        "--lidar-port", emu.ports["lidar"], *places, "--timeout", "60", "--out", str(out), "--json",
-                        # a shared test machine may hold the emulator's process up for a few tenths
-                        # of a second: a robot's link would not stall so
-                        "--set", "robot.telemetry_timeout=1.0"],
-                       tmp_path)
-    try:
-        stdout, stderr = proc.communicate(timeout=150)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    emu.stop()
-    summary = json.loads(stdout)
-    assert summary["status"] in ("TIMEOUT", "SUCCESS"), (summary["status"], summary["reason"], stderr[-2000:])
-    rows = [r for r in true_errors(summary, load_truth(truth_file)) if r["node"].endswith("MappingLap")]
-    assert [r["index"] for r in rows] == list(range(8)), (rows, summary["status"], summary["reason"])
-    assert max(r["true_error_m"] for r in rows) <= 0.05, rows
-    assert summary["link"]["failure"] is None
+# The speed run on the emulated robot in real time is a benchmark (`botlab bench emulated`): its
+# accuracy depends on how loaded the host is, so it is printed with the load, not asserted here.
 
 
 def test_a_frozen_emulator_ends_the_run_with_a_stop_the_firmware_receives(emulator, tmp_path):
