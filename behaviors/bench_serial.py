@@ -31,6 +31,8 @@ import statistics
 import threading
 import time
 
+from hal.profiles import MBOT_CLASSIC
+
 from .targets import Target, judge, report, resolve, verdict
 
 RELEASE_FRAMES_PER_S = 25 * 7          # v1.0-v1.2: 25 Hz x 7 topics
@@ -183,7 +185,7 @@ def run_bench_serial(port: str | None = None, samples: int = 20, seed: int = 0, 
         host.send(BodyVelocityCommand())
         time.sleep(0.3)
         next_frame, applied, wheels = [], [], []
-        wheel_rate = COMMAND_VX / 0.04185
+        wheel_rate = COMMAND_VX / MBOT_CLASSIC.wheel_radius      # [rad/s]
         for i in range(samples):
             vx = COMMAND_VX if i % 2 == 0 else 0.0
             time.sleep(rng.uniform(0.0, 0.04))              # a random phase of the 40 ms tick

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+from hal.messages import RobotInfo
 from plugins.control import Gyrodometry, WheelOdometry
 
 from .nodes import basic, control_flow, explore, forklift, motion, slam, vision
@@ -327,13 +328,13 @@ def register(registry: Registry) -> None:
 
     # --- plugins --------------------------------------------------------------------------------
     registry.add_plugin(PluginSpec("wheel_odometry", "odometry", WheelOdometry, (
-        Param("wheel_radius", "float", 0.04185, "m", minimum=0.001),
-        Param("base_radius", "float", 0.07786, "m", "centre to wheel mid-plane", minimum=0.001),
+        Param("wheel_radius", "float", RobotInfo.wheel_radius, "m", minimum=0.001),
+        Param("base_radius", "float", RobotInfo.base_radius, "m", "centre to wheel mid-plane", minimum=0.001),
         Param("ticks_per_rev", "float", 3744.0, "ticks", "encoder ticks per wheel turn", minimum=1.0)),
         doc="Dead reckoning from the wheel encoders alone."))
     registry.add_plugin(PluginSpec("gyrodometry", "odometry", Gyrodometry, (
-        Param("wheel_radius", "float", 0.04185, "m", minimum=0.001),
-        Param("base_radius", "float", 0.07786, "m", minimum=0.001),
+        Param("wheel_radius", "float", RobotInfo.wheel_radius, "m", minimum=0.001),
+        Param("base_radius", "float", RobotInfo.base_radius, "m", minimum=0.001),
         Param("ticks_per_rev", "float", 3744.0, "ticks", minimum=1.0),
         Param("still_time", "float", 0.25, "s", "wheels still this long before the gyro bias is learnt", minimum=0.0),
         Param("bias_window", "float", 10.0, "s", "averaging window of the bias estimate", minimum=0.01),

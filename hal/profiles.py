@@ -39,7 +39,7 @@ import math
 from dataclasses import dataclass
 from typing import Iterable
 
-from .messages import Footprint
+from .messages import Footprint, RobotInfo
 from .robot import HalError
 
 #: The clearance a path of the MBot Classic keeps beyond its 0.10 m chassis circle by default
@@ -120,10 +120,12 @@ MBOT_CLASSIC_CALIBRATION = {
 
 MBOT_CLASSIC = RobotProfile(
     name="mbot_classic",
-    description="MBot Classic (2019-2025): wheel radius 0.04185 m, base radius 0.07786 m, 48 x 78 = 3744 ticks/rev",
-    wheel_radius=0.04185,
-    base_radius=0.07786,
-    ticks_per_rev=3744.0,
+    description=f"MBot Classic (2019-2025): wheel radius {RobotInfo.wheel_radius} m, base radius {RobotInfo.base_radius} m, "
+                f"48 x 78 = {RobotInfo.ticks_per_rev:.0f} ticks/rev",
+    # the one place these are written is hal.messages.RobotInfo (whose defaults are this robot's)
+    wheel_radius=RobotInfo.wheel_radius,
+    base_radius=RobotInfo.base_radius,
+    ticks_per_rev=RobotInfo.ticks_per_rev,
     encoder_polarity=(1, -1),
     encoder_channel="MBOT_ENCODERS",
     body_radius=0.10,

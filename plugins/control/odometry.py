@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import math
 
-from hal.messages import Encoders, Imu, Pose2D, Twist2D, wrap_angle
+from hal.messages import Encoders, Imu, Pose2D, RobotInfo, Twist2D, wrap_angle
 
 LEFT, RIGHT = 0, 1
 METHODS = ("arc", "midpoint", "euler")
@@ -90,7 +90,7 @@ def integrate_pose(x: float, y: float, theta: float, ds: float, dtheta: float,
 class WheelOdometry:
     """Encoder dead reckoning (see the module docstring). State: `pose`, `velocity`."""
 
-    def __init__(self, wheel_radius: float = 0.04185, base_radius: float = 0.07786,
+    def __init__(self, wheel_radius: float = RobotInfo.wheel_radius, base_radius: float = RobotInfo.base_radius,
                  ticks_per_rev: float = 3744.0, encoder_polarity: tuple[int, int] = (1, 1),
                  method: str = "arc", x: float = 0.0, y: float = 0.0, theta: float = 0.0):
         for name, value in (("wheel_radius", wheel_radius), ("base_radius", base_radius),
@@ -155,7 +155,7 @@ class Gyrodometry(WheelOdometry):
     their heading from each source).
     """
 
-    def __init__(self, wheel_radius: float = 0.04185, base_radius: float = 0.07786,
+    def __init__(self, wheel_radius: float = RobotInfo.wheel_radius, base_radius: float = RobotInfo.base_radius,
                  ticks_per_rev: float = 3744.0, encoder_polarity: tuple[int, int] = (1, 1),
                  method: str = "arc", still_time: float = 0.25, bias_window: float = 10.0,
                  initial_bias: float = 0.0, threshold: float | None = None, hold_when_still: bool = True,

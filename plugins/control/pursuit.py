@@ -69,7 +69,7 @@ from typing import Sequence
 
 import numpy as np
 
-from hal.messages import WheelLimits, wrap_angle
+from hal.messages import RobotInfo, WheelLimits, wrap_angle
 
 from .motion import MotionController, MotionLimits, MotionParams, Reached, Waypoint, _as_xyt
 
@@ -99,7 +99,7 @@ class PursuitParams:
     creep_speed: float = 0.06          # least speed on the way to a stop, until it is passed [m/s]
     ds: float = 0.01                   # path sample spacing [m]
     max_retries: int = 2               # returns to a missed waypoint before it is declared as it is
-    base_radius: float = 0.07786       # half track, for the wheel limits [m]
+    base_radius: float = RobotInfo.base_radius       # half track, for the wheel limits [m]
     wheel_limits: WheelLimits | None = None   # what the motors can give (None: no wheel limit)
     limits: MotionLimits = field(default_factory=MotionLimits)
 

@@ -39,6 +39,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from hal.messages import RobotInfo
+
 from .calibration import Calibration
 
 LEFT, RIGHT = 0, 1
@@ -161,7 +163,8 @@ class WheelSpeedController:
         return left[3], right[3]
 
     def command_body(self, vx: float, wz: float, measured_left: float, measured_right: float, dt: float,
-                     wheel_radius: float = 0.04185, base_radius: float = 0.07786) -> tuple[float, float]:
+                     wheel_radius: float = RobotInfo.wheel_radius,
+                     base_radius: float = RobotInfo.base_radius) -> tuple[float, float]:
         """Like `command` for a body velocity vx [m/s], wz [rad/s] (MBot inverse kinematics:
         omega_L = (vx - B wz) / R, omega_R = (-vx - B wz) / R)."""
         r, b = wheel_radius, base_radius
