@@ -191,7 +191,7 @@ class ReplayRobot(Robot):
         self._clock.t = self.start
         self._index = 0
         self._deliver_until(self.t0 + int(round(self.start * 1e6)) - 1, keep_scans=False)
-        self._wall_start = time.monotonic()
+        self._wall_start: float | None = None     # real-time pacing starts at the first step
         self._connected = True
 
     def _load(self, reader: LogReader, summary: dict) -> list[tuple[int, int, Message, int]]:
@@ -321,6 +321,8 @@ class ReplayRobot(Robot):
 
     def step(self) -> None:
         self._require()
+        if self._wall_start is None:             # paced from the first step, not from connect
+            self._wall_start = time.monotonic() - (self._clock.t - self.start) / (self.rate or 1.0)
         self._skip_gap()
         self._clock.t += self.dt
         now = self._clock.t

@@ -241,9 +241,12 @@ def test_real_time_pacing_waits_for_the_wall_clock_at_the_rate_asked(recorded, m
     monkeypatch.setattr("hal.backends.replay.time", fake)
     with connect_replay(log=path, rate=4.0, end=0.4) as robot:
         assert robot.info.realtime
+        fake.sleep(1.0)                           # a user who waits before the first step
+        fake.slept = 0.0
+        began = fake.now
         while not robot.finished:
             robot.step()
-            assert robot.clock.now() / 4.0 <= fake.now - 1000.0 + 1e-9    # never ahead of the wall
+            assert robot.clock.now() / 4.0 <= fake.now - began + 1e-9     # never ahead of the wall
     assert fake.slept == pytest.approx(0.4 / 4.0)                          # 0.4 s of log at 4x
 
 
