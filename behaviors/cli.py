@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -24,6 +23,8 @@ import yaml
 import hal
 import hal.profiles
 
+from .argtypes import (BotlabParser, int_at_least, non_negative_float, non_negative_int, port,
+                       positive_float, positive_int, positive_int_list)
 from .collisions import first_collision, with_leaves
 from .scripted_drive import scripted_drive
 
@@ -65,9 +66,6 @@ def emit(args, payload: dict, human: str) -> None:
 
 # --- botlab sim -------------------------------------------------------------------------------
 def cmd_sim(args) -> int:
-    _positive_finite(args.timeout, "--timeout")
-    if args.seed < 0:
-        raise UsageError(f"--seed {args.seed}: must be a non-negative integer")
     options = parse_sets(args.set)
     options.setdefault("seed", args.seed)
     if args.camera_rate:
@@ -147,16 +145,8 @@ def _flat(nested: dict, prefix: str = "") -> dict:
     return out
 
 
-def _positive_finite(value, flag: str):
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise UsageError(f"{flag} {value}: must be a finite number of seconds > 0")
-
-
 def cmd_run(args) -> int:
     from .runner import RunError, run_mission
-    _positive_finite(args.timeout, "--timeout")
-    if args.seed is not None and args.seed < 0:
-        raise UsageError(f"--seed {args.seed}: must be a non-negative integer")
     mission = _load(args.mission, args.set, world=args.world)
     for warning in mission.warnings:         # before anything moves
         print(warning, file=sys.stderr)
@@ -367,14 +357,6 @@ def _channel_list(values: list[str] | None) -> list[str] | None:
 
 def cmd_replay(args) -> int:
     from .replay import ReplayError, replay
-    if args.particles < 1:
-        raise UsageError(f"--particles {args.particles}: must be at least 1")
-    if args.seed < 0:
-        raise UsageError(f"--seed {args.seed}: must be a non-negative integer")
-    for name in ("k1", "k2"):
-        value = getattr(args, name)
-        if value is not None and not (math.isfinite(value) and value >= 0):
-            raise UsageError(f"--{name} {value}: must be a finite number >= 0")
     if not Path(args.log).is_file():
         raise UsageError(f"{args.log}: no such log file")
     try:
@@ -527,18 +509,18 @@ def emit_bench(args, payload: dict, human: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="botlab", description="Behaviour-tree missions for the MBot, in sim and on the robot.")
+    parser = BotlabParser(prog="botlab", description="Behaviour-tree missions for the MBot, in sim and on the robot.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("sim", help="drive a world's checkpoints in simulation; write a picture and summary.json")
     p.add_argument("--world", default="drive_maze", help="built-in world name, YAML world file or .map grid (default drive_maze)")
-    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--seed", type=non_negative_int, default=1, help="random seed (default 1)")
     p.add_argument("--out", default="runs/sim", help="output folder (default runs/sim)")
-    p.add_argument("--timeout", type=float, default=300.0, help="give up after this many sim seconds (default 300)")
-    p.add_argument("--laps", type=int, default=1, help="drive the route this many times (default 1)")
-    p.add_argument("--max-collisions", type=int, default=0,
+    p.add_argument("--timeout", type=positive_float, default=300.0, help="give up after this many sim seconds (default 300)")
+    p.add_argument("--laps", type=positive_int, default=1, help="drive the route this many times (default 1)")
+    p.add_argument("--max-collisions", type=non_negative_int, default=0,
                    help="more collisions than this fail the drive: COLLIDED, exit 1 (default 0)")
-    p.add_argument("--camera-rate", type=float, default=0.0, help="render camera frames at this rate [Hz] (default off)")
+    p.add_argument("--camera-rate", type=non_negative_float, default=0.0, help="render camera frames at this rate [Hz] (default off)")
     p.add_argument("--video", action="store_true", help="also write a top-down video run.avi")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="sim option, e.g. robot.slip=0.1 (repeatable)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
@@ -553,12 +535,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-watchdog", action="store_true",
                    help="switch the safety layer's stall watchdog off (a debugger on the real robot); "
                         "never a mission's choice")
-    p.add_argument("--seed", type=int, default=None, help="sim seed (overrides the mission's)")
+    p.add_argument("--seed", type=non_negative_int, default=None, help="sim seed (overrides the mission's)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="mission parameter or robot.option (repeatable)")
     p.add_argument("--out", default=None, help="run folder (default runs/MISSION; a previous run there is moved to "
                                                "OUT.previous)")
     p.add_argument("--overwrite", action="store_true", help="delete a previous run in the folder instead")
-    p.add_argument("--timeout", type=float, default=None, help="stop after this many seconds of robot time")
+    p.add_argument("--timeout", type=positive_float, default=None, help="stop after this many seconds of robot time")
     p.add_argument("--realtime", action="store_true", help="pace the simulator to the wall clock")
     p.add_argument("--video", action="store_true", help="also write a top-down video (sim)")
     p.add_argument("--record", action="store_true", help="also write the run as an LCM log (run.lcm) the MBot tools open")
@@ -608,7 +590,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", help="LCM event log")
     p.add_argument("--slam", default="full", choices=["full", "mapping", "localization", "none"])
     p.add_argument("--map", default=None, help=".map file (localization)")
-    p.add_argument("--particles", type=int, default=1000)
+    p.add_argument("--particles", type=positive_int, default=1000)
     p.add_argument("--robot", default=None, help=f"robot profile: {', '.join(sorted(hal.profiles.PROFILES))} "
                                                  "(default: the one of the log's message generation)")
     p.add_argument("--truth-channel", default=None,
@@ -618,18 +600,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="read only these channels (repeatable)")
     p.add_argument("--ignore", action="append", default=None, metavar="CHANNEL",
                    help="leave this channel out, as if the log did not have it (repeatable)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the particle filter (default 0)")
-    p.add_argument("--k1", type=float, default=None,
+    p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the particle filter (default 0)")
+    p.add_argument("--k1", type=non_negative_float, default=None,
                    help="action model rotational noise [rad^2/rad] (default 0.05, set for real robots' odometry)")
-    p.add_argument("--k2", type=float, default=None, help="action model translational noise [m^2/m] (default 0.025)")
+    p.add_argument("--k2", type=non_negative_float, default=None, help="action model translational noise [m^2/m] (default 0.025)")
     p.add_argument("--out", default="runs/replay")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("astar-test", help="the course's astar_test on a folder of .map grids and poses (report Table VI)")
     p.add_argument("directory")
-    p.add_argument("--radius", type=float, default=0.1, help="robot radius [m] (default 0.1, as the course)")
-    p.add_argument("--repeats", type=int, default=1, help="plans per problem (default 1)")
+    p.add_argument("--radius", type=non_negative_float, default=0.1, help="robot radius [m] (default 0.1, as the course)")
+    p.add_argument("--repeats", type=positive_int, default=1, help="plans per problem (default 1)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_astar_test)
 
@@ -638,7 +620,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--family", default="36h11", choices=["36h11", "25h9", "16h5"])
     p.add_argument("--backend", default="apriltag", choices=["apriltag", "opencv"])
     p.add_argument("--intrinsics", metavar="FILE", help="camera calibration (YAML/JSON: K, dist)")
-    p.add_argument("--size", type=float, metavar="M", help="tag black square side [m] (needs --intrinsics)")
+    p.add_argument("--size", type=positive_float, metavar="M", help="tag black square side [m] (needs --intrinsics)")
     p.add_argument("--draw", metavar="OUT.png", help="write the image with the tags drawn")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=lambda a: __import__("behaviors.detect_cli", fromlist=["cmd_detect"]).cmd_detect(a))
@@ -646,7 +628,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("calibrate-camera", help="camera intrinsics and distortion from checkerboard photos")
     p.add_argument("images", nargs="+", metavar="IMAGE")
     p.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners of the board, e.g. 9x6")
-    p.add_argument("--square", required=True, type=float, metavar="M", help="side of one square [m]")
+    p.add_argument("--square", required=True, type=positive_float, metavar="M", help="side of one square [m]")
     p.add_argument("--out", default="camera.yaml", help="calibration file to write (.yaml or .json)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=lambda a: __import__("behaviors.detect_cli", fromlist=["x"]).cmd_calibrate_camera(a))
@@ -654,9 +636,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("calibrate", help="measure the wheel duty/speed lines by driving (report Table II)")
     p.add_argument("--backend", default="sim", choices=hal.backend_names())
     p.add_argument("--world", default="empty")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--steps", type=int, default=21, help="duty steps per direction (default 21)")
-    p.add_argument("--hold", type=float, default=0.5, help="seconds per step (default 0.5)")
+    p.add_argument("--seed", type=non_negative_int, default=1)
+    p.add_argument("--steps", type=int_at_least(3), default=21, help="duty steps per direction (default 21)")
+    p.add_argument("--hold", type=positive_float, default=0.5, help="seconds per step (default 0.5)")
     p.add_argument("--out", default=None, help="write the calibration as JSON here")
     p.add_argument("--set", action="append", metavar="KEY=VALUE")
     p.add_argument("--json", action="store_true")
@@ -677,16 +659,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mission", default=None, help="bench viewer: the mission (default missions/maze_explore.yaml)")
     p.add_argument("--quick", action="store_true", help="bench vision: a 72-frame sweep and smaller scene and clutter sets (~12 s)")
     p.add_argument("--backend", action="append", choices=["apriltag", "opencv"], help="bench vision: backends")
-    p.add_argument("--seed", type=int, default=0, help="bench vision: seed of the sweep")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="bench vision: seed of the sweep")
     p.add_argument("--data", default=None, help="bench planning: folder of the course's A* grids (default "
                    "../shared/data/botlab/astar); bench replay: folder of LCM logs (default ../shared/data/lcm/real)")
-    p.add_argument("--duration", type=float, default=60.0, help="sim seconds per measurement (default 60; bench "
+    p.add_argument("--duration", type=positive_float, default=60.0, help="sim seconds per measurement (default 60; bench "
                    "runner: 60 s = 3000 ticks)")
     p.add_argument("--world", default="drive_maze", help="(bench compete: default maze:rows=2,cols=2)")
-    p.add_argument("--episodes", type=int, default=100, help="bench compete: maze episodes per worker count (default 100)")
-    p.add_argument("--workers", default="1,2", help="bench compete: worker counts to compare (default 1,2)")
+    p.add_argument("--episodes", type=positive_int, default=100, help="bench compete: maze episodes per worker count (default 100)")
+    p.add_argument("--workers", type=positive_int_list, default=[1, 2], help="bench compete: worker counts to compare (default 1,2)")
     p.add_argument("--port", default=None, help="bench serial: a real robot's Pico port (default: the emulator; the wheels turn)")
-    p.add_argument("--samples", type=int, default=20, help="bench serial: velocity commands timed (default 20)")
+    p.add_argument("--samples", type=positive_int, default=20, help="bench serial: velocity commands timed (default 20)")
     p.add_argument("--target", dest="targets", action="append", metavar="NAME=VALUE",
                    help="replace a target's threshold (repeatable), e.g. --target overhead=1.5; an unknown NAME "
                         "lists the bench's targets")
@@ -704,7 +686,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("view", help="replay a recorded run in the web viewer: timeline, map, tree, blackboard")
     p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (what `botlab run` writes)")
-    p.add_argument("--port", type=int, default=8765, help="port (default 8765; 0: any free port)")
+    p.add_argument("--port", type=port, default=8765, help="port (default 8765; 0: any free port)")
     p.add_argument("--host", default="127.0.0.1", help="address (default 127.0.0.1, this machine only)")
     p.set_defaults(func=lambda a: __import__("behaviors.viewer.commands", fromlist=["cmd_view"]).cmd_view(a))
 
@@ -715,7 +697,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:          # bad usage (BotlabParser printed it) or --help: its status, not an exit
+        return e.code
     if getattr(args, "include_dir", None):
         from .mission import INCLUDE_PATH_ENV
         os.environ[INCLUDE_PATH_ENV] = os.pathsep.join(

@@ -516,6 +516,7 @@ def cmd_doctor(args) -> int:
 
 
 def add_parser(sub) -> None:
+    from .argtypes import positive_float
     p = sub.add_parser("doctor", help="check the robot (ports, firmware rate, battery, lidar, camera) and that a "
                                       "mission fits it, before anything moves")
     p.add_argument("--backend", default="mbot", choices=["mbot", "sim"], help="the backend to check (default mbot)")
@@ -525,7 +526,7 @@ def add_parser(sub) -> None:
     p.add_argument("--intrinsics", default=None, metavar="FILE", help="camera calibration to check against the camera")
     p.add_argument("--mission", default=None, metavar="M", help="mission file whose nodes and devices to check")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="mission parameter or robot.option (repeatable)")
-    p.add_argument("--duration", type=float, default=1.0, help="seconds of telemetry to measure the rate over (default 1)")
+    p.add_argument("--duration", type=positive_float, default=1.0, help="seconds of telemetry to measure the rate over (default 1)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_doctor)
 

@@ -43,6 +43,7 @@ BENCH_ROUNDS = 2
 
 def add_parsers(sub) -> None:
     """Add `compete` and `report` to the `botlab` subcommands."""
+    from ..argtypes import fraction, positive_float, positive_int
     p = sub.add_parser("compete", help="run a competition event over worlds x seeds x sweep points; resumable results table")
     p.add_argument("event", help="speed_run, stack, maze, or an event YAML file")
     p.add_argument("--mission", default=None, help="mission YAML file (default: the event's)")
@@ -50,7 +51,7 @@ def add_parsers(sub) -> None:
                    help="worlds (built-in names, files, maze specs; a maze spec without seed= is a new maze per "
                         "seed); default: the event's arenas")
     p.add_argument("--seeds", default=DEFAULT_SEEDS, help=f"episode seeds: 1-100, 7, 1,3,10-12 (default {DEFAULT_SEEDS})")
-    p.add_argument("--workers", type=int, default=None, help="parallel episodes (default: every core; on Ray: its CPUs)")
+    p.add_argument("--workers", type=positive_int, default=None, help="parallel episodes (default: every core; on Ray: its CPUs)")
     p.add_argument("--cluster", default=None, metavar="ADDRESS",
                    help="run on Ray: auto, an address such as 127.0.0.1:6379, or local (needs botlab[cluster])")
     p.add_argument("--sweep", action="append", default=None, metavar="KEY=V1,V2",
@@ -59,9 +60,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", default=None, help="output folder (default runs/compete/EVENT)")
     p.add_argument("--traces", default="failed", choices=["failed", "all", "none"],
                    help="keep each episode's trace.jsonl.gz for: failed episodes (default), all, none")
-    p.add_argument("--time-limit", type=float, default=None, metavar="S",
+    p.add_argument("--time-limit", type=positive_float, default=None, metavar="S",
                    help="stop an episode after this many seconds of robot time (default: the event's)")
-    p.add_argument("--min-success", type=float, default=0.0, metavar="RATE",
+    p.add_argument("--min-success", type=fraction, default=0.0, metavar="RATE",
                    help="exit 1 when the success rate is below this fraction (default 0)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_compete)
@@ -82,10 +83,6 @@ def cmd_compete(args) -> int:
     from .batch import PlanError, plan_batch, run_batch
     from .engines import EngineError, make_engine
     from .table import TableError
-    if args.workers is not None and args.workers < 1:
-        return _fail(args, f"--workers {args.workers}: at least 1")
-    if not 0.0 <= args.min_success <= 1.0:
-        return _fail(args, f"--min-success {args.min_success}: a fraction in 0..1")
     if args.cluster:
         import importlib.util
         if importlib.util.find_spec("ray") is None:
@@ -245,7 +242,7 @@ def cmd_bench_compete(args) -> int:
     from .engines import LocalPool
     wanted = resolve(_bench_targets(), getattr(args, "target_values", None))
     episodes = int(getattr(args, "episodes", None) or 100)
-    counts = [int(v) for v in str(getattr(args, "workers", None) or "1,2").split(",")]
+    counts = list(getattr(args, "workers", None) or [1, 2])     # parsed by argtypes.positive_int_list
     world = args.world if getattr(args, "world", "drive_maze") not in (None, "drive_maze") else BENCH_WORLD
     mission = Path("missions/maze_explore.yaml")
     if not mission.exists():                 # run from elsewhere: the checkout's own

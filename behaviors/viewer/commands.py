@@ -29,8 +29,9 @@ def _warn_if_open(host: str, command: str) -> None:
 
 def add_run_arguments(p) -> None:
     """`--view`, `--view-port`, `--view-host`, `--view-paused`, `--view-keep` on `botlab run`."""
+    from ..argtypes import port
     p.add_argument("--view", action="store_true", help="serve a live web view of the run (docs/viewer.md)")
-    p.add_argument("--view-port", type=int, default=8765, metavar="N", help="viewer port (default 8765; 0: any free port)")
+    p.add_argument("--view-port", type=port, default=8765, metavar="N", help="viewer port (default 8765; 0: any free port)")
     p.add_argument("--view-host", default="127.0.0.1", metavar="HOST",
                    help="viewer address (default 127.0.0.1, this machine only)")
     p.add_argument("--view-paused", action="store_true", help="start paused: open the page, then press Resume")
@@ -40,8 +41,6 @@ def add_run_arguments(p) -> None:
 def open_live_viewer(args):
     """The LiveViewer of `botlab run --view`, bound before anything moves (UsageError if not)."""
     from .live import LiveViewer
-    if not 0 <= args.view_port <= 65535:
-        raise usage_error(f"--view-port {args.view_port}: a port is 0..65535 (0: any free port)")
     try:
         viewer = LiveViewer(host=args.view_host, port=args.view_port, paused=args.view_paused)
     except ViewerError as e:
@@ -79,8 +78,6 @@ def cmd_view(args) -> int:
     """`botlab view RUN_DIR`: serve the recorded run until Ctrl-C."""
     from .replay import RunReplay
     from .server import ViewerServer
-    if not 0 <= args.port <= 65535:
-        raise usage_error(f"--port {args.port}: a port is 0..65535 (0: any free port)")
     try:
         replay = RunReplay(args.run_dir)
         server = ViewerServer(args.host, args.port).start(replay)

@@ -212,6 +212,11 @@ class PicoEmulator:
                  clock: Callable[[], float] = time.monotonic, record_truth: bool = False):
         if not time_scale > 0:
             raise ValueError(f"time_scale must be > 0, got {time_scale}")
+        if seed is not None and not (isinstance(seed, int) and seed >= 0):
+            raise ValueError(f"seed must be a whole number >= 0, got {seed!r}")
+        if not 0.0 <= battery_volts <= BATTERY_DIVIDER * 3.0:     # the ADC's range; NaN fails too
+            raise ValueError(f"battery_volts must be within what the ADC reads, 0..{BATTERY_DIVIDER * 3.0:g} V, "
+                             f"got {battery_volts}")
         self.sim = sim if sim is not None else sim2d.Simulator(sim2d.load_world(world), seed=seed)
         dt_us = self.sim.config.dt * 1e6
         if dt_us > PERIOD_US:

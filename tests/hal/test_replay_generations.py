@@ -251,8 +251,8 @@ def test_bad_replay_input_is_one_line_and_exit_2(tmp_path):
     path = tmp_path / "o.log"
     with LogWriter(path) as w:
         w.write("MBOT_ODOMETRY", Pose2D(T0, 0.0, 0.0, 0.0))
-    for extra, message in ((["--slam", "localization"], "needs the map"), (["--seed", "-3"], "non-negative"),
-                           (["--k1", "nan"], "finite")):
+    for extra, message in ((["--slam", "localization"], "needs the map"),
+                           (["--seed=-3"], "--seed: must be a whole number >= 0, got -3"), (["--k1", "nan"], "finite")):
         r = subprocess.run([sys.executable, "-m", "behaviors.cli", "replay", str(path), "--out", str(tmp_path / "x")]
                            + extra, capture_output=True, text=True)
         assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, (extra, r.stderr)

@@ -53,7 +53,7 @@ def test_a_port_in_use_is_one_line_exit_2_and_nothing_runs(tmp_path, busy_port, 
 
 def test_a_bad_port_or_host_is_one_line_exit_2(recorded_run, capsys):
     assert botlab(capsys, "view", str(recorded_run), "--port", "70000") == (
-        2, "", "botlab view: --port 70000: a port is 0..65535 (0: any free port)\n")
+        2, "", "botlab view: --port: a port is 0..65535 (0: any free port), got 70000 (see botlab view --help)\n")
     code, _, err = botlab(capsys, "view", str(recorded_run), "--port", "0", "--host", "no.such.host.invalid")
     assert code == 2 and len(err.splitlines()) == 1
     assert err.startswith("botlab view: cannot serve on no.such.host.invalid:0")
