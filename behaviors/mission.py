@@ -373,9 +373,23 @@ class Loader:
         backend = options.pop("backend", "sim")
         try:
             return hal.footprint(str(backend), **options)
+        except hal.UnknownOptionError as e:
+            self._unknown_robot_option(doc, e, problems)
+            return None
         except hal.HalError as e:
             problems.add(doc.where_value("robot") if "robot" in doc else doc.pos, "robot", str(e))
             return None
+
+    def _unknown_robot_option(self, doc, e, problems) -> None:
+        """A robot option the backend lacks, said in the form it was given in: from the command
+        line a mission's robot options are `--set robot.KEY` (`robot.robot.slip` for the sim's
+        robot group), in the file keys of its `robot:` block."""
+        given = f"robot.{e.key}"
+        if given in self._applied:
+            hint = f" (did you mean --set robot.{e.suggestion}?)" if e.suggestion else ""
+            problems.add(None, f"--set {given}", f"the {e.backend} backend has no option '{e.key}'{hint}")
+        else:
+            problems.add(doc.where_value("robot") if "robot" in doc else doc.pos, "robot", str(e))
 
     def _plugins(self, doc, problems, parameters):
         out = {}

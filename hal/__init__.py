@@ -18,7 +18,7 @@ import difflib
 import importlib
 
 from .messages import Footprint, Limits
-from .robot import Clock, HalError, NotConnectedError, NotSupportedError, Robot, WallClock
+from .robot import Clock, HalError, NotConnectedError, NotSupportedError, Robot, UnknownOptionError, WallClock
 from .safety import SafetyWrapper
 
 #: Backend name -> "module:Class", imported on first use.
@@ -67,4 +67,4 @@ def check_backend(robot: Robot, close: bool = True, raise_on_failure: bool = Tru
 
 
 __all__ = ["BACKENDS", "Clock", "Footprint", "HalError", "Limits", "NotConnectedError", "NotSupportedError", "Robot",
-           "SafetyWrapper", "WallClock", "backend_names", "check_backend", "connect", "footprint", "make"]
+           "SafetyWrapper", "UnknownOptionError", "WallClock", "backend_names", "check_backend", "connect", "footprint", "make"]

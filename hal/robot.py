@@ -24,6 +24,16 @@ class HalError(Exception):
     """Base of the errors hal raises on purpose."""
 
 
+class UnknownOptionError(HalError):
+    """An option the backend does not have. `key` is dotted as the backend names its options
+    (`slip`, `robot.slp`); `suggestion` the nearest real one (`robot.slip`), or None."""
+
+    def __init__(self, backend: str, key: str, suggestion: str | None, known: list[str]):
+        self.backend, self.key, self.suggestion = backend, key, suggestion
+        hint = f" (did you mean '{suggestion}'?)" if suggestion else f" (options: {', '.join(known)})"
+        super().__init__(f"{backend} backend: unknown option '{key}'{hint}")
+
+
 class NotConnectedError(HalError):
     """A command or reading before `connect()` or after `close()`."""
 

@@ -41,7 +41,7 @@ from ..messages import (
     wrap_angle,
 )
 from ..profiles import MBOT_CLASSIC
-from ..robot import Clock, HalError, NotConnectedError, Robot
+from ..robot import Clock, HalError, NotConnectedError, Robot, UnknownOptionError
 
 #: With `realtime`, how far [s] the sim may fall behind wall time before pacing starts afresh.
 MAX_PACE_LAG_S = 0.25
@@ -62,15 +62,50 @@ class SimClock(Clock):
         return 0.0 if sim is None else sim.time
 
 
+#: The option groups: each a dict overriding the fields of one of sim2d's parameter classes.
+GROUPS = {"robot": MBotParams, "lidar": LidarParams, "imu": ImuParams, "forklift": ForkliftParams, "stuck": StuckRule}
+
+
+def option_keys() -> list[str]:
+    """Every option, dotted as `--set` on `botlab sim` takes it: `seed`, ..., `robot.slip`, `lidar.dropout`."""
+    top = [k for k in OPTIONS if k not in GROUPS]
+    return top + [f"{g}.{f.name}" for g, cls in GROUPS.items() for f in dataclasses.fields(cls)]
+
+
+def _nearest_option(key: str) -> str | None:
+    """The real option `key` (dotted) was meant to be: one with its last part (`slip` ->
+    `robot.slip`, the group forgotten), else the closest spelling over every dotted key."""
+    keys = option_keys()
+    leaf = key.rsplit(".", 1)[-1]
+    same_leaf = [k for k in keys if k.rsplit(".", 1)[-1] == leaf]
+    if same_leaf:
+        return same_leaf[0]
+    close = difflib.get_close_matches(key, keys, n=1) or difflib.get_close_matches(
+        leaf, [k.rsplit(".", 1)[-1] for k in keys], n=1)
+    if not close:
+        return None
+    return close[0] if close[0] in keys else next(k for k in keys if k.rsplit(".", 1)[-1] == close[0])
+
+
+def _unknown(key: str) -> UnknownOptionError:
+    return UnknownOptionError("sim", key, _nearest_option(key), list(OPTIONS))
+
+
+def _check_options(options: dict) -> None:
+    """Refuse an option the sim does not have, top level or in a group, naming the nearest real one."""
+    for key, value in options.items():
+        if key not in OPTIONS:
+            raise _unknown(key)
+        if key in GROUPS and isinstance(value, dict):
+            fields = {f.name for f in dataclasses.fields(GROUPS[key])}
+            for field in value:
+                if field not in fields:
+                    raise _unknown(f"{key}.{field}")
+
+
 def _override(cls, base, values: dict | None, group: str):
     if not values:
         return base
-    fields = {f.name for f in dataclasses.fields(cls)}
-    for key in values:
-        if key not in fields:
-            hint = difflib.get_close_matches(key, fields, n=1)
-            suggestion = f" (did you mean '{hint[0]}'?)" if hint else f" (known: {', '.join(sorted(fields))})"
-            raise HalError(f"sim option {group}.{key}: unknown{suggestion}")
     try:
         return dataclasses.replace(base, **values)
     except TypeError as e:
@@ -83,11 +118,7 @@ class SimRobot(Robot):
     backend = "sim"
 
     def __init__(self, **options):
-        unknown = [k for k in options if k not in OPTIONS]
-        if unknown:
-            hint = difflib.get_close_matches(unknown[0], OPTIONS, n=1)
-            suggestion = f" (did you mean '{hint[0]}'?)" if hint else f" (options: {', '.join(OPTIONS)})"
-            raise HalError(f"sim backend: unknown option '{unknown[0]}'{suggestion}")
+        _check_options(options)
         self.options = options
         base = SimConfig()
         self.config = SimConfig(
@@ -148,7 +179,9 @@ class SimRobot(Robot):
     @classmethod
     def footprint(cls, **options) -> Footprint:
         """The simulated MBot Classic's: sim2d's chassis circle (`robot.body_radius`, 0.10 m
-        unless the `robot` option changes it) and the MBot Classic's clearance margin."""
+        unless the `robot` option changes it) and the MBot Classic's clearance margin. Checks
+        the options as `__init__` does, so a mission's unknown option is found at validate."""
+        _check_options(options)
         body = _override(MBotParams, MBotParams(), options.get("robot"), "robot").body_radius
         return Footprint(body, MBOT_CLASSIC.clearance_margin, "mbot_classic in sim")
 

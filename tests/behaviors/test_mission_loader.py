@@ -315,7 +315,7 @@ def test_a_mission_cannot_switch_the_safety_layer_off(tmp_path):
         load_mission(path, overrides={"robot.watchdog": False})
     bad = subprocess.run([sys.executable, "-m", "behaviors.cli", "run", str(path), "--timeout", "nan",
                           "--out", str(tmp_path / "r")], capture_output=True, text=True)
-    assert bad.returncode == 2 and "--timeout nan" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.returncode == 2 and "--timeout: must be a finite number, got nan" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_a_place_the_world_does_not_have_is_a_located_problem_with_the_worlds_places(tmp_path):

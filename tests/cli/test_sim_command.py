@@ -5,8 +5,11 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import cv2
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def botlab(*args, cwd=None):
@@ -46,7 +49,28 @@ def test_a_drive_that_times_out_exits_1(tmp_path):
 def test_bad_set_option_is_a_usage_error(tmp_path):
     result = botlab("sim", "--world", "maze_small", "--out", str(tmp_path), "--set", "robot.slp=0.1")
     assert result.returncode == 2
-    assert result.stderr.strip() == "botlab sim: sim option robot.slp: unknown (did you mean 'slip'?)"
+    assert result.stderr.strip() == "botlab sim: sim backend: unknown option 'robot.slp' (did you mean 'robot.slip'?)"
+
+
+def test_a_sim_option_without_its_group_is_told_the_group(tmp_path):
+    # `botlab sim` takes the sim's options: the motors' slip is in its robot group.
+    result = botlab("sim", "--out", str(tmp_path), "--set", "slip=0.1")
+    assert result.returncode == 2
+    assert result.stderr == "botlab sim: sim backend: unknown option 'slip' (did you mean 'robot.slip'?)\n"
+
+
+def test_a_missions_sim_option_is_told_in_the_form_run_takes(tmp_path):
+    # `botlab run --set robot.X` sets the mission's robot option X: the sim's slip is robot.robot.slip
+    # (docs/hal.md). Found at load, before anything moves.
+    for command in (["run", "missions/square.yaml", "--out", str(tmp_path / "run")], ["validate", "missions/square.yaml"]):
+        result = botlab(*command, "--set", "robot.slip=0.1", cwd=ROOT)
+        assert result.returncode == 2, result.stderr
+        assert ("--set robot.slip: the sim backend has no option 'slip' (did you mean --set robot.robot.slip?)"
+                in result.stderr) and "Traceback" not in result.stderr
+    assert not (tmp_path / "run").exists()
+    result = botlab("validate", "missions/square.yaml", "--set", "robot.robot.slip=0.1", "--set",
+                    "robot.lidar.dropout=0.1", cwd=ROOT)
+    assert result.returncode == 0, result.stderr
 
 
 def test_video_is_written_when_asked(tmp_path):

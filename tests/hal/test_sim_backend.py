@@ -171,8 +171,22 @@ def test_unknown_backend_and_option_names_suggest_the_right_one():
         hal.connect("simm")
     with pytest.raises(hal.HalError, match="did you mean 'seed'"):
         hal.connect("sim", sed=1)
-    with pytest.raises(hal.HalError, match="robot.slp.*did you mean 'slip'"):
+    with pytest.raises(hal.HalError, match=r"robot.slp.*did you mean 'robot.slip'"):
         hal.connect("sim", robot={"slp": 0.1})
+
+
+@pytest.mark.parametrize("options, key, suggestion", [
+    ({"slip": 0.1}, "slip", "robot.slip"),                    # a group's field given at the top
+    ({"spin_rate": 5.0}, "spin_rate", "lidar.spin_rate"),
+    ({"robot": {"spinrate": 5.0}}, "robot.spinrate", "lidar.spin_rate"),   # in the wrong group, misspelt
+    ({"wrld": "empty"}, "wrld", "world"),
+])
+def test_an_unknown_sim_option_suggests_the_real_key_over_every_group(options, key, suggestion):
+    for make in (lambda: hal.make("sim", **options), lambda: hal.footprint("sim", **options)):
+        with pytest.raises(hal.UnknownOptionError) as e:
+            make()
+        assert (e.value.key, e.value.suggestion) == (key, suggestion)
+        assert str(e.value) == f"sim backend: unknown option '{key}' (did you mean '{suggestion}'?)"
 
 
 def test_ground_truth_is_wrapped_and_odometry_follows_the_firmware_convention():
@@ -228,7 +242,7 @@ def test_the_footprint_is_the_simulated_chassis_plus_the_mbot_classics_clearance
     # A bigger simulated chassis: the footprint follows it, the margin stays.
     big = hal.footprint("sim", robot={"body_radius": 0.12})
     assert big.clearance == pytest.approx(0.12 + MBOT_CLASSIC.clearance_margin)
-    with pytest.raises(hal.HalError, match="did you mean 'body_radius'"):
+    with pytest.raises(hal.HalError, match="did you mean 'robot.body_radius'"):
         hal.footprint("sim", robot={"body_radus": 0.12})
     # The real MBot and a replayed log drive (or recorded) the same robot.
     assert hal.footprint("mbot") == hal.footprint("replay") == MBOT_CLASSIC.footprint
