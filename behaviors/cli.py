@@ -536,7 +536,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="switch the safety layer's stall watchdog off (a debugger on the real robot); "
                         "never a mission's choice")
     p.add_argument("--seed", type=non_negative_int, default=None, help="sim seed (overrides the mission's)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="mission parameter or robot.OPTION, e.g. speed=0.4, robot.robot.slip=0.1 (the sim's robot group; repeatable)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="mission parameter or robot.OPTION, e.g. speed=0.4, robot.robot.slip=0.1 (the sim's robot "
+                        "group; repeatable)")
     p.add_argument("--out", default=None, help="run folder (default runs/MISSION; a previous run there is moved to "
                                                "OUT.previous)")
     p.add_argument("--overwrite", action="store_true", help="delete a previous run in the folder instead")
