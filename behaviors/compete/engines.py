@@ -146,7 +146,7 @@ class RayEngine:
                 ray.init(address=self.address, log_to_driver=False, logging_level="ERROR", runtime_env=runtime_env)
                 self._owns = True
         except (ConnectionError, RuntimeError, ValueError) as e:
-            raise EngineError(f"--cluster {self.address}: cannot connect to Ray: {e}") from None
+            raise EngineError(f"--cluster {self.address}: {_ray_problem(e)}") from None
         if self.requested is None:
             self.capacity = max(1, int(ray.cluster_resources().get("CPU", 1)))
         self._remote = ray.remote(num_cpus=1, max_retries=1)(run_episode)
@@ -179,6 +179,16 @@ class RayEngine:
 
     def describe(self) -> dict:
         return {"engine": "ray", "address": self.address, "workers": self.capacity}
+
+
+def _ray_problem(e: Exception) -> str:
+    """Ray's reason, in botlab's terms: Ray's own advice names a `--address` flag of *its*
+    command line (`ray start`), which `botlab compete` does not have."""
+    if "--address" not in str(e):
+        return f"cannot connect to Ray: {e}"
+    return ("no running Ray cluster found (auto joins the one `ray start --head` started on this machine, or "
+            "the one RAY_ADDRESS names); give its address as --cluster HOST:PORT, or use --cluster local for a "
+            "Ray instance of this command's own")
 
 
 def make_engine(workers: int | None, cluster: str | None):

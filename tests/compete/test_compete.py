@@ -21,6 +21,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 from pathlib import Path
 
 import pytest
@@ -159,6 +160,23 @@ def test_a_batch_killed_half_way_resumes_to_the_same_results(reference, tmp_path
     assert {k: reference_outcomes[k] for k in resumed_outcomes} == resumed_outcomes
 
 
+def test_no_ray_cluster_is_said_in_botlabs_terms_not_rays_address_flag(monkeypatch):
+    # What Ray 2.x raises for address="auto" with no cluster running: its advice is a flag of
+    # `ray start`, which botlab compete does not have.
+    from behaviors.compete.engines import EngineError, RayEngine
+
+    def no_cluster(**kwargs):
+        raise ConnectionError("Could not find any running Ray instance. Please specify the one to connect to by "
+                              "setting `--address` flag or `RAY_ADDRESS` environment variable.")
+
+    monkeypatch.setitem(sys.modules, "ray", types.SimpleNamespace(is_initialized=lambda: False, init=no_cluster))
+    with pytest.raises(EngineError) as e:
+        RayEngine("auto").start()
+    message = str(e.value)
+    assert message.startswith("--cluster auto: no running Ray cluster found") and "--address" not in message
+    assert "--cluster HOST:PORT" in message and "--cluster local" in message and "RAY_ADDRESS" in message
+
+
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None,
                     reason="Ray is not installed (pip install 'botlab[cluster]'): the Ray engine is not tested")
 def test_ray_and_the_process_pool_give_identical_episodes(reference, tmp_path):
@@ -241,7 +259,7 @@ def test_an_unknown_parameter_world_or_robot_option_is_bad_input(tmp_path, capsy
     assert "robot.seed: compete sets it itself; use --seeds" in err
     assert "arena.start_xy: unknown (did you mean 'start_xy_m'?)" in err
     err = _bad(["speed_run", "--mission", LAPS, "--set", "robot.robot.slp=0.1"], tmp_path, capsys)
-    assert "sim option robot.slp: unknown (did you mean 'slip'?)" in err
+    assert "--set robot.robot.slp: the sim backend has no option 'robot.slp' (did you mean --set robot.robot.slip?)" in err
 
 
 def test_a_folder_of_another_batch_is_not_overwritten(reference, capsys):
