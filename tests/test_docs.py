@@ -33,3 +33,47 @@ def test_readme_quickstart_is_the_makefile_and_ci():
     assert "make demo" in readme and "make test" in readme
     ci = (ROOT / ".ci" / "run").read_text()
     assert "make demo" in ci and "make test" in ci
+
+
+def _table_blocks(text: str):
+    """(line number, lines) of each run of lines starting with `|`, outside code fences."""
+    block, start, fenced = [], 0, False
+    for n, line in enumerate(text.splitlines() + [""], 1):
+        if line.startswith("```"):
+            fenced = not fenced
+        if not fenced and line.lstrip().startswith("|"):
+            if not block:
+                start = n
+            block.append(line)
+            continue
+        if block:
+            yield start, block
+            block = []
+
+
+def _cells(row: str) -> int:
+    """Cells of a GFM table row: split at pipes not escaped (a pipe in a code span splits too)."""
+    return len(re.split(r"(?<!\\)\|", row.strip().strip("|")))
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda d: d.name)
+def test_every_table_in_the_docs_renders(doc):
+    lines = doc.read_text().splitlines()
+    for start, block in _table_blocks(doc.read_text()):
+        where = f"{doc.name}:{start}"
+        assert start == 1 or not lines[start - 2].strip(), f"{where}: a table needs a blank line before it"
+        assert len(block) >= 2 and re.fullmatch(r"\|?(\s*:?-{3,}:?\s*\|)*\s*:?-{3,}:?\s*\|?", block[1].strip()), \
+            f"{where}: a table's second line is its |---| separator (a row without its header does not render)"
+        width = _cells(block[0])
+        for i, row in enumerate(block):
+            assert _cells(row) == width, f"{doc.name}:{start + i}: {_cells(row)} cells, the header has {width}"
+
+
+def test_the_sim_options_the_docs_set_on_the_command_line_exist():
+    # A mission's robot options are `--set robot.KEY`; the sim's groups one level down
+    # (`robot.robot.slip`, `robot.lidar.dropout`): each such key the docs show is a real one.
+    from hal.backends.sim import GROUPS, option_keys
+    keys = {m for doc in DOCS for m in re.findall(r"--set '?robot\.([\w.]+)=", doc.read_text())}
+    grouped = {k for k in keys if k.split(".")[0] in GROUPS}
+    assert {"robot.slip", "lidar.dropout"} <= grouped               # docs/hal.md's, at least
+    assert sorted(grouped - set(option_keys())) == []
