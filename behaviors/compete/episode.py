@@ -191,4 +191,7 @@ def _collect(run: Path, keep_trace: bool) -> dict:
             out[name] = data
     if keep_trace and (run / "trace.jsonl").exists():
         out["trace.jsonl.gz"] = gzip.compress((run / "trace.jsonl").read_bytes(), mtime=0)
+        # What `botlab view` replays beyond the trace: the walls, places and tree, the map as it grew.
+        for p in sorted((run / "view").glob("*")) if (run / "view").is_dir() else ():
+            out[f"view/{p.name}"] = p.read_bytes()
     return out

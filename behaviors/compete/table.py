@@ -3,7 +3,7 @@
     batch.json        what the batch is (event, mission and its SHA-256, fixed overrides) and
                       what it has covered (worlds, seeds, sweep keys, the commands run)
     results.jsonl     one JSON object per finished episode, appended as each one finishes
-    episodes/ID/      summary.json, topdown.png, map.png, trace.jsonl.gz (failures) of episode ID
+    episodes/ID/      summary.json, topdown.png, map.png, trace.jsonl.gz and view/ (failures) of episode ID
 
 Crash safety: an episode's files are written first (each to a temporary name, then renamed),
 then its line is appended with a single `write` on a file opened with O_APPEND and synced, so
@@ -160,6 +160,7 @@ class ResultsTable:
         if files:
             folder.mkdir(parents=True, exist_ok=True)
         for name, data in files.items():
+            (folder / name).parent.mkdir(parents=True, exist_ok=True)     # view/ of a kept trace
             _atomic_write(folder / name, data)
         result["files"] = {name: f"{EPISODES}/{result['id']}/{name}" for name in files}
         line = (json.dumps(result, sort_keys=True, separators=(",", ":"), default=str) + "\n").encode()

@@ -1,6 +1,7 @@
 """A recorded run, indexed for the viewer's timeline: any tick's world, tree and blackboard.
 
-`RunReplay(run_dir)` reads the run folder that `botlab run` wrote:
+`RunReplay(run_dir)` reads the run folder that `botlab run` wrote, or a compete episode's
+(`episodes/ID/`: the same files, the trace gzipped as `trace.jsonl.gz`, no trajectory.csv):
 
 * `trace.jsonl`: each tick's status changes (every node every 100 ticks), the traced blackboard
   keys when they changed, failure reasons (`why`) and, every few ticks, the replay recorder's
@@ -17,6 +18,7 @@ the final map (`map.map`) shown throughout.
 from __future__ import annotations
 
 import bisect
+import gzip
 import json
 import re
 from pathlib import Path
@@ -29,6 +31,17 @@ from .errors import ViewerError
 #: Trail points (true and estimated paths so far) sent per frame, at most.
 MAX_TRAIL = 600
 _MAP_FILE = re.compile(r"^view/map_\d{7}\.png$")
+
+
+def _trace_file(folder: Path) -> Path:
+    """The trace of a run folder (`trace.jsonl`) or of a compete episode's (`trace.jsonl.gz`)."""
+    for name in ("trace.jsonl", "trace.jsonl.gz"):
+        if (folder / name).is_file():
+            return folder / name
+    if (folder / "summary.json").is_file() and folder.parent.name == "episodes":
+        raise ViewerError(f"{folder}: this compete episode's trace was not kept (botlab compete keeps the traces "
+                          "of failed episodes; --traces all keeps every one)")
+    raise ViewerError(f"{folder}: not a run folder (no trace.jsonl; `botlab run` writes one)")
 
 
 class _Series:
@@ -61,9 +74,7 @@ class RunReplay:
         self.dir = Path(run_dir)
         if not self.dir.is_dir():
             raise ViewerError(f"{self.dir}: no such folder")
-        trace = self.dir / "trace.jsonl"
-        if not trace.is_file():
-            raise ViewerError(f"{self.dir}: not a run folder (no trace.jsonl; `botlab run` writes one)")
+        trace = _trace_file(self.dir)
         self.summary = self._json(self.dir / "summary.json") or {}
         self.world = self._json(self.dir / "view" / "world.json") or {}
         self.ticks: list[int] = []
@@ -94,7 +105,8 @@ class RunReplay:
 
     def _read(self, trace: Path) -> None:
         current: dict[str, str] = {}
-        with open(trace) as f:
+        # A compete episode's trace is gzipped (episodes/ID/trace.jsonl.gz); a run's is not.
+        with (gzip.open(trace, "rt") if trace.suffix == ".gz" else open(trace)) as f:
             for n, text in enumerate(f, 1):
                 if not text.strip():
                     continue

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -100,3 +101,38 @@ def test_the_scan_is_recorded_as_world_points_and_older_robot_frame_records_stil
 def test_a_folder_that_is_not_a_run_is_named_with_what_is_wrong(tmp_path, make, message):
     with pytest.raises(ViewerError, match=message.replace("(", r"\(")):
         RunReplay(make(tmp_path))
+
+
+def test_a_compete_episode_opens_in_the_viewer(tmp_path, monkeypatch, capsys):
+    # One episode of the speed-run event on its test double (seconds of robot time), its trace
+    # kept as compete keeps a failure's: episodes/ID/trace.jsonl.gz and view/.
+    from behaviors.cli import main
+    from behaviors.compete.table import read_results
+    root = Path(__file__).resolve().parents[2]
+    monkeypatch.chdir(root)
+    out = tmp_path / "compete"
+    assert main(["compete", "speed_run", "--mission", "tests/compete/laps.yaml", "--worlds", "maze:rows=1,cols=2",
+                 "--seeds", "1", "--workers", "1", "--traces", "all", "--out", str(out), "--json"]) == 0, \
+        capsys.readouterr().err
+    (result,) = read_results(out)
+    episode = out / result["files"]["trace.jsonl.gz"].rsplit("/", 1)[0]
+    assert (episode / "trace.jsonl.gz").is_file() and not (episode / "trace.jsonl").exists()
+    replay = RunReplay(episode)
+    info = replay.info()
+    assert info["mission"] == "two_laps" and info["status"] == result["status"]
+    assert info["world"]["edges"] and info["tree"][0]["path"] == "Run" and info["last_tick"] == result["ticks"]
+    last = replay.frame(info["last_tick"])
+    assert last["est"] is not None and last["true"] is not None and last["scan"]["pts"]
+    # ... served as `botlab view` serves it: the page's info, a frame and its map.
+    import urllib.request
+    from behaviors.viewer.server import ViewerServer
+    with ViewerServer(port=0).start(replay) as server:
+        with urllib.request.urlopen(server.url + "api/info", timeout=5) as r:
+            assert json.loads(r.read())["mode"] == "replay"
+        with urllib.request.urlopen(server.url + f"api/frame?tick={info['last_tick']}", timeout=5) as r:
+            served = json.loads(r.read())
+        assert served["tick"] == info["last_tick"] and served["scan"]["pts"]
+    # A successful episode that kept no trace: said so, one line, exit 2.
+    (episode / "trace.jsonl.gz").unlink()
+    assert main(["view", str(episode), "--port", "0"]) == 2
+    assert "this compete episode's trace was not kept" in capsys.readouterr().err
