@@ -77,3 +77,18 @@ def test_the_sim_options_the_docs_set_on_the_command_line_exist():
     grouped = {k for k in keys if k.split(".")[0] in GROUPS}
     assert {"robot.slip", "lidar.dropout"} <= grouped               # docs/hal.md's, at least
     assert sorted(grouped - set(option_keys())) == []
+
+
+def test_the_places_table_in_sim2d_md_is_the_worlds_places():
+    # docs/sim2d.md lists each built-in world's places (and poses): the ones `botlab worlds` gives.
+    from hal.backends.sim import builtin_worlds, describe_world
+    text = (ROOT / "docs" / "sim2d.md").read_text()
+    rows = {m[0]: m[1] for m in re.findall(r"^\| `([\w:.]+)` \| (.*?) \|", text, re.M)}
+    for world in builtin_worlds():
+        places = describe_world(world)["places"]
+        assert set(re.findall(r"`(\w+)`", rows[world])) == set(places), world
+        for name, x, y in re.findall(r"`(\w+)` \((-?[\d.]+), (-?[\d.]+)\)", rows[world]):
+            assert places[name][:2] == pytest.approx((float(x), float(y)), abs=0.005), (world, name)
+    for spec, own in (("maze:seed=1", "far"), ("crates:seed=1", "stack")):
+        assert set(describe_world(spec)["places"]) == {own, "home", "start"}
+        assert set(re.findall(r"`(\w+)`", rows[spec.split(":")[0] + ":..."])) >= {own, "home", "start"}
