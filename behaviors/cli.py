@@ -120,17 +120,27 @@ def cmd_sim(args) -> int:
 
 
 # --- botlab run / validate / tree / nodes / schema ------------------------------------------------
-def _load(path, sets, world: str | None = None):
-    """The mission, validated with the --set overrides (and --world: its places are the ones
-    the mission's place names are checked against)."""
+def _load(path, sets, world: str | None = None, backend: str | None = None):
+    """The mission, validated with the --set overrides, --world (its places are the ones the
+    mission's place names are checked against) and --backend (its options the ones the robot
+    options are checked against)."""
     from .mission import MissionError, load_mission
-    overrides = _flat(parse_sets(sets)) if sets else {}
-    if world:
-        overrides["robot.world"] = world
+    overrides = mission_overrides(sets, world=world, backend=backend)
     try:
         return load_mission(path, overrides=overrides or None)
     except MissionError as e:
         raise UsageError("\n".join(e.problems)) from None
+
+
+def mission_overrides(sets, world: str | None = None, backend: str | None = None) -> dict | None:
+    """The loader's overrides of a command: --set KEY=VALUE, and --world and --backend as the
+    robot options they replace."""
+    overrides = _flat(parse_sets(sets)) if sets else {}
+    if world:
+        overrides["robot.world"] = world
+    if backend:
+        overrides["robot.backend"] = backend
+    return overrides or None
 
 
 def _flat(nested: dict, prefix: str = "") -> dict:
@@ -147,7 +157,7 @@ def _flat(nested: dict, prefix: str = "") -> dict:
 
 def cmd_run(args) -> int:
     from .runner import RunError, run_mission
-    mission = _load(args.mission, args.set, world=args.world)
+    mission = _load(args.mission, args.set, world=args.world, backend=args.backend)
     for warning in mission.warnings:         # before anything moves
         print(warning, file=sys.stderr)
     options = {}
@@ -252,7 +262,7 @@ def cmd_validate(args) -> int:
     results, warnings = {}, {}
     for path in args.files:
         try:
-            m = load_mission(path, overrides=_flat(parse_sets(args.set)) if args.set else None)
+            m = load_mission(path, overrides=mission_overrides(args.set, backend=getattr(args, "backend", None)))
             results[path], warnings[path] = [], m.warnings
             for warning in m.warnings:
                 print(warning, file=sys.stderr)

@@ -427,12 +427,12 @@ def diagnose(backend: str = "mbot", port: str | None = None, lidar_port: str | N
              sets: list | None = None) -> dict:
     """Every check; {"ok": bool, "checks": [Check as dict, ...], "backend": ...}. Raises UsageError
     for a mission that does not validate."""
-    from .cli import UsageError, _flat, parse_sets
+    from .cli import UsageError, mission_overrides, parse_sets
     from .mission import MissionError, load_mission
     mission = needs = None
     if mission_path:
-        try:
-            mission = load_mission(mission_path, overrides=_flat(parse_sets(sets)) if sets else None)
+        try:       # the robot options checked against the backend checked, not the mission's own
+            mission = load_mission(mission_path, overrides=mission_overrides(sets, backend=backend))
         except MissionError as e:
             raise UsageError("\n".join(e.problems)) from None
         needs = mission_requirements(mission)

@@ -136,3 +136,15 @@ def test_sim_that_brushes_walls_fails_collided_unless_allowed(tmp_path):
     picture = cv2.imread(str(tmp_path / "a" / "topdown.png"))
     red = (picture[..., 2] > 200) & (picture[..., 1] < 60) & (picture[..., 0] < 60)
     assert red.sum() > 6 * 50                          # the marks (the scan's dots are far fewer)
+
+
+def test_robot_options_are_checked_against_the_backend_the_command_runs_on(tmp_path):
+    # telemetry_timeout is the mbot backend's: refused for the mission's own backend (sim),
+    # taken with --backend mbot (validate here; run and doctor load the mission the same way).
+    mission = tmp_path / "m.yaml"
+    mission.write_text("mission: m\nrobot: {backend: sim, world: empty}\ntree: {wait: {duration: 1}}\n")
+    sets = ["--set", "robot.telemetry_timeout=1.0"]
+    refused = botlab("validate", str(mission), *sets)
+    assert refused.returncode == 2 and "the sim backend has no option 'telemetry_timeout'" in refused.stderr
+    taken = botlab("validate", str(mission), "--backend", "mbot", *sets)
+    assert taken.returncode == 0, taken.stderr
