@@ -17,7 +17,7 @@ import re
 
 class BotlabParser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line on stderr, exit status 2: `PROG: problem
-    (PROG --help)`, not argparse's usage block. Subcommands inherit the class."""
+    (see PROG --help)`, not argparse's usage block. Subcommands inherit the class."""
 
     def error(self, message: str):
         # "argument --seed: must be ..." -> "--seed: must be ...": the flag is the subject.
@@ -40,7 +40,7 @@ def int_at_least(low: int):
         if value < low:
             raise argparse.ArgumentTypeError(f"must be a whole number >= {low}, got {value}")
         return value
-    parse.__name__ = f"int_at_least_{low}"     # argparse names the type in its messages
+    parse.__name__ = f"int_at_least_{low}"     # how argparse and a traceback name it
     return parse
 
 
@@ -92,7 +92,8 @@ def positive_int_list(raw: str) -> list[int]:
     try:
         values = [positive_int(v) for v in raw.split(",")]
     except argparse.ArgumentTypeError as e:
-        raise argparse.ArgumentTypeError(f"expected whole numbers >= 1 separated by commas, got {raw!r} ({e})") from None
+        raise argparse.ArgumentTypeError(
+            f"expected whole numbers >= 1 separated by commas, got {raw!r} ({e})") from None
     return values
 
 
