@@ -5,8 +5,11 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import cv2
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def botlab(*args, cwd=None):
@@ -46,7 +49,28 @@ def test_a_drive_that_times_out_exits_1(tmp_path):
 def test_bad_set_option_is_a_usage_error(tmp_path):
     result = botlab("sim", "--world", "maze_small", "--out", str(tmp_path), "--set", "robot.slp=0.1")
     assert result.returncode == 2
-    assert result.stderr.strip() == "botlab sim: sim option robot.slp: unknown (did you mean 'slip'?)"
+    assert result.stderr.strip() == "botlab sim: sim backend: unknown option 'robot.slp' (did you mean 'robot.slip'?)"
+
+
+def test_a_sim_option_without_its_group_is_told_the_group(tmp_path):
+    # `botlab sim` takes the sim's options: the motors' slip is in its robot group.
+    result = botlab("sim", "--out", str(tmp_path), "--set", "slip=0.1")
+    assert result.returncode == 2
+    assert result.stderr == "botlab sim: sim backend: unknown option 'slip' (did you mean 'robot.slip'?)\n"
+
+
+def test_a_missions_sim_option_is_told_in_the_form_run_takes(tmp_path):
+    # `botlab run --set robot.X` sets the mission's robot option X: the sim's slip is robot.robot.slip
+    # (docs/hal.md). Found at load, before anything moves.
+    for command in (["run", "missions/square.yaml", "--out", str(tmp_path / "run")], ["validate", "missions/square.yaml"]):
+        result = botlab(*command, "--set", "robot.slip=0.1", cwd=ROOT)
+        assert result.returncode == 2, result.stderr
+        assert ("--set robot.slip: the sim backend has no option 'slip' (did you mean --set robot.robot.slip?)"
+                in result.stderr) and "Traceback" not in result.stderr
+    assert not (tmp_path / "run").exists()
+    result = botlab("validate", "missions/square.yaml", "--set", "robot.robot.slip=0.1", "--set",
+                    "robot.lidar.dropout=0.1", cwd=ROOT)
+    assert result.returncode == 0, result.stderr
 
 
 def test_video_is_written_when_asked(tmp_path):
@@ -112,3 +136,15 @@ def test_sim_that_brushes_walls_fails_collided_unless_allowed(tmp_path):
     picture = cv2.imread(str(tmp_path / "a" / "topdown.png"))
     red = (picture[..., 2] > 200) & (picture[..., 1] < 60) & (picture[..., 0] < 60)
     assert red.sum() > 6 * 50                          # the marks (the scan's dots are far fewer)
+
+
+def test_robot_options_are_checked_against_the_backend_the_command_runs_on(tmp_path):
+    # telemetry_timeout is the mbot backend's: refused for the mission's own backend (sim),
+    # taken with --backend mbot (validate here; run and doctor load the mission the same way).
+    mission = tmp_path / "m.yaml"
+    mission.write_text("mission: m\nrobot: {backend: sim, world: empty}\ntree: {wait: {duration: 1}}\n")
+    sets = ["--set", "robot.telemetry_timeout=1.0"]
+    refused = botlab("validate", str(mission), *sets)
+    assert refused.returncode == 2 and "the sim backend has no option 'telemetry_timeout'" in refused.stderr
+    taken = botlab("validate", str(mission), "--backend", "mbot", *sets)
+    assert taken.returncode == 0, taken.stderr
