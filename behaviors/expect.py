@@ -11,8 +11,11 @@
         final_pose_error: 0.05
         checks: ["poses.gyrodometry.error < 0.5 * poses.encoders.error"]
 
-A check is a small expression — comparisons, arithmetic, `and`/`or`/`not`, attribute access into
-the summary, and abs/min/max/len — parsed with `ast` and evaluated without Python's builtins.
+A check is a condition in a small, safe language (behaviors/checklang.py): the summary's fields
+(behaviors/summary_schema.py), numbers and text, arithmetic, comparisons, `and`/`or`/`not`, `.field`
+and `[key]` on summary values, abs/min/max/len/sqrt; bounded in size, compiled and type-checked at
+`botlab validate`. A check that is false names its operands' values
+(`check 'pose_error_m < 0.05' is false: pose_error_m = 0.071`).
 
 Every expectation is judged on every backend: one that cannot be evaluated (a name the summary
 lacks, a typo included) fails the run with the reason. Expectations that need ground truth
@@ -25,17 +28,11 @@ belong under `ground_truth:`, which a backend without it (the robot) does not ju
 from __future__ import annotations
 
 import ast
+import json
 import math
-import operator
-from types import SimpleNamespace
 
+from .checklang import MAX_CHARS, CheckError, compile_check, evaluate_check
 from .collisions import describe_collisions, first_collision
-
-_BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
-           ast.Pow: operator.pow, ast.Mod: operator.mod}
-_CMPOPS = {ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge,
-           ast.Eq: operator.eq, ast.NotEq: operator.ne}
-_FUNCS = {"abs": abs, "min": min, "max": max, "len": len, "sqrt": math.sqrt}
 
 #: Backends whose runs know where the robot truly is (and what it hit): the simulator.
 BACKENDS_WITH_GROUND_TRUTH = frozenset({"sim"})
@@ -70,10 +67,10 @@ def _dotted(node) -> list[str] | None:
 
 def check_truth_figures(check: str) -> list[str]:
     """The figures of `check` that need ground truth ("collisions", "poses.encoders.error"),
-    in order of appearance; [] for a check that does not parse."""
+    in order of appearance; [] for a check that does not parse (validate says why)."""
     try:
-        tree = ast.parse(check, mode="eval")
-    except SyntaxError:
+        tree = ast.parse(check.strip()[:MAX_CHARS], mode="eval")
+    except (SyntaxError, ValueError, RecursionError, MemoryError):
         return []
     found: list[str] = []
     inner = set()
@@ -104,75 +101,43 @@ def truth_needs(expect: dict | None) -> list[str]:
     return out
 
 
-def parse_check(text) -> str | None:
-    """None if `text` is a valid check expression, else what is wrong with it."""
-    if not isinstance(text, str):
-        return "a check is an expression in quotes, e.g. \"collisions == 0\""
+def parse_check(text, labels: dict | None = None) -> str | None:
+    """None if `text` is a valid check (it compiles against the summary's schema, with the
+    mission's `labels` such as {"poses": ["fused"]}), else what is wrong with it."""
     try:
-        tree = ast.parse(text, mode="eval")
-    except SyntaxError as e:
-        return f"not an expression: {e.msg}"
-    for node in ast.walk(tree):
-        if isinstance(node, (ast.Expression, ast.Compare, ast.BinOp, ast.UnaryOp, ast.BoolOp, ast.Name,
-                             ast.Load, ast.Constant, ast.Attribute, ast.Subscript, ast.And, ast.Or, ast.Not,
-                             ast.USub, ast.Call)) or type(node) in _BINOPS or type(node) in _CMPOPS:
-            if isinstance(node, ast.Call) and not (isinstance(node.func, ast.Name) and node.func.id in _FUNCS):
-                return f"only {', '.join(_FUNCS)} may be called"
-            continue
-        return f"'{type(node).__name__}' is not allowed in a check"
+        compile_check(text, labels)
+    except CheckError as e:
+        return e.message
     return None
-
-
-def _namespace(value):
-    if isinstance(value, dict):
-        return SimpleNamespace(**{str(k): _namespace(v) for k, v in value.items()})
-    if isinstance(value, list):
-        return [_namespace(v) for v in value]
-    return value
-
-
-def _eval(node, env):
-    if isinstance(node, ast.Expression):
-        return _eval(node.body, env)
-    if isinstance(node, ast.Constant):
-        return node.value
-    if isinstance(node, ast.Name):
-        if node.id in _FUNCS:
-            return _FUNCS[node.id]
-        if not hasattr(env, node.id):
-            raise NameError(f"the summary has no '{node.id}'")
-        return getattr(env, node.id)
-    if isinstance(node, ast.Attribute):
-        base = _eval(node.value, env)
-        if not hasattr(base, node.attr):
-            raise NameError(f"no '{node.attr}' in {ast.unparse(node.value)}")
-        return getattr(base, node.attr)
-    if isinstance(node, ast.Subscript):
-        return _eval(node.value, env)[_eval(node.slice, env)]
-    if isinstance(node, ast.UnaryOp):
-        v = _eval(node.operand, env)
-        return -v if isinstance(node.op, ast.USub) else (not v)
-    if isinstance(node, ast.BinOp):
-        return _BINOPS[type(node.op)](_eval(node.left, env), _eval(node.right, env))
-    if isinstance(node, ast.BoolOp):
-        values = [_eval(v, env) for v in node.values]
-        return all(values) if isinstance(node.op, ast.And) else any(values)
-    if isinstance(node, ast.Compare):
-        left = _eval(node.left, env)
-        for op, comp in zip(node.ops, node.comparators):
-            right = _eval(comp, env)
-            if not _CMPOPS[type(op)](left, right):
-                return False
-            left = right
-        return True
-    if isinstance(node, ast.Call):
-        return _eval(node.func, env)(*[_eval(a, env) for a in node.args])
-    raise ValueError(f"cannot evaluate {type(node).__name__}")
 
 
 def _names(check: str) -> set[str]:
     """The summary keys a check reads (its bare names)."""
-    return {n.id for n in ast.walk(ast.parse(check, mode="eval")) if isinstance(n, ast.Name)}
+    return {n.id for n in ast.walk(ast.parse(check.strip(), mode="eval")) if isinstance(n, ast.Name)}
+
+
+def _show(value) -> str:
+    """An operand's value, short: 0.071, null, 'SUCCESS', [1.0, 0.0, 0.0] (cut at 80 characters)."""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    text = json.dumps(value) if isinstance(value, (dict, list)) or value is None else repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _judge_check(check, summary: dict) -> str | None:
+    """None if `check` holds on `summary`, else the sentence saying why not: its operands'
+    values, or why it cannot be evaluated."""
+    try:
+        ok, operands = evaluate_check(compile_check(check), summary)
+    except CheckError as e:
+        return f"check {check!r}: cannot evaluate: {e.message}"
+    except (ArithmeticError, ValueError) as e:
+        return f"check {check!r}: cannot evaluate: {e}"
+    if ok:
+        return None
+    shown = ", ".join(f"{expr} = {_show(v)}" for expr, v in operands)
+    collided = first_collision(summary) if _names(check) & {"collisions", "collision_events"} else None
+    return f"check {check!r} is false" + (f": {shown}" if shown else "") + (f" ({collided})" if collided else "")
 
 
 def judge(expect: dict | None, summary: dict, has_truth: bool) -> dict:
@@ -220,14 +185,8 @@ def evaluate(expect: dict | None, summary: dict) -> list[str]:
             failures.append(f"final_pose_error: expected at most {expect['final_pose_error']:g} m, got {err:.4f} m")
     if "max_collisions" in expect and (summary.get("collisions") or 0) > expect["max_collisions"]:
         failures.append(f"max_collisions: expected at most {expect['max_collisions']}, got {describe_collisions(summary)}")
-    env = _namespace(summary)
     for check in expect.get("checks", []):
-        try:
-            ok = _eval(ast.parse(check, mode="eval"), env)
-        except (NameError, TypeError, KeyError, IndexError, ZeroDivisionError, ValueError) as e:
-            failures.append(f"check {check!r}: cannot evaluate: {e}")
-            continue
-        if not ok:
-            collided = first_collision(summary) if _names(check) & {"collisions", "collision_events"} else None
-            failures.append(f"check {check!r} is false" + (f" ({collided})" if collided else ""))
+        failure = _judge_check(check, summary)
+        if failure:
+            failures.append(failure)
     return failures

@@ -120,6 +120,16 @@ class _Problems:
         self.items.append(f"{prefix}{where}: {message}" if where else f"{prefix}{message}")
 
 
+def _within(items: LocatedList, i: int, col: int) -> Pos:
+    """The place of column `col` of the one-line text item `items[i]` (past its opening quote)."""
+    pos = items.where(i)
+    styles = getattr(items, "item_style", [])
+    style = styles[i] if i < len(styles) else "|"
+    if style in ('"', "'", None) and "\n" not in str(items[i]):
+        return Pos(pos.file, pos.line, pos.col + col + (style is not None))
+    return pos
+
+
 def _suggest(name, names) -> str:
     hint = difflib.get_close_matches(str(name), list(names), n=1)
     return f" (did you mean '{hint[0]}'?)" if hint else ""
@@ -284,8 +294,8 @@ class Loader:
         if "tree" in doc:
             tree = self._node(doc["tree"], doc.where_value("tree"), "", problems, parameters, subtrees, plugins,
                               stack=())
-        expect = self._expect(doc, problems)
         record = self._record(doc, problems)
+        expect = self._expect(doc, problems, record, parameters)
         if tree is not None and not self._incomplete:
             # Only on a whole tree: a node that failed to load may be the one that writes a key.
             self._check_blackboard(tree, record, problems)
@@ -451,8 +461,11 @@ class Loader:
                 out[name] = (node, section.where_value(name))
         return out
 
-    def _expect(self, doc, problems):
+    def _expect(self, doc, problems, record, parameters):
         expect = doc.get("expect")
+        # What a check may name in this mission's mappings: its recorded poses, keys, parameters.
+        self._check_labels = {"poses": list(record["poses"]), "keys": list(record["keys"]),
+                              "parameters": list(parameters)}
         if expect is None:
             return None
         if not isinstance(expect, LocatedDict):
@@ -494,15 +507,21 @@ class Loader:
                                            or expect["max_collisions"] < 0):
             problems.add(expect.where_value("max_collisions"), f"{where}.max_collisions", "must be a whole number >= 0")
         if "checks" in expect:
-            from .expect import parse_check
             checks = expect["checks"]
             if not isinstance(checks, list):
                 problems.add(expect.where_value("checks"), f"{where}.checks", "expected a list of expressions")
             else:
                 for i, check in enumerate(checks):
-                    err = parse_check(check)
-                    if err:
-                        problems.add(checks.where(i), f"{where}.checks[{i}]", err)
+                    self._check(checks, i, f"{where}.checks[{i}]", problems)
+
+    def _check(self, checks, i: int, where: str, problems) -> None:
+        """Compile checks[i] against the summary's schema; an error points at its column."""
+        from .checklang import CheckError, compile_check
+        try:
+            compile_check(checks[i], getattr(self, "_check_labels", None))
+        except CheckError as e:
+            problems.add(_within(checks, i, e.col), where, e.message)
+
 
     def _record(self, doc, problems):
         record = doc.get("record") or {}

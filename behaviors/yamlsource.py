@@ -58,10 +58,12 @@ class LocatedDict(dict):
 
 
 class LocatedList(list):
-    """A YAML sequence: `pos` of the list, `item_pos[i]` of each item."""
+    """A YAML sequence: `pos` of the list, `item_pos[i]` of each item, `item_style[i]` its
+    scalar style (a quote, None for plain, "" for a collection)."""
 
     pos: Pos
     item_pos: list
+    item_style: list
 
     def where(self, index=None) -> Pos:
         if index is None or index >= len(self.item_pos):
@@ -133,6 +135,7 @@ class _Converter:
     def _sequence(self, node, depth):
         out = LocatedList(self.convert(item, depth + 1) for item in node.value)
         out.pos, out.item_pos = _pos(self.file, node), [_pos(self.file, item) for item in node.value]
+        out.item_style = [getattr(item, "style", "") for item in node.value]    # '"', "'", None (plain), "|"...
         return out
 
 

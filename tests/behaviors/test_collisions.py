@@ -74,7 +74,7 @@ def test_max_collisions_and_a_collision_check_fail_naming_time_place_and_leaf(in
     _, _, summary = into_the_wall
     assert summary["expectations"] == {"passed": False, "failures": [
         f"max_collisions: expected at most 0, got 1 collision: {FIRST}",
-        f"check 'collisions == 0' is false (1 collision: {FIRST})",
+        f"check 'collisions == 0' is false: collisions = 1 (1 collision: {FIRST})",
     ]}
 
 
@@ -112,10 +112,11 @@ def test_a_corner_s_collisions_are_told_once_and_long_lists_are_cut():
     assert evaluate({"max_collisions": 6}, summary) == []
     # A check that does not read the collisions is not told about them.
     assert evaluate({"checks": ["collisions <= 6", "len(collision_events) == 1"]}, summary) == [
-        "check 'len(collision_events) == 1' is false (6 collisions, the first t=1.00 s at (0.50, 0.00): "
+        "check 'len(collision_events) == 1' is false: len(collision_events) = 6 (6 collisions, the first t=1.00 s at (0.50, 0.00): "
         "hit a wall during Run/Task/drive_to)"]
     assert evaluate({"checks": ["collisions < 1 or collisions > 0"]}, summary) == []
-    assert evaluate({"checks": ["sim_time_s < 1"]}, {**summary, "sim_time_s": 2.0}) == ["check 'sim_time_s < 1' is false"]
+    assert evaluate({"checks": ["sim_time_s < 1"]}, {**summary, "sim_time_s": 2.0}) == [
+        "check 'sim_time_s < 1' is false: sim_time_s = 2"]
 
 
 def test_a_summary_without_events_still_fails_on_the_count():

@@ -54,8 +54,9 @@ def test_a_check_that_cannot_be_evaluated_fails_the_run_with_the_reason(has_trut
     expect = {"status": "SUCCESS", "checks": ["tickz > 10", "link.telemetry_hzz > 20", "ticks > 10"]}
     summary = {**SUMMARY, "robot": {"backend": "sim" if has_truth else "mbot"}}
     assert judge(expect, summary, has_truth)["failures"] == [
-        "check 'tickz > 10': cannot evaluate: the summary has no 'tickz'",
-        "check 'link.telemetry_hzz > 20': cannot evaluate: no 'telemetry_hzz' in link"]
+        "check 'tickz > 10': cannot evaluate: the summary has no 'tickz' (did you mean 'ticks'?)",
+        "check 'link.telemetry_hzz > 20': cannot evaluate: no 'telemetry_hzz' in link (did you mean "
+        "'telemetry_hz'?)"]
 
 
 def test_ground_truth_expectations_are_judged_in_sim_and_listed_unjudged_on_the_robot():
@@ -64,14 +65,14 @@ def test_ground_truth_expectations_are_judged_in_sim_and_listed_unjudged_on_the_
     sim = {**SUMMARY, "robot": {"backend": "sim"}, "pose_error_m": 0.08,
            "poses": {"fused": {"key": "/pose", "final": [1.0, 0.0, 0.0], "error": 0.08}}}
     assert judge(expect, sim, True) == {"failures": [
-        "final_pose_error: expected at most 0.05 m, got 0.0800 m", "check 'poses.fused.error < 0.05' is false"]}
+        "final_pose_error: expected at most 0.05 m, got 0.0800 m", "check 'poses.fused.error < 0.05' is false: poses.fused.error = 0.08"]}
     assert judge(expect, SUMMARY, False) == {
         "failures": [], "not_judged": ["final_pose_error", "poses.fused.error < 0.05"],
         "not_judged_why": "expect.ground_truth: no ground truth on the mbot backend"}
     # the same block's typo still fails where it is judged
     typo = {"ground_truth": {"checks": ["poses.fused.eror < 0.05"]}}
     assert judge(typo, sim, True)["failures"] == [
-        "check 'poses.fused.eror < 0.05': cannot evaluate: no 'eror' in poses.fused"]
+        "check 'poses.fused.eror < 0.05': cannot evaluate: no 'eror' in poses.fused (did you mean 'error'?)"]
 
 
 def test_a_truth_expectation_outside_the_block_fails_where_there_is_no_truth():
@@ -108,7 +109,7 @@ def test_validate_for_the_robot_refuses_truth_expectations_and_names_where_they_
         """)
     assert main(["validate", path]) == 0                       # for its own backend, sim
     capsys.readouterr()
-    assert main(["validate", path, "--backend", "mbot", "--json"]) == 1
+    assert main(["validate", path, "--backend", "mbot", "--json"]) == 2           # bad input (DESIGN)
     out, err = capsys.readouterr()
     assert json.loads(out)["files"][path] == [
         f"{path}: expect.final_pose_error: needs ground truth, which the mbot backend does not have (move it "

@@ -367,14 +367,15 @@ def test_runner_ends_the_mission_cleanly_when_the_link_dies(emulated, tmp_path):
 
 
 def test_a_check_that_cannot_be_evaluated_fails_the_mission_on_the_robot_as_in_sim(emulated, tmp_path):
-    """A typo in a check (`link.telemetry_hzz`) fails the run with the reason; the expectations
+    """A check naming a figure this run does not give (`tracked_crates`: no crate was tracked)
+    fails the run with the reason (a typo is refused before, at validate); the expectations
     under `ground_truth:` are not judged on the robot, and the summary says so."""
     from behaviors.mission import load_mission
     from behaviors.runner import run_mission
     mission_file = tmp_path / "drive.yaml"
     mission_file.write_text("mission: drive\nrobot: {backend: sim, world: empty}\n"
                             "tree:\n  drive_to: {goal: [0.1, 0.0], max_speed: 0.2}\n"
-                            "expect:\n  status: SUCCESS\n  checks: ['link.telemetry_hz > 0', 'link.telemetry_hzz > 0']\n"
+                            "expect:\n  status: SUCCESS\n  checks: ['link.telemetry_hz > 0', 'len(tracked_crates) > 0']\n"
                             "  ground_truth: {final_pose_error: 0.05}\n")
     e = emulated()
     summary = run_mission(load_mission(mission_file), tmp_path / "run", backend="mbot", view=False,
@@ -382,7 +383,8 @@ def test_a_check_that_cannot_be_evaluated_fails_the_mission_on_the_robot_as_in_s
     assert summary["status"] == "SUCCESS"
     exp = summary["expectations"]
     assert not exp["passed"] and exp["failures"] == [
-        "check 'link.telemetry_hzz > 0': cannot evaluate: no 'telemetry_hzz' in link"]
+        "check 'len(tracked_crates) > 0': cannot evaluate: the summary has no 'tracked_crates' (this run did "
+        "not give it)"]
     assert exp["not_judged"] == ["final_pose_error"] and "no ground truth on the mbot backend" in exp["not_judged_why"]
 
 
