@@ -34,6 +34,7 @@ import asyncio
 import errno
 import ipaddress
 import json
+import logging
 import socket
 import threading
 import time
@@ -45,6 +46,8 @@ from aiohttp import WSMsgType, web
 from .errors import ViewerError
 
 STATIC = Path(__file__).parent / "static"
+#: The files the page loads from /static/ (nothing else there is served).
+STATIC_FILES = frozenset(p.name for p in STATIC.iterdir() if p.is_file())
 #: Bytes a WebSocket may have queued before the server waits for the client (and so skips frames).
 WS_WRITER_LIMIT = 64 * 1024
 COMMANDS = ("pause", "resume", "step", "estop")
@@ -52,6 +55,22 @@ COMMANDS = ("pause", "resume", "step", "estop")
 ACK_WINDOW = 2
 #: A client that polls /api/frame counts as watching for this long after each poll [s].
 POLL_GRACE_S = 2.0
+
+
+class _ClientErrorsQuiet(logging.Filter):
+    """Drop aiohttp's report of a request it could not parse (a scanner, a page's junk): the
+    client was answered 400 and the operator can do nothing about it, so no traceback on the
+    terminal; the server's own errors (a 500) are still logged, with theirs."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        from aiohttp.http_exceptions import HttpProcessingError
+        exc = record.exc_info[1] if record.exc_info else None
+        return not (isinstance(exc, HttpProcessingError) and 400 <= (exc.code or 400) < 500)
+
+
+#: The logger of the viewer's HTTP server (aiohttp's `logger`), client errors filtered out.
+SERVER_LOG = logging.getLogger("behaviors.viewer.http")
+SERVER_LOG.addFilter(_ClientErrorsQuiet())
 
 
 def is_loopback(host: str) -> bool:
@@ -62,6 +81,15 @@ def is_loopback(host: str) -> bool:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
+
+
+def _hostname(host_header: str) -> str:
+    """The name in a Host header ("localhost" of "localhost:8765"); "" for one that does not
+    parse ("[::1" with no closing bracket)."""
+    try:
+        return urlparse(f"//{host_header}").hostname or ""
+    except ValueError:
+        return ""
 
 
 class ViewerServer:
@@ -180,7 +208,8 @@ class ViewerServer:
     def _serve(self, ready: threading.Event, failure: list) -> None:
         loop = asyncio.new_event_loop()
         asyncio.set_event_loop(loop)
-        runner = web.AppRunner(self._app(), access_log=None, handle_signals=False, shutdown_timeout=1.0)
+        runner = web.AppRunner(self._app(), access_log=None, handle_signals=False, shutdown_timeout=1.0,
+                               logger=SERVER_LOG)
         try:
             loop.run_until_complete(runner.setup())
             site = web.TCPSite(runner, self.host, self.port)
@@ -245,7 +274,7 @@ class ViewerServer:
 
     def host_allowed(self, host_header: str) -> bool:
         """Whether a request's Host names this server (see the module docstring)."""
-        name = (urlparse(f"//{host_header}").hostname or "").rstrip(".").lower()
+        name = _hostname(host_header).rstrip(".").lower()
         if not name:
             return False
         if is_loopback(name) or name == self.host.lower():
@@ -275,7 +304,7 @@ class ViewerServer:
             web.get("/api/node", self._node),
             web.get("/api/map", self._map),
             web.get("/api/camera", self._camera),
-            web.static("/static", STATIC),
+            web.get("/static/{name}", self._static),
         ])
         return app
 
@@ -284,16 +313,26 @@ class ViewerServer:
         addressed to a loopback name (a DNS-rebinding page elsewhere names its own host)."""
         origin = request.headers.get("Origin")
         if origin is not None:
-            o = urlparse(origin)
+            try:
+                o = urlparse(origin)
+            except ValueError:                    # "http://[::1" : no origin of ours
+                return False
             if o.scheme != "http" or o.netloc.lower() != request.host.lower():
                 return False
         if is_loopback(self.host):
-            name = urlparse(f"//{request.host}").hostname or ""
-            return is_loopback(name)
+            return is_loopback(_hostname(request.host))
         return True
 
     async def _index(self, request):
         return web.FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-cache"})
+
+    async def _static(self, request):
+        """One of the page's own files, by name; 404 for any other (aiohttp's static route
+        answered 500 to a name longer than the file system takes)."""
+        name = request.match_info["name"]
+        if name not in STATIC_FILES:
+            raise web.HTTPNotFound(text=f"no /static/{name[:80]}")
+        return web.FileResponse(STATIC / name, headers={"Cache-Control": "no-cache"})
 
     async def _info(self, request):
         if self.source is None:
