@@ -26,6 +26,7 @@ import ast
 import difflib
 import math
 import operator
+import warnings
 from dataclasses import dataclass
 
 from .summary_schema import ANY, SUMMARY, Type
@@ -72,7 +73,7 @@ def compile_check(text, labels: dict | None = None, schema: dict | None = None) 
         raise CheckError(f"{len(text)} characters: a check has at most {MAX_CHARS}")
     indent = len(text) - len(text.lstrip())         # columns count in the text as written
     try:
-        tree = _parse(text.strip())
+        tree = parse(text.strip())
         _check_size(tree)
         _refuse_private_names(tree)
         result = _Checker(schema or SUMMARY, labels or {}).type_of(tree.body)
@@ -84,9 +85,12 @@ def compile_check(text, labels: dict | None = None, schema: dict | None = None) 
     return Compiled(text, tree)
 
 
-def _parse(text: str) -> ast.Expression:
+def parse(text: str) -> ast.Expression:
+    """`text` parsed as one expression, quietly (no SyntaxWarning on stderr); CheckError if it is not."""
     try:
-        return ast.parse(text, mode="eval")
+        with warnings.catch_warnings():            # "invalid decimal literal": the error says it, not stderr
+            warnings.simplefilter("ignore")
+            return ast.parse(text, mode="eval")
     except SyntaxError as e:
         raise CheckError(f"not an expression: {e.msg}", max(0, (e.offset or 1) - 1)) from None
     except (ValueError, RecursionError, MemoryError) as e:       # a NUL byte; nesting the parser refuses

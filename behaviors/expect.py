@@ -31,7 +31,7 @@ import ast
 import json
 import math
 
-from .checklang import MAX_CHARS, CheckError, compile_check, evaluate_check
+from .checklang import MAX_CHARS, CheckError, compile_check, evaluate_check, parse
 from .collisions import describe_collisions, first_collision
 
 #: Backends whose runs know where the robot truly is (and what it hit): the simulator.
@@ -68,9 +68,11 @@ def _dotted(node) -> list[str] | None:
 def check_truth_figures(check: str) -> list[str]:
     """The figures of `check` that need ground truth ("collisions", "poses.encoders.error"),
     in order of appearance; [] for a check that does not parse (validate says why)."""
+    if not isinstance(check, str) or len(check) > MAX_CHARS:
+        return []
     try:
-        tree = ast.parse(check.strip()[:MAX_CHARS], mode="eval")
-    except (SyntaxError, ValueError, RecursionError, MemoryError):
+        tree = parse(check.strip())
+    except CheckError:
         return []
     found: list[str] = []
     inner = set()
@@ -113,7 +115,7 @@ def parse_check(text, labels: dict | None = None) -> str | None:
 
 def _names(check: str) -> set[str]:
     """The summary keys a check reads (its bare names)."""
-    return {n.id for n in ast.walk(ast.parse(check.strip(), mode="eval")) if isinstance(n, ast.Name)}
+    return {n.id for n in ast.walk(parse(check.strip())) if isinstance(n, ast.Name)}
 
 
 def _show(value) -> str:
