@@ -17,8 +17,8 @@ and `[key]` on summary values, abs/min/max/len/sqrt; bounded in size, compiled a
 `botlab validate`. A check that is false names its operands' values
 (`check 'pose_error_m < 0.05' is false: pose_error_m = 0.071`).
 
-Every expectation is judged on every backend: one that cannot be evaluated (a name the summary
-lacks, a typo included) fails the run with the reason. Expectations that need ground truth
+Every expectation is judged on every backend: one that cannot be evaluated (a figure the run's
+summary lacks; a typo is refused before, at validate) fails the run with the reason. Expectations that need ground truth
 (`final_pose_error`, `max_collisions`, checks naming `TRUTH_FIGURES` such as `poses.X.error`)
 belong under `ground_truth:`, which a backend without it (the robot) does not judge and lists as
 `not_judged`; anywhere else such an expectation makes the mission refused for that backend

@@ -33,3 +33,11 @@ def test_readme_quickstart_is_the_makefile_and_ci():
     assert "make demo" in readme and "make test" in readme
     ci = (ROOT / ".ci" / "run").read_text()
     assert "make demo" in ci and "make test" in ci
+
+
+def test_every_summary_field_a_check_may_name_is_in_the_docs():
+    from behaviors.summary_schema import SUMMARY
+    text = (ROOT / "docs" / "missions.md").read_text()
+    section = text[text.index("## Checks: the language of `expect.checks`"):text.index("## Collisions")]
+    table = section[section.index("| field | type | what |"):]
+    assert [f for f in SUMMARY if f"`{f}`" not in table] == []
