@@ -37,3 +37,15 @@ def test_a_case_is_charged_its_own_memory_not_the_pages_of_a_large_parent(tmp_pa
     del ballast
     assert r["outcome"] in ("accepted", "rejected")
     assert r["peak_mb"] < 150, r
+
+
+def test_the_robustness_report_keeps_the_fuzz_figures_when_it_rewrites_the_doc(tmp_path):
+    import importlib.util
+    from pathlib import Path
+    spec = importlib.util.spec_from_file_location("robustness", Path(__file__).parents[1] / "tools" / "robustness.py")
+    robustness = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(robustness)
+    doc = tmp_path / "robustness.md"
+    doc.write_text("# old matrix\n\nold rows\n\n## Fuzz: hostile input\n\n5000 missions, 0 tracebacks\n")
+    assert robustness._kept_sections(doc) == "\n## Fuzz: hostile input\n\n5000 missions, 0 tracebacks\n"
+    assert robustness._kept_sections(tmp_path / "none.md") == ""

@@ -212,8 +212,18 @@ def report(tag: str, beside: str | None, doc: Path | None, runs: Path = RUNS, be
         lines.append("")
     text = "\n".join(lines)
     if doc:
-        doc.write_text(text + "\n")
+        doc.write_text(text + "\n" + _kept_sections(doc))
     return text
+
+
+def _kept_sections(doc: Path) -> str:
+    """The part of `doc` this report does not write, kept when it rewrites the file: from its
+    `## Fuzz` heading on (the figures of `python -m tests.fuzz`), "" if none."""
+    if not doc.is_file():
+        return ""
+    text = doc.read_text()
+    at = text.find("\n## Fuzz")
+    return "" if at < 0 else text[at:].lstrip("\n").join(["\n", ""])
 
 
 def main(argv=None) -> int:
