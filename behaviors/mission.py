@@ -524,14 +524,54 @@ class Loader:
 
 
     def _record(self, doc, problems):
-        record = doc.get("record") or {}
-        if not isinstance(record, dict):
+        """record: {poses: {label: key}, keys: [key]}, each key a blackboard key (text); where
+        each pose's key is written in the file goes to `_record_pos` (for the blackboard check)."""
+        self._record_pos = {}
+        record = doc.get("record")
+        if record is None:
+            return {"poses": {}, "keys": []}
+        if not isinstance(record, LocatedDict):
             problems.add(doc.where_value("record"), "record", "expected {poses: {label: /key}, keys: [/key]}")
             return {"poses": {}, "keys": []}
         for key in record:
             if key not in RECORD_KEYS:
                 problems.add(record.where(key), "record", f"unknown key '{key}'{_suggest(key, RECORD_KEYS)}")
-        return {"poses": dict(_plain(record.get("poses") or {})), "keys": list(_plain(record.get("keys") or []))}
+        return {"poses": self._record_poses(record, problems), "keys": self._record_keys(record, problems)}
+
+    def _record_poses(self, record, problems) -> dict:
+        poses = record.get("poses")
+        if poses is None:
+            return {}
+        if not isinstance(poses, LocatedDict):
+            problems.add(record.where_value("poses"), "record.poses", "expected a mapping of label: /key, "
+                                                                      "e.g. {fused: /pose}")
+            return {}
+        out = {}
+        for label, key in poses.items():
+            if not isinstance(key, str) or not key:           # (no value: point at its label)
+                problems.add(poses.where(label) if key is None else poses.where_value(label), f"record.poses.{label}",
+                             f"expected a blackboard key such as /pose, got {_type_name(key)}")
+                continue
+            out[str(label)] = key
+            self._record_pos[str(label)] = poses.where_value(label)
+        return out
+
+    @staticmethod
+    def _record_keys(record, problems) -> list:
+        keys = record.get("keys")
+        if keys is None:
+            return []
+        if not isinstance(keys, LocatedList):
+            problems.add(record.where_value("keys"), "record.keys", "expected a list of blackboard keys, e.g. [/crates]")
+            return []
+        out = []
+        for i, key in enumerate(keys):
+            if not isinstance(key, str) or not key:
+                problems.add(keys.where(i), f"record.keys[{i}]", f"expected a blackboard key such as /crates, "
+                                                                 f"got {_type_name(key)}")
+            else:
+                out.append(key)
+        return out
 
     # --- nodes -----------------------------------------------------------------------------
     def _node(self, raw, pos, parent_path, problems, parameters, subtrees, plugins, stack) -> NodeDesc | None:
@@ -768,7 +808,8 @@ class Loader:
                                                   f"{_suggest(key, written)}")
         for label, key in record["poses"].items():
             if key not in written:
-                problems.add(None, f"record.poses.{label}", f"blackboard key {key} is never written{_suggest(key, written)}")
+                problems.add(self._record_pos.get(label), f"record.poses.{label}",
+                             f"blackboard key {key} is never written{_suggest(key, written)}")
 
 
 def _rename(node: NodeDesc, old: str, new: str) -> None:

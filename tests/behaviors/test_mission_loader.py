@@ -329,3 +329,29 @@ def test_a_place_the_world_does_not_have_is_a_located_problem_with_the_worlds_pl
         load_mission(path)
     path.write_text("mission: x\nrobot: {world: maze_small}\ntree:\n  drive_to: {goal: stack}\n")
     assert load_mission(path, overrides={"robot.world": "crates:seed=1"}).robot["world"] == "crates:seed=1"
+
+
+def test_record_keys_are_checked_and_located(tmp_path):
+    # found by the long fuzz run: `poses: {fused: /pose, firmware}` (a key without value) passed as
+    # key None, and a recorded key nothing writes was reported without file:line:col
+    path = write(tmp_path, """\
+        mission: m
+        robot: {backend: sim, world: empty}
+        tree:
+          drive_to: {goal: [0.3, 0.0]}
+        record:
+          poses: {fused: /pose, firmware, wheels: /pose_wheels}
+          keys: [/pose, 3]
+        """)
+    with pytest.raises(MissionError) as err:
+        load_mission(path)
+    assert [p.replace(str(path), "M") for p in err.value.problems] == [
+        "M:6:25: record.poses.firmware: expected a blackboard key such as /pose, got nothing",
+        "M:7:17: record.keys[1]: expected a blackboard key such as /crates, got the number 3",
+        "M:6:43: record.poses.wheels: blackboard key /pose_wheels is never written"]
+    for bad, message in (("record: {poses: [/pose]}", "M:5:17: record.poses: expected a mapping of label: /key"),
+                         ("record: {keys: /pose}", "M:5:16: record.keys: expected a list of blackboard keys")):
+        path.write_text(path.read_text().split("record:")[0] + bad + "\n")
+        with pytest.raises(MissionError) as err:
+            load_mission(path)
+        assert err.value.problems[0].replace(str(path), "M").startswith(message)
