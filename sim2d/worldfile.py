@@ -97,7 +97,9 @@ class _Checker:
                 "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"):
             self.fail(node, where, f"expected a number, got {_kind(node)}")
             return None
-        value = float(yaml.safe_load(node.value))
+        value = self._scalar(node, where, float)
+        if value is None:
+            return None
         if not math.isfinite(value):
             self.fail(node, where, f"expected a finite number, got {node.value}")
             return None
@@ -109,11 +111,22 @@ class _Checker:
             return None
         return value
 
+    def _scalar(self, node, where, kind):
+        """The number a scalar tagged int or float holds, None (and a located failure) when its
+        text is no such number (`!!float abc`, a tag forced onto text)."""
+        try:
+            return kind(yaml.safe_load(node.value))
+        except (ValueError, TypeError, OverflowError, yaml.YAMLError):
+            self.fail(node, where, f"expected a number, got {node.value[:40]!r}")
+            return None
+
     def integer(self, node, where, minimum=None) -> int | None:
         if not isinstance(node, yaml.ScalarNode) or node.tag != "tag:yaml.org,2002:int":
             self.fail(node, where, f"expected an integer, got {_kind(node)}")
             return None
-        value = int(yaml.safe_load(node.value))
+        value = self._scalar(node, where, int)
+        if value is None:
+            return None
         if minimum is not None and value < minimum:
             self.fail(node, where, f"must be >= {minimum}, got {value}")
             return None

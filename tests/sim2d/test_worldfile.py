@@ -117,3 +117,11 @@ def test_botlab_sim_on_a_missing_file_is_one_line(tmp_path):
                             capture_output=True, text=True)
     assert result.returncode == 2
     assert result.stderr.strip() == f"botlab sim: {tmp_path / 'gone.yaml'}: no such world file"
+
+
+def test_a_tag_forced_onto_text_is_a_located_error(tmp_path):
+    # found by the long fuzz run: `!!float abc` reached float() (ValueError traceback)
+    problems = one_error(tmp_path, GOOD.replace("[[1.0, 0.0], [1.0, 0.8]]", "[[1.0, 0.0], [1.0, !!float abc-1.5]]"))
+    assert problems == [f"{tmp_path / 'world.yaml'}:7:33: walls[2].segment[1]: expected a number, got 'abc-1.5'"]
+    problems = one_error(tmp_path, GOOD.replace("id: 4", "id: !!int four"))
+    assert len(problems) == 1 and problems[0].endswith("expected a number, got 'four'")
