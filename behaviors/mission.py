@@ -317,12 +317,12 @@ class Loader:
         sources = []
         for inc_path, inc in self._includes(doc, path, problems):
             if "parameters" in inc:
-                sources.append(inc["parameters"])
+                sources.append((inc["parameters"], inc.where_value("parameters")))
         if "parameters" in doc:
-            sources.append(doc["parameters"])
-        for section in sources:
+            sources.append((doc["parameters"], doc.where_value("parameters")))
+        for section, where in sources:
             if not isinstance(section, LocatedDict):
-                problems.add(getattr(section, "pos", None), "parameters", "expected a mapping of name: default")
+                problems.add(where, "parameters", "expected a mapping of name: default")
                 continue
             for name, decl in section.items():
                 if isinstance(decl, LocatedDict):

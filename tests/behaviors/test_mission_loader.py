@@ -355,3 +355,14 @@ def test_record_keys_are_checked_and_located(tmp_path):
         with pytest.raises(MissionError) as err:
             load_mission(path)
         assert err.value.problems[0].replace(str(path), "M").startswith(message)
+
+
+def test_parameters_that_are_not_a_mapping_are_located(tmp_path):
+    # found by the long fuzz run: `parameters:` holding text was reported without file:line:col
+    assert problems_of(tmp_path, """\
+        mission: m
+        robot: {backend: sim, world: empty}
+        parameters: .nan  goal_x
+        tree:
+          drive_to: {goal: [0.3, 0.0]}
+        """) == [f"{tmp_path / 'm.yaml'}:3:13: parameters: expected a mapping of name: default"]
