@@ -54,12 +54,22 @@ def has_ground_truth(backend: str) -> bool:
     return backend in BACKENDS_WITH_GROUND_TRUTH
 
 
+def _member(node) -> tuple[str, ast.AST] | None:
+    """(name, owner) of `owner.name` or `owner['name']`, None for any other node."""
+    if isinstance(node, ast.Attribute):
+        return node.attr, node.value
+    if isinstance(node, ast.Subscript) and isinstance(node.slice, ast.Constant) and isinstance(node.slice.value, str):
+        return node.slice.value, node.value
+    return None
+
+
 def _dotted(node) -> list[str] | None:
-    """["poses", "gyrodometry", "error"] for `poses.gyrodometry.error`, None if not a plain chain."""
+    """["poses", "gyrodometry", "error"] for `poses.gyrodometry.error` (or `poses['gyrodometry'].error`),
+    None if not a plain chain."""
     parts = []
-    while isinstance(node, ast.Attribute):
-        parts.append(node.attr)
-        node = node.value
+    while (step := _member(node)) is not None:
+        parts.append(step[0])
+        node = step[1]
     if not isinstance(node, ast.Name):
         return None
     return [node.id, *reversed(parts)]
@@ -77,12 +87,12 @@ def check_truth_figures(check: str) -> list[str]:
     found: list[str] = []
     inner = set()
     for node in ast.walk(tree):
-        if isinstance(node, ast.Attribute) and id(node) not in inner:
+        if _member(node) is not None and id(node) not in inner:
             chain = _dotted(node)
-            sub = node.value
-            while isinstance(sub, ast.Attribute):
-                inner.add(id(sub))
-                sub = sub.value
+            sub = node
+            while (step := _member(sub)) is not None:
+                inner.add(id(step[1]))
+                sub = step[1]
             if chain and chain[0] == "poses" and len(chain) >= 3 and chain[2] in TRUTH_POSE_FIELDS:
                 found.append(".".join(chain[:3]))
             elif chain and chain[0] in TRUTH_FIGURES:

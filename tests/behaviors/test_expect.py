@@ -41,6 +41,9 @@ def test_the_figures_a_check_needs_truth_for_are_found_in_it():
     assert check_truth_figures("collisions == 0 and len(collision_events) < 2") == ["collisions", "collision_events"]
     assert check_truth_figures("stack.height >= 2 and map_accuracy.recall > 0.9") == ["stack", "map_accuracy"]
     assert check_truth_figures("poses.fused.final[0] > 0.5 and ticks > 10 and link.telemetry_hz > 20") == []
+    # a key in brackets is the same figure (it must not slip past the robot's refusal)
+    assert check_truth_figures("poses['encoders'].error < 0.1 and poses.fused['heading_error'] < 1") == [
+        "poses.encoders.error", "poses.fused.heading_error"]
     assert truth_needs({"status": "SUCCESS", "final_pose_error": 0.1, "max_collisions": 0,
                         "checks": ["ticks > 1", "home_error_m < 0.1"],
                         "ground_truth": {"checks": ["collisions == 0"]}}) == [
