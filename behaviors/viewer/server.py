@@ -83,6 +83,16 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def _cancel_pending(loop: asyncio.AbstractEventLoop) -> None:
+    """Cancel and await what still runs on `loop` (a request handler whose client never finished
+    its request): destroyed pending, each would print "Task was destroyed but it is pending!"."""
+    pending = [t for t in asyncio.all_tasks(loop) if not t.done()]
+    for task in pending:
+        task.cancel()
+    if pending:
+        loop.run_until_complete(asyncio.gather(*pending, return_exceptions=True))
+
+
 def _hostname(host_header: str) -> str:
     """The name in a Host header ("localhost" of "localhost:8765"); "" for one that does not
     parse ("[::1" with no closing bracket)."""
@@ -230,6 +240,7 @@ class ViewerServer:
             loop.run_until_complete(self._stopped.wait())
             loop.run_until_complete(runner.cleanup())
         finally:
+            _cancel_pending(loop)
             loop.close()
 
     async def _shutdown(self, drain_s: float) -> None:

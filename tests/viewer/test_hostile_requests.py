@@ -45,3 +45,26 @@ def test_a_request_that_is_not_http_leaves_no_traceback_on_the_terminal(server, 
         assert ask(server, "GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nContent-Length: 1\r\nContent-Length: 2"
                            "\r\n\r\n") == 400
     assert [r for r in caplog.records if r.exc_info] == []
+
+
+def test_closing_with_a_request_half_sent_leaves_no_pending_task_message():
+    # a request still being read (a Content-Length past its body, a head never ended) kept its
+    # handler task pending: destroyed with the loop, "Task was destroyed but it is pending!"
+    import subprocess
+    import sys
+    from pathlib import Path
+    code = ("from behaviors.viewer.live import LiveSource, RunControl\n"
+            "from behaviors.viewer.server import ViewerServer\n"
+            "from tests.fuzz import _send_request\n"
+            "s = ViewerServer(port=0).start(LiveSource({'mode': 'live'}, RunControl()))\n"
+            "p = s.port\n"
+            "_send_request(p, b'GET / HTTP/1.1\\r\\nHost: 127.0.0.1:%d\\r\\n\\r\\n' % p, 5)\n"
+            "_send_request(p, b'GET /api/info HTTP/1.1\\r\\nHost: 127.0.0.1:%d\\r\\n'\n"
+            "                 b'Content-Length: 10\\r\\n\\r\\n' % p, 5)\n"
+            "_send_request(s.port, b'GET /api/info HTTP/1.1\\r\\nHost: [::1\\r\\n\\r\\n', 5)\n"
+            "_send_request(s.port, b'GET /api/info HTTP/1.1\\r\\nHost: 127.0.0.1\\r\\n', 5)\n"
+            "s.close(0)\n")
+    done = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).parents[2], capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert "Task was destroyed" not in done.stderr
