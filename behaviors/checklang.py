@@ -302,6 +302,11 @@ class _Checker:
         if "str" in kinds and "any" not in kinds and kinds & {"num", "int", "bool"}:
             raise CheckError(f"'{op}' compares {ta.describe()} ({ast.unparse(a)}) with {tb.describe()} "
                              f"({ast.unparse(b)}): never equal", _col(node))
+        for (expr, t), (other, _) in (((a, ta), (b, tb)), ((b, tb), (a, ta))):
+            if t.choices and isinstance(other, ast.Constant) and isinstance(other.value, str) \
+                    and other.value not in t.choices:
+                raise CheckError(f"{ast.unparse(expr)} is never {other.value!r}{_suggest(other.value, t.choices)} "
+                                 f"(it is one of {', '.join(t.choices)})", _col(other))
 
     def _Call(self, node) -> Type:
         if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:

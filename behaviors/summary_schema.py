@@ -25,6 +25,7 @@ class Type:
     fields: tuple = ()
     nullable: bool = False
     open: bool = False                  # a record whose other fields are allowed (of any type)
+    choices: tuple = ()                 # text: the values it can take ("" for any)
 
     def field(self, name: str) -> "Type | None":
         """The type of record field `name`, None if it has none."""
@@ -59,8 +60,8 @@ def whole(doc: str = "", nullable: bool = False) -> Type:
     return Type("int", doc, nullable=nullable)
 
 
-def text(doc: str = "", nullable: bool = False) -> Type:
-    return Type("str", doc, nullable=nullable)
+def text(doc: str = "", nullable: bool = False, choices: tuple = ()) -> Type:
+    return Type("str", doc, nullable=nullable, choices=choices)
 
 
 def boolean(doc: str = "") -> Type:
@@ -90,7 +91,8 @@ RECORDED_POSE = record("a recorded pose", key=text("its blackboard key"), final=
 SUMMARY: dict[str, Type] = {
     "mission": text("the mission's name"),
     "file": text("the mission file"),
-    "status": text("SUCCESS, FAILURE, TIMEOUT, STUCK, STOPPED, ERROR or INTERRUPTED"),
+    "status": text("SUCCESS, FAILURE, TIMEOUT, STUCK, STOPPED, ERROR or INTERRUPTED",
+                   choices=("SUCCESS", "FAILURE", "TIMEOUT", "STUCK", "STOPPED", "ERROR", "INTERRUPTED", "RUNNING")),
     "reason": text("why the run ended so (null on success)", nullable=True),
     "ticks": whole("ticks of the tree"),
     "sim_time_s": num("s of robot time"),

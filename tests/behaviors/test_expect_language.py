@@ -116,6 +116,9 @@ def test_a_mapping_compared_as_a_number_is_caught_at_validate_naming_its_field(t
         "final_pose is a list of numbers; compare an item (final_pose[0]) or its length (len(final_pose))")
     assert refusal(tmp_path, "status == 1") == (
         "M:8:8: expect.checks[0]: '==' compares text (status) with a whole number (1): never equal")
+    assert refusal(tmp_path, "status == 'SUCESS'") == (
+        "M:8:18: expect.checks[0]: status is never 'SUCESS' (did you mean 'SUCCESS'?) (it is one of SUCCESS, "
+        "FAILURE, TIMEOUT, STUCK, STOPPED, ERROR, INTERRUPTED, RUNNING)")
     assert refusal(tmp_path, "ticks") == (
         "M:8:8: expect.checks[0]: a check is a condition (a comparison such as `ticks > 10`); this one is a whole "
         "number")
