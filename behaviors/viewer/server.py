@@ -93,6 +93,12 @@ def _cancel_pending(loop: asyncio.AbstractEventLoop) -> None:
         loop.run_until_complete(asyncio.gather(*pending, return_exceptions=True))
 
 
+def _said(text: str, limit: int = 80) -> str:
+    """What a client sent, fit to be echoed in an answer: at most `limit` characters, bytes that
+    were not UTF-8 (decoded as surrogates) as backslash escapes (encoding them raised, a 500)."""
+    return text[:limit].encode("utf-8", "backslashreplace").decode("utf-8")
+
+
 def _hostname(host_header: str) -> str:
     """The name in a Host header ("localhost" of "localhost:8765"); "" for one that does not
     parse ("[::1" with no closing bracket)."""
@@ -302,7 +308,7 @@ class ViewerServer:
         @web.middleware
         async def this_host_only(request, handler):
             if not self.host_allowed(request.host):
-                raise web.HTTPMisdirectedRequest(text=f"this viewer serves {self.url}, not {request.host}")
+                raise web.HTTPMisdirectedRequest(text=f"this viewer serves {self.url}, not {_said(request.host)}")
             return await handler(request)
 
         app = web.Application(middlewares=[this_host_only])
@@ -342,7 +348,7 @@ class ViewerServer:
         answered 500 to a name longer than the file system takes)."""
         name = request.match_info["name"]
         if name not in STATIC_FILES:
-            raise web.HTTPNotFound(text=f"no /static/{name[:80]}")
+            raise web.HTTPNotFound(text=f"no /static/{_said(name)}")
         return web.FileResponse(STATIC / name, headers={"Cache-Control": "no-cache"})
 
     async def _info(self, request):
@@ -375,7 +381,7 @@ class ViewerServer:
         if file is not None and src is not None and hasattr(src, "map_png"):
             data = src.map_png(file)
             if data is None:
-                raise web.HTTPNotFound(text=f"no map {file}")
+                raise web.HTTPNotFound(text=f"no map {_said(file)}")
             return web.Response(body=data, content_type="image/png", headers={"Cache-Control": "max-age=3600"})
         if self.map_png is None:
             raise web.HTTPNotFound(text="no map yet")
@@ -389,7 +395,7 @@ class ViewerServer:
     async def _command(self, cmd: str) -> dict:
         control = getattr(self.source, "control", None)
         if cmd not in COMMANDS:
-            raise web.HTTPBadRequest(text=f"unknown command {cmd!r}; commands: {', '.join(COMMANDS)}")
+            raise web.HTTPBadRequest(text=f"unknown command {_said(cmd)!r}; commands: {', '.join(COMMANDS)}")
         if control is None:
             raise web.HTTPConflict(text="no live run to control (this is a replay)")
         # e-stop calls robot.stop(), which may wait for a tick in progress: not on the loop.

@@ -31,6 +31,16 @@ def test_a_host_that_does_not_parse_is_refused_not_a_server_error(server):
                        "Content-Length: 0\r\nConnection: close\r\n\r\n") == 403
 
 
+def test_what_a_client_sent_that_is_not_utf8_is_echoed_escaped_not_a_server_error(server):
+    # found by the long fuzz run: the 421's text echoed a Host with a non-UTF-8 byte: encoding it
+    # raised UnicodeEncodeError, a 500
+    head = b"GET / HTTP/1.1\r\nHost: localhost\xde44741\r\nConnection: close\r\n\r\n"
+    assert _send_request(server.port, head, 5.0) == ("answered", 421)
+    for path in (b"/static/%ff%fe", b"/api/map?file=%ff", b"/static/\xff"):
+        head = b"GET " + path + b" HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
+        assert _send_request(server.port, head, 5.0)[1] in (400, 404), path
+
+
 def test_a_static_name_too_long_for_the_file_system_is_not_found(server):
     # aiohttp's static route stat()ed it: ENAMETOOLONG, a 500
     long_name = "GET /static/" + "x" * 5000 + " HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n"
