@@ -411,7 +411,10 @@ class ViewerServer:
         if not self._trusted(request):
             raise web.HTTPForbidden(text="connections from another origin are refused")
         ws = web.WebSocketResponse(heartbeat=20.0, compress=False, writer_limit=WS_WRITER_LIMIT)
-        await ws.prepare(request)
+        try:
+            await ws.prepare(request)
+        except ValueError:                  # aiohttp's handshake b64decode()s a key that is not ASCII
+            raise web.HTTPBadRequest(text="not a WebSocket handshake (Sec-WebSocket-Key)") from None
         client = _Client(ws, window=ACK_WINDOW if request.query.get("ack") == "1" else None)
         src = self.source
         if src is not None:

@@ -41,6 +41,13 @@ def test_what_a_client_sent_that_is_not_utf8_is_echoed_escaped_not_a_server_erro
         assert _send_request(server.port, head, 5.0)[1] in (400, 404), path
 
 
+def test_a_websocket_key_that_is_not_ascii_is_a_bad_request(server):
+    # found by the fuzzed requests: aiohttp's handshake raised ValueError in b64decode, a 500
+    head = (b"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:%d\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+            b"Sec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25\x83ZQ==\r\n\r\n" % server.port)
+    assert _send_request(server.port, head, 5.0) == ("answered", 400)
+
+
 def test_a_static_name_too_long_for_the_file_system_is_not_found(server):
     # aiohttp's static route stat()ed it: ENAMETOOLONG, a 500
     long_name = "GET /static/" + "x" * 5000 + " HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n"
