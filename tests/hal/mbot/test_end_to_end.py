@@ -261,7 +261,7 @@ def test_a_frozen_emulator_ends_the_run_with_a_stop_the_firmware_receives(emulat
 
 def test_run_refuses_a_port_that_does_not_exist(tmp_path, capsys):
     code = main(["run", str(robot_square(tmp_path)), "--backend", "mbot", "--port", "/dev/ttyNOPE", "--lidar-port",
-                 "none", "--out", str(tmp_path)])
+                 "none", "--out", str(tmp_path / "run")])
     assert code == 2
     assert "the MBot port /dev/ttyNOPE does not exist" in capsys.readouterr().err
 
@@ -271,7 +271,7 @@ def test_run_refuses_a_pty_that_is_not_an_mbot(tmp_path, capsys):
     tty.setraw(slave)
     try:
         code = main(["run", str(robot_square(tmp_path)), "--backend", "mbot", "--port", os.ttyname(slave),
-                     "--lidar-port", "none", "--out", str(tmp_path)])
+                     "--lidar-port", "none", "--out", str(tmp_path / "run")])
     finally:
         os.close(master)
         os.close(slave)
@@ -286,7 +286,7 @@ def test_run_refuses_a_lidar_in_protection_stop(tmp_path, capsys):
     pico.start()
     try:
         code = main(["run", str(robot_square(tmp_path)), "--backend", "mbot", "--port", pico.port, "--lidar-port",
-                     lidar.port, "--out", str(tmp_path)])
+                     lidar.port, "--out", str(tmp_path / "run")])
     finally:
         pico.close()
         lidar.close()
