@@ -120,6 +120,16 @@ class _Problems:
         self.items.append(f"{prefix}{where}: {message}" if where else f"{prefix}{message}")
 
 
+def _within(items: LocatedList, i: int, col: int) -> Pos:
+    """The place of column `col` of the one-line text item `items[i]` (past its opening quote)."""
+    pos = items.where(i)
+    styles = getattr(items, "item_style", [])
+    style = styles[i] if i < len(styles) else "|"
+    if style in ('"', "'", None) and "\n" not in str(items[i]):
+        return Pos(pos.file, pos.line, pos.col + col + (style is not None))
+    return pos
+
+
 def _suggest(name, names) -> str:
     hint = difflib.get_close_matches(str(name), list(names), n=1)
     return f" (did you mean '{hint[0]}'?)" if hint else ""
@@ -284,8 +294,8 @@ class Loader:
         if "tree" in doc:
             tree = self._node(doc["tree"], doc.where_value("tree"), "", problems, parameters, subtrees, plugins,
                               stack=())
-        expect = self._expect(doc, problems)
         record = self._record(doc, problems)
+        expect = self._expect(doc, problems, record, parameters)
         if tree is not None and not self._incomplete:
             # Only on a whole tree: a node that failed to load may be the one that writes a key.
             self._check_blackboard(tree, record, problems)
@@ -307,12 +317,12 @@ class Loader:
         sources = []
         for inc_path, inc in self._includes(doc, path, problems):
             if "parameters" in inc:
-                sources.append(inc["parameters"])
+                sources.append((inc["parameters"], inc.where_value("parameters")))
         if "parameters" in doc:
-            sources.append(doc["parameters"])
-        for section in sources:
+            sources.append((doc["parameters"], doc.where_value("parameters")))
+        for section, where in sources:
             if not isinstance(section, LocatedDict):
-                problems.add(getattr(section, "pos", None), "parameters", "expected a mapping of name: default")
+                problems.add(where, "parameters", "expected a mapping of name: default")
                 continue
             for name, decl in section.items():
                 if isinstance(decl, LocatedDict):
@@ -465,8 +475,11 @@ class Loader:
                 out[name] = (node, section.where_value(name))
         return out
 
-    def _expect(self, doc, problems):
+    def _expect(self, doc, problems, record, parameters):
         expect = doc.get("expect")
+        # What a check may name in this mission's mappings: its recorded poses, keys, parameters.
+        self._check_labels = {"poses": list(record["poses"]), "keys": list(record["keys"]),
+                              "parameters": list(parameters)}
         if expect is None:
             return None
         if not isinstance(expect, LocatedDict):
@@ -508,25 +521,71 @@ class Loader:
                                            or expect["max_collisions"] < 0):
             problems.add(expect.where_value("max_collisions"), f"{where}.max_collisions", "must be a whole number >= 0")
         if "checks" in expect:
-            from .expect import parse_check
             checks = expect["checks"]
             if not isinstance(checks, list):
                 problems.add(expect.where_value("checks"), f"{where}.checks", "expected a list of expressions")
             else:
                 for i, check in enumerate(checks):
-                    err = parse_check(check)
-                    if err:
-                        problems.add(checks.where(i), f"{where}.checks[{i}]", err)
+                    self._check(checks, i, f"{where}.checks[{i}]", problems)
+
+    def _check(self, checks, i: int, where: str, problems) -> None:
+        """Compile checks[i] against the summary's schema; an error points at its column."""
+        from .checklang import CheckError, compile_check
+        try:
+            compile_check(checks[i], getattr(self, "_check_labels", None))
+        except CheckError as e:
+            problems.add(_within(checks, i, e.col), where, e.message)
+
 
     def _record(self, doc, problems):
-        record = doc.get("record") or {}
-        if not isinstance(record, dict):
+        """record: {poses: {label: key}, keys: [key]}, each key a blackboard key (text); where
+        each pose's key is written in the file goes to `_record_pos` (for the blackboard check)."""
+        self._record_pos = {}
+        record = doc.get("record")
+        if record is None:
+            return {"poses": {}, "keys": []}
+        if not isinstance(record, LocatedDict):
             problems.add(doc.where_value("record"), "record", "expected {poses: {label: /key}, keys: [/key]}")
             return {"poses": {}, "keys": []}
         for key in record:
             if key not in RECORD_KEYS:
                 problems.add(record.where(key), "record", f"unknown key '{key}'{_suggest(key, RECORD_KEYS)}")
-        return {"poses": dict(_plain(record.get("poses") or {})), "keys": list(_plain(record.get("keys") or []))}
+        return {"poses": self._record_poses(record, problems), "keys": self._record_keys(record, problems)}
+
+    def _record_poses(self, record, problems) -> dict:
+        poses = record.get("poses")
+        if poses is None:
+            return {}
+        if not isinstance(poses, LocatedDict):
+            problems.add(record.where_value("poses"), "record.poses", "expected a mapping of label: /key, "
+                                                                      "e.g. {fused: /pose}")
+            return {}
+        out = {}
+        for label, key in poses.items():
+            if not isinstance(key, str) or not key:           # (no value: point at its label)
+                problems.add(poses.where(label) if key is None else poses.where_value(label), f"record.poses.{label}",
+                             f"expected a blackboard key such as /pose, got {_type_name(key)}")
+                continue
+            out[str(label)] = key
+            self._record_pos[str(label)] = poses.where_value(label)
+        return out
+
+    @staticmethod
+    def _record_keys(record, problems) -> list:
+        keys = record.get("keys")
+        if keys is None:
+            return []
+        if not isinstance(keys, LocatedList):
+            problems.add(record.where_value("keys"), "record.keys", "expected a list of blackboard keys, e.g. [/crates]")
+            return []
+        out = []
+        for i, key in enumerate(keys):
+            if not isinstance(key, str) or not key:
+                problems.add(keys.where(i), f"record.keys[{i}]", f"expected a blackboard key such as /crates, "
+                                                                 f"got {_type_name(key)}")
+            else:
+                out.append(key)
+        return out
 
     # --- nodes -----------------------------------------------------------------------------
     def _node(self, raw, pos, parent_path, problems, parameters, subtrees, plugins, stack) -> NodeDesc | None:
@@ -763,7 +822,8 @@ class Loader:
                                                   f"{_suggest(key, written)}")
         for label, key in record["poses"].items():
             if key not in written:
-                problems.add(None, f"record.poses.{label}", f"blackboard key {key} is never written{_suggest(key, written)}")
+                problems.add(self._record_pos.get(label), f"record.poses.{label}",
+                             f"blackboard key {key} is never written{_suggest(key, written)}")
 
 
 def _rename(node: NodeDesc, old: str, new: str) -> None:

@@ -92,3 +92,11 @@ def test_the_places_table_in_sim2d_md_is_the_worlds_places():
     for spec, own in (("maze:seed=1", "far"), ("crates:seed=1", "stack")):
         assert set(describe_world(spec)["places"]) == {own, "home", "start"}
         assert set(re.findall(r"`(\w+)`", rows[spec.split(":")[0] + ":..."])) >= {own, "home", "start"}
+
+
+def test_every_summary_field_a_check_may_name_is_in_the_docs():
+    from behaviors.summary_schema import SUMMARY
+    text = (ROOT / "docs" / "missions.md").read_text()
+    section = text[text.index("## Checks: the language of `expect.checks`"):text.index("## Collisions")]
+    table = section[section.index("| field | type | what |"):]
+    assert [f for f in SUMMARY if f"`{f}`" not in table] == []

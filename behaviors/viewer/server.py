@@ -34,6 +34,7 @@ import asyncio
 import errno
 import ipaddress
 import json
+import logging
 import socket
 import threading
 import time
@@ -45,6 +46,8 @@ from aiohttp import WSMsgType, web
 from .errors import ViewerError
 
 STATIC = Path(__file__).parent / "static"
+#: The files the page loads from /static/ (nothing else there is served).
+STATIC_FILES = frozenset(p.name for p in STATIC.iterdir() if p.is_file())
 #: Bytes a WebSocket may have queued before the server waits for the client (and so skips frames).
 WS_WRITER_LIMIT = 64 * 1024
 COMMANDS = ("pause", "resume", "step", "estop")
@@ -52,6 +55,22 @@ COMMANDS = ("pause", "resume", "step", "estop")
 ACK_WINDOW = 2
 #: A client that polls /api/frame counts as watching for this long after each poll [s].
 POLL_GRACE_S = 2.0
+
+
+class _ClientErrorsQuiet(logging.Filter):
+    """Drop aiohttp's report of a request it could not parse (a scanner, a page's junk): the
+    client was answered 400 and the operator can do nothing about it, so no traceback on the
+    terminal; the server's own errors (a 500) are still logged, with theirs."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        from aiohttp.http_exceptions import HttpProcessingError
+        exc = record.exc_info[1] if record.exc_info else None
+        return not (isinstance(exc, HttpProcessingError) and 400 <= (exc.code or 400) < 500)
+
+
+#: The logger of the viewer's HTTP server (aiohttp's `logger`), client errors filtered out.
+SERVER_LOG = logging.getLogger("behaviors.viewer.http")
+SERVER_LOG.addFilter(_ClientErrorsQuiet())
 
 
 def is_loopback(host: str) -> bool:
@@ -62,6 +81,31 @@ def is_loopback(host: str) -> bool:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
+
+
+def _cancel_pending(loop: asyncio.AbstractEventLoop) -> None:
+    """Cancel and await what still runs on `loop` (a request handler whose client never finished
+    its request): destroyed pending, each would print "Task was destroyed but it is pending!"."""
+    pending = [t for t in asyncio.all_tasks(loop) if not t.done()]
+    for task in pending:
+        task.cancel()
+    if pending:
+        loop.run_until_complete(asyncio.gather(*pending, return_exceptions=True))
+
+
+def _said(text: str, limit: int = 80) -> str:
+    """What a client sent, fit to be echoed in an answer: at most `limit` characters, bytes that
+    were not UTF-8 (decoded as surrogates) as backslash escapes (encoding them raised, a 500)."""
+    return text[:limit].encode("utf-8", "backslashreplace").decode("utf-8")
+
+
+def _hostname(host_header: str) -> str:
+    """The name in a Host header ("localhost" of "localhost:8765"); "" for one that does not
+    parse ("[::1" with no closing bracket)."""
+    try:
+        return urlparse(f"//{host_header}").hostname or ""
+    except ValueError:
+        return ""
 
 
 class ViewerServer:
@@ -180,7 +224,8 @@ class ViewerServer:
     def _serve(self, ready: threading.Event, failure: list) -> None:
         loop = asyncio.new_event_loop()
         asyncio.set_event_loop(loop)
-        runner = web.AppRunner(self._app(), access_log=None, handle_signals=False, shutdown_timeout=1.0)
+        runner = web.AppRunner(self._app(), access_log=None, handle_signals=False, shutdown_timeout=1.0,
+                               logger=SERVER_LOG)
         try:
             loop.run_until_complete(runner.setup())
             site = web.TCPSite(runner, self.host, self.port)
@@ -201,6 +246,7 @@ class ViewerServer:
             loop.run_until_complete(self._stopped.wait())
             loop.run_until_complete(runner.cleanup())
         finally:
+            _cancel_pending(loop)
             loop.close()
 
     async def _shutdown(self, drain_s: float) -> None:
@@ -245,7 +291,7 @@ class ViewerServer:
 
     def host_allowed(self, host_header: str) -> bool:
         """Whether a request's Host names this server (see the module docstring)."""
-        name = (urlparse(f"//{host_header}").hostname or "").rstrip(".").lower()
+        name = _hostname(host_header).rstrip(".").lower()
         if not name:
             return False
         if is_loopback(name) or name == self.host.lower():
@@ -262,7 +308,7 @@ class ViewerServer:
         @web.middleware
         async def this_host_only(request, handler):
             if not self.host_allowed(request.host):
-                raise web.HTTPMisdirectedRequest(text=f"this viewer serves {self.url}, not {request.host}")
+                raise web.HTTPMisdirectedRequest(text=f"this viewer serves {self.url}, not {_said(request.host)}")
             return await handler(request)
 
         app = web.Application(middlewares=[this_host_only])
@@ -275,7 +321,7 @@ class ViewerServer:
             web.get("/api/node", self._node),
             web.get("/api/map", self._map),
             web.get("/api/camera", self._camera),
-            web.static("/static", STATIC),
+            web.get("/static/{name}", self._static),
         ])
         return app
 
@@ -284,16 +330,26 @@ class ViewerServer:
         addressed to a loopback name (a DNS-rebinding page elsewhere names its own host)."""
         origin = request.headers.get("Origin")
         if origin is not None:
-            o = urlparse(origin)
+            try:
+                o = urlparse(origin)
+            except ValueError:                    # "http://[::1" : no origin of ours
+                return False
             if o.scheme != "http" or o.netloc.lower() != request.host.lower():
                 return False
         if is_loopback(self.host):
-            name = urlparse(f"//{request.host}").hostname or ""
-            return is_loopback(name)
+            return is_loopback(_hostname(request.host))
         return True
 
     async def _index(self, request):
         return web.FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-cache"})
+
+    async def _static(self, request):
+        """One of the page's own files, by name; 404 for any other (aiohttp's static route
+        answered 500 to a name longer than the file system takes)."""
+        name = request.match_info["name"]
+        if name not in STATIC_FILES:
+            raise web.HTTPNotFound(text=f"no /static/{_said(name)}")
+        return web.FileResponse(STATIC / name, headers={"Cache-Control": "no-cache"})
 
     async def _info(self, request):
         if self.source is None:
@@ -325,7 +381,7 @@ class ViewerServer:
         if file is not None and src is not None and hasattr(src, "map_png"):
             data = src.map_png(file)
             if data is None:
-                raise web.HTTPNotFound(text=f"no map {file}")
+                raise web.HTTPNotFound(text=f"no map {_said(file)}")
             return web.Response(body=data, content_type="image/png", headers={"Cache-Control": "max-age=3600"})
         if self.map_png is None:
             raise web.HTTPNotFound(text="no map yet")
@@ -339,7 +395,7 @@ class ViewerServer:
     async def _command(self, cmd: str) -> dict:
         control = getattr(self.source, "control", None)
         if cmd not in COMMANDS:
-            raise web.HTTPBadRequest(text=f"unknown command {cmd!r}; commands: {', '.join(COMMANDS)}")
+            raise web.HTTPBadRequest(text=f"unknown command {_said(cmd)!r}; commands: {', '.join(COMMANDS)}")
         if control is None:
             raise web.HTTPConflict(text="no live run to control (this is a replay)")
         # e-stop calls robot.stop(), which may wait for a tick in progress: not on the loop.
@@ -355,7 +411,10 @@ class ViewerServer:
         if not self._trusted(request):
             raise web.HTTPForbidden(text="connections from another origin are refused")
         ws = web.WebSocketResponse(heartbeat=20.0, compress=False, writer_limit=WS_WRITER_LIMIT)
-        await ws.prepare(request)
+        try:
+            await ws.prepare(request)
+        except ValueError:                  # aiohttp's handshake b64decode()s a key that is not ASCII
+            raise web.HTTPBadRequest(text="not a WebSocket handshake (Sec-WebSocket-Key)") from None
         client = _Client(ws, window=ACK_WINDOW if request.query.get("ack") == "1" else None)
         src = self.source
         if src is not None:
