@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from plugins.mapping import OccupancyGrid
-from plugins.planning import Planner, path_is_valid, warm_up
+from botlab.plugins.mapping import OccupancyGrid
+from botlab.plugins.planning import Planner, path_is_valid, warm_up
 
 __all__ = ["COURSE_TESTS", "read_poses_file", "run_astar_test", "format_astar_test"]
 

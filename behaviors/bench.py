@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-import hal
+from botlab import hal
 
 from .scripted_drive import scripted_drive
 from .targets import Target, judge, report, resolve, verdict
@@ -63,8 +63,8 @@ def _rtf(world: str, duration: float, camera_rate: float, seed: int = 1) -> dict
 def _lidar_peer(world: str, revolutions: int = 50) -> dict:
     """Time one revolution's ray cast: our vectorized kernel vs pymunk queries ray by ray."""
     import pymunk
-    import sim2d
-    from sim2d.raycast import cast_rays, first_hits_numpy
+    from botlab import sim2d
+    from botlab.sim2d.raycast import cast_rays, first_hits_numpy
 
     w = sim2d.load_world(world)
     rng = np.random.default_rng(0)
@@ -100,7 +100,7 @@ def _lidar_peer(world: str, revolutions: int = 50) -> dict:
 
 def _warm_up() -> float:
     """Load the compiled ray-cast kernel (numba's on-disk cache) before timing; returns seconds."""
-    from sim2d.raycast import first_hits
+    from botlab.sim2d.raycast import first_hits
     t0 = time.perf_counter()
     first_hits(np.zeros((1, 2)), np.zeros(1), np.array([[1.0, -1.0, 1.0, 1.0]]))
     return time.perf_counter() - t0
@@ -185,8 +185,8 @@ def bench_slam(targets: dict | None = None, counts=(100, 500, 1000, 10000, 20000
                n_scans: int = 3000) -> tuple[dict, str]:
     """Particle-filter update times beside report Table IV, and the mapper's scans per second.
     `counts` must include 20 000 (the target's particle count)."""
-    from plugins.localization import benchmark_filter, format_benchmark
-    from plugins.mapping import benchmark_mapper
+    from botlab.plugins.localization import benchmark_filter, format_benchmark
+    from botlab.plugins.mapping import benchmark_mapper
     wanted = resolve(SLAM_TARGETS, targets)
     rows = benchmark_filter(counts=counts, beams=300, stride=1, repeats=repeats)
     mapper = benchmark_mapper(n_scans=n_scans)
@@ -239,7 +239,7 @@ def _frontier_grids() -> tuple:
 
 def bench_frontiers(repeats: int = 15) -> dict:
     """Median wall time [ms] of `find_frontiers` on the course grid (figures only: no target)."""
-    from plugins.exploration import find_frontiers
+    from botlab.plugins.exploration import find_frontiers
     maze, full = _frontier_grids()
     cases = {"maze_3x3_known_ms": lambda: find_frontiers(maze, (-10.0, -10.0), 0.025, clearance=0.1,
                                                          robot_xy=(1.5, 1.5)),
@@ -274,7 +274,7 @@ def bench_planning(data: str | None, targets: dict | None = None, frontier_repea
     `frontier_repeats` times. `options` go to `benchmark_planning` (size, densities, problems,
     repeats, ...)."""
     from pathlib import Path
-    from plugins.planning.bench import benchmark_planning, format_planning_benchmark
+    from botlab.plugins.planning.bench import benchmark_planning, format_planning_benchmark
     from .astar_test import run_astar_test
     wanted = resolve(PLANNING_TARGETS, targets)
     folder = Path(data) if data else default_astar_folder()

@@ -40,7 +40,7 @@ TARGETS = (
 
 def _botlab() -> list[str]:
     script = Path(sys.executable).with_name("botlab")
-    return [str(script)] if script.exists() else [sys.executable, "-m", "behaviors.cli"]
+    return [str(script)] if script.exists() else [sys.executable, "-m", "botlab.behaviors.cli"]
 
 
 def run_emulated(folder: Path, seed: int = 1, timeout_s: float = 90.0) -> tuple[dict, list[dict]]:

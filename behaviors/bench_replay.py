@@ -73,7 +73,7 @@ def bench_replay(folder: str | Path | None = None, targets: dict | None = None) 
 def _rays(log: Path, channel: str | None) -> int | None:
     if channel is None:
         return None
-    from hal.lcm import LogReader
+    from botlab.hal.lcm import LogReader
     counts = [len(m.value.get("ranges", ())) for m in LogReader(log).messages([channel])]
     return int(sorted(counts)[len(counts) // 2]) if counts else None
 

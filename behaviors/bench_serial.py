@@ -31,7 +31,7 @@ import statistics
 import threading
 import time
 
-from hal.profiles import MBOT_CLASSIC
+from botlab.hal.profiles import MBOT_CLASSIC
 
 from .targets import Target, judge, report, resolve, verdict
 
@@ -50,7 +50,7 @@ class _Host:
 
     def __init__(self, port: str):
         import serial
-        from hal.mbot.protocol import StreamDecoder
+        from botlab.hal.mbot.protocol import StreamDecoder
         self.serial = serial.Serial(port, 115200, timeout=0.02, write_timeout=0.5)
         self.decoder = StreamDecoder()
         self.raw = bytearray()
@@ -68,7 +68,7 @@ class _Host:
         return self
 
     def send(self, msg) -> float:
-        from hal.mbot.protocol import encode_for_pico
+        from botlab.hal.mbot.protocol import encode_for_pico
         packet = encode_for_pico(msg)
         with self.write_lock:
             t = time.monotonic()
@@ -94,7 +94,7 @@ class _Host:
                 self.cond.notify_all()
 
     def _sync(self):
-        from hal.mbot.topics import Timesync
+        from botlab.hal.mbot.topics import Timesync
         while True:
             self.send(Timesync(int(time.time() * 1e6)))
             if self.stop.wait(0.2):
@@ -117,7 +117,7 @@ class _Host:
                 self.cond.wait(left)
 
     def close(self):
-        from hal.mbot.topics import BodyVelocityCommand
+        from botlab.hal.mbot.topics import BodyVelocityCommand
         try:
             self.send(BodyVelocityCommand())
         except Exception:
@@ -140,7 +140,7 @@ def _stats(values: list[float]) -> dict:
 def measure_decoding(raw: bytes, target_bytes: int = 2_000_000) -> dict:
     """Frames per CPU second of StreamDecoder on `raw` repeated to about `target_bytes`, in 64 B
     and 4 KiB chunks (`cpu_s` is this thread's CPU time, `wall_s` the wall time beside it)."""
-    from hal.mbot.protocol import StreamDecoder
+    from botlab.hal.mbot.protocol import StreamDecoder
     if not raw:
         return {}
     repeats = max(1, target_bytes // len(raw))
@@ -166,11 +166,11 @@ def measure_decoding(raw: bytes, target_bytes: int = 2_000_000) -> dict:
 
 def run_bench_serial(port: str | None = None, samples: int = 20, seed: int = 0, targets: dict | None = None) -> dict:
     """Latencies, decoding and the live rates over `port` (default: an emulator); the judged targets."""
-    from hal.mbot.topics import BodyVelocityCommand, Encoders, MotorPwm, MotorVelocity
+    from botlab.hal.mbot.topics import BodyVelocityCommand, Encoders, MotorPwm, MotorVelocity
     wanted = resolve(TARGETS, targets)
     emulator = None
     if port is None:
-        from hal.emulator.pico import PicoEmulator
+        from botlab.hal.emulator.pico import PicoEmulator
         emulator = PicoEmulator(world="empty", seed=seed).start()
         port = emulator.port
     rng = random.Random(seed)

@@ -53,8 +53,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-import hal
-from plugins.vision import CameraExtrinsics, TagDetector, TagPoseEstimator, TagSizes
+from botlab import hal
+from botlab.plugins.vision import CameraExtrinsics, TagDetector, TagPoseEstimator, TagSizes
 
 from .targets import Target, judge, resolve, verdict
 

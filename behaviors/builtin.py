@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import math
 
-from hal.messages import RobotInfo
-from plugins.control import Gyrodometry, WheelOdometry
+from botlab.hal.messages import RobotInfo
+from botlab.plugins.control import Gyrodometry, WheelOdometry
 
 from .nodes import basic, control_flow, explore, forklift, motion, slam, vision
 from .registry import REQUIRED, ROBOT_CLEARANCE, NodeSpec, Param, PluginSpec, Registry
@@ -69,8 +69,8 @@ def make_slam(mode: str = "full", map: str | None = None, particles: int = 1000,
               k2: float = 0.025, beam_stride: int = 1, hit_odds: int = 3, miss_odds: int = 2,
               max_range: float = 5.0, global_start: bool = False, sigma_hit: float = 0.075, *, rng):
     """The `mcl_slam` plugin: a plugins.slam.Slam, on the map file when one is given."""
-    from plugins.mapping import OccupancyGrid
-    from plugins.slam import Slam
+    from botlab.plugins.mapping import OccupancyGrid
+    from botlab.plugins.slam import Slam
     grid = OccupancyGrid.load(map) if map else None
     return Slam(mode, grid=grid, particles=particles, rng=rng, k1=k1, k2=k2, beam_stride=beam_stride,
                 sigma_hit=sigma_hit, hit_odds=hit_odds, miss_odds=miss_odds, map_range=max_range,

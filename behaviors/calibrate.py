@@ -16,8 +16,8 @@ from __future__ import annotations
 
 from dataclasses import asdict
 
-import hal
-from plugins.control import CalibrationProcedure
+from botlab import hal
+from botlab.plugins.control import CalibrationProcedure
 
 #: The calibration's eight numbers, in table order.
 PARAMS = ("slope_pos", "intercept_pos", "slope_neg", "intercept_neg")

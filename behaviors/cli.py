@@ -20,8 +20,8 @@ from pathlib import Path
 
 import yaml
 
-import hal
-import hal.profiles
+from botlab import hal
+import botlab.hal.profiles
 
 from .argtypes import (BotlabParser, int_at_least, non_negative_float, non_negative_int, port,
                        positive_float, positive_int, positive_int_list)
@@ -227,7 +227,7 @@ def cmd_run(args) -> int:
 
 def cmd_worlds(args) -> int:
     """The built-in worlds and the generated ones, with the places a mission may name."""
-    from hal.backends import sim as sim_backend
+    from botlab.hal.backends import sim as sim_backend
     worlds = []
     names = list(args.worlds) or sim_backend.builtin_worlds() + ["maze:seed=1", "crates:seed=1"]
     for name in names:
@@ -638,7 +638,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", type=positive_float, metavar="M", help="tag black square side [m] (needs --intrinsics)")
     p.add_argument("--draw", metavar="OUT.png", help="write the image with the tags drawn")
     p.add_argument("--json", action="store_true")
-    p.set_defaults(func=lambda a: __import__("behaviors.detect_cli", fromlist=["cmd_detect"]).cmd_detect(a))
+    p.set_defaults(func=lambda a: __import__("botlab.behaviors.detect_cli", fromlist=["cmd_detect"]).cmd_detect(a))
 
     p = sub.add_parser("calibrate-camera", help="camera intrinsics and distortion from checkerboard photos")
     p.add_argument("images", nargs="+", metavar="IMAGE")
@@ -646,7 +646,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--square", required=True, type=positive_float, metavar="M", help="side of one square [m]")
     p.add_argument("--out", default="camera.yaml", help="calibration file to write (.yaml or .json)")
     p.add_argument("--json", action="store_true")
-    p.set_defaults(func=lambda a: __import__("behaviors.detect_cli", fromlist=["x"]).cmd_calibrate_camera(a))
+    p.set_defaults(func=lambda a: __import__("botlab.behaviors.detect_cli", fromlist=["x"]).cmd_calibrate_camera(a))
 
     p = sub.add_parser("calibrate", help="measure the wheel duty/speed lines by driving (report Table II)")
     p.add_argument("--backend", default="sim", choices=hal.backend_names())
@@ -693,9 +693,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("emulate", help="an emulated MBot (Pico firmware + RPLidar on pseudo-terminals) for --backend mbot; "
                                        "prints 'pico=PATH lidar=PATH' first")
-    from hal.emulator.program import add_arguments as add_emulate_arguments
+    from botlab.hal.emulator.program import add_arguments as add_emulate_arguments
     add_emulate_arguments(p)
-    p.set_defaults(func=lambda a: __import__("hal.emulator.program", fromlist=["run"]).run(a))
+    p.set_defaults(func=lambda a: __import__("botlab.hal.emulator.program", fromlist=["run"]).run(a))
 
     from .doctor import add_parser as add_doctor_parser
     add_doctor_parser(sub)
@@ -704,7 +704,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (what `botlab run` writes)")
     p.add_argument("--port", type=port, default=8765, help="port (default 8765; 0: any free port)")
     p.add_argument("--host", default="127.0.0.1", help="address (default 127.0.0.1, this machine only)")
-    p.set_defaults(func=lambda a: __import__("behaviors.viewer.commands", fromlist=["cmd_view"]).cmd_view(a))
+    p.set_defaults(func=lambda a: __import__("botlab.behaviors.viewer.commands", fromlist=["cmd_view"]).cmd_view(a))
 
     from .compete.commands import add_parsers as add_compete_parsers   # compete, report
     add_compete_parsers(sub)
@@ -735,7 +735,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    # `python -m behaviors.cli`: run the importable module's main, so that the modules which
+    # `python -m botlab.behaviors.cli`: run the importable module's main, so that the modules which
     # import `behaviors.cli` (UsageError, emit) and this one share one set of classes.
-    from behaviors.cli import main as _main
+    from botlab.behaviors.cli import main as _main
     sys.exit(_main())

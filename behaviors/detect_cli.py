@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from plugins.vision import IntrinsicsError, TagDetector, TagPoseEstimator, TagSizes, load_intrinsics
+from botlab.plugins.vision import IntrinsicsError, TagDetector, TagPoseEstimator, TagSizes, load_intrinsics
 
 
 def draw_detections(image: np.ndarray, detections, poses=None, K=None, dist=None) -> np.ndarray:
@@ -107,7 +107,7 @@ def cmd_calibrate_camera(args) -> int:
     """`botlab calibrate-camera IMAGE... --board COLSxROWS --square M --out FILE [--json]`:
     camera intrinsics and distortion from checkerboard photos (inner corners COLS x ROWS, squares
     M metres), written as the calibration file `--intrinsics` and the mbot backend read."""
-    from plugins.vision.calibrate import calibrate_camera, save_intrinsics
+    from botlab.plugins.vision.calibrate import calibrate_camera, save_intrinsics
 
     def err(msg):
         print(f"botlab calibrate-camera: {msg}", file=sys.stderr)

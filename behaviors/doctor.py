@@ -157,7 +157,7 @@ def run_options(args, mission, backend: str, out: Path) -> dict:
             raise UsageError(f"{', '.join(used)} {'is' if len(used) == 1 else 'are'} for --backend mbot; "
                              f"this run uses the {backend} backend")
         return {}
-    from hal.backends.mbot import find_lidar_port
+    from botlab.hal.backends.mbot import find_lidar_port
     robot = {k: v for k, v in mission.robot.items() if k != "backend"}
     needs = mission_requirements(mission)
     opts: dict = {"log": str(out / "mbot.lcm")}
@@ -170,7 +170,7 @@ def run_options(args, mission, backend: str, out: Path) -> dict:
     if camera is not None:
         opts["camera"] = camera
     if args.intrinsics:
-        from plugins.vision import IntrinsicsError, load_intrinsics
+        from botlab.plugins.vision import IntrinsicsError, load_intrinsics
         try:
             intr = load_intrinsics(args.intrinsics)
         except (IntrinsicsError, OSError) as e:
@@ -190,7 +190,7 @@ def run_options(args, mission, backend: str, out: Path) -> dict:
         has_lidar, why = choice.path is not None, "; ".join(choice.notes)
     has_camera, camera_why = camera is not None, None
     if camera == "auto":
-        from hal.backends.mbot import find_camera
+        from botlab.hal.backends.mbot import find_camera
         found = find_camera()
         has_camera, camera_why = found.path is not None, "; ".join(found.notes)
     available = {"lidar": has_lidar, "lidar_why": why, "camera": has_camera, "camera_why": camera_why,
@@ -238,7 +238,7 @@ def _port(port: str | None, find) -> tuple[str | None, str, tuple]:
 
 
 def check_pico_port(port: str | None) -> tuple[Check, str | None]:
-    from hal.backends.mbot import find_pico_port
+    from botlab.hal.backends.mbot import find_pico_port
     path, how, notes = _port(port, find_pico_port)
     if path is None:
         return Check("pico_port", "fail", "no MBot found: " + "; ".join(notes)), None
@@ -257,8 +257,8 @@ def check_pico_port(port: str | None) -> tuple[Check, str | None]:
 
 def check_firmware(port: str, duration: float, connect_timeout: float = 1.0) -> tuple[list[Check], dict]:
     """Connect (no motion), measure the tick rate, read the battery."""
-    import hal
-    from hal.backends.mbot import MbotRobot
+    from botlab import hal
+    from botlab.hal.backends.mbot import MbotRobot
     robot = MbotRobot(port=port, lidar_port=False, log=None, reset_odometry=False, connect_timeout=connect_timeout)
     try:
         robot.connect()
@@ -317,8 +317,8 @@ def check_firmware(port: str, duration: float, connect_timeout: float = 1.0) -> 
 
 
 def check_lidar(port: str | None, scan_seconds: float = 1.0) -> tuple[Check, bool]:
-    from hal.backends.mbot import find_lidar_port
-    from hal.mbot.rplidar import Rplidar, RplidarError, RplidarHealthError
+    from botlab.hal.backends.mbot import find_lidar_port
+    from botlab.hal.mbot.rplidar import Rplidar, RplidarError, RplidarHealthError
     if port == "none":
         return Check("lidar", "skip", "--lidar-port none"), False
     path, how, notes = _port(port, find_lidar_port)
@@ -361,8 +361,8 @@ def check_lidar(port: str | None, scan_seconds: float = 1.0) -> tuple[Check, boo
 
 
 def check_camera(source, intrinsics: str | None, seconds: float = 1.0) -> tuple[Check, bool]:
-    from hal.backends.mbot import find_camera
-    from hal.mbot.camera import Camera, CameraError
+    from botlab.hal.backends.mbot import find_camera
+    from botlab.hal.mbot.camera import Camera, CameraError
     if source in (None, "auto"):
         choice = find_camera()
         if choice.path is None:
@@ -385,7 +385,7 @@ def check_camera(source, intrinsics: str | None, seconds: float = 1.0) -> tuple[
     data.update(width=w, height=h, fps=round(fps, 2))
     detail, status = f"{source}: {w}x{h} at {fps:.1f} frames/s", "ok"
     if intrinsics:
-        from plugins.vision import IntrinsicsError, load_intrinsics
+        from botlab.plugins.vision import IntrinsicsError, load_intrinsics
         try:
             intr = load_intrinsics(intrinsics)
         except (IntrinsicsError, OSError) as e:
@@ -402,10 +402,10 @@ def check_forklift(robot_options: dict) -> tuple[Check, bool]:
     spec = robot_options.get("servos")
     if not spec:
         return Check("forklift", "skip", "no servos configured (robot.servos)"), False
-    import hal
-    from hal.backends.mbot import make_servo_bus
-    from hal.forklift import ForkliftConfig
-    from hal.mbot.servos import ForkliftServos, ServoError
+    from botlab import hal
+    from botlab.hal.backends.mbot import make_servo_bus
+    from botlab.hal.forklift import ForkliftConfig
+    from botlab.hal.mbot.servos import ForkliftServos, ServoError
     try:
         bus = make_servo_bus(spec)
         cfg = robot_options.get("forklift_config")
@@ -447,7 +447,7 @@ def diagnose(backend: str = "mbot", port: str | None = None, lidar_port: str | N
         robot_options.update(given.get("robot") or {})
     checks: list[Check] = []
     if backend == "sim":
-        import sim2d
+        from botlab import sim2d
         world = robot_options.get("world", "drive_maze")
         try:
             w = sim2d.load_world(world)

@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import hal
+from botlab import hal
 
 from .nodes.base import NodeBuild
 from .registry import PARAM_TYPES, Param, Registry, RobotDefault
@@ -230,7 +230,7 @@ def _world_places(robot: dict) -> tuple[str, set[str]] | None:
     if not isinstance(world, str):
         return None
     try:
-        from hal.backends import sim as sim_backend
+        from botlab.hal.backends import sim as sim_backend
         w = sim_backend.describe_world(world)
     except Exception:          # noqa: BLE001 - a world that does not load is the run's to report
         return None

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hal.messages import scan_to_world
+from botlab.hal.messages import scan_to_world
 
 #: Node types whose `path_started` waypoints are not places to visit (a turn's is where it stands).
 NOT_WAYPOINTS = {"turn"}

@@ -58,7 +58,7 @@ class RobotDefault:
 
 
 def _robot_clearance() -> RobotDefault:
-    from hal.profiles import MBOT_CLASSIC
+    from botlab.hal.profiles import MBOT_CLASSIC
     fp = MBOT_CLASSIC.footprint
     return RobotDefault("clearance", f"the robot's radius + its clearance margin ({fp.body_radius:g} + "
                                      f"{fp.clearance_margin:g} = {fp.clearance:g} m on the MBot Classic)")

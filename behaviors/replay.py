@@ -26,10 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
-import hal
-from plugins.evaluation import absolute_trajectory_error
-from plugins.mapping import OccupancyGrid
-from plugins.slam import Slam, compose, relative
+from botlab import hal
+from botlab.plugins.evaluation import absolute_trajectory_error
+from botlab.plugins.mapping import OccupancyGrid
+from botlab.plugins.slam import Slam, compose, relative
 
 from .plots import trajectory_plot
 

@@ -39,7 +39,7 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
-import hal
+from botlab import hal
 
 from .collisions import describe_stuck, with_leaves
 from .expect import has_ground_truth, judge, truth_needs
@@ -212,7 +212,7 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
             raise RunError(str(e)) from None
         has_truth = has_ground_truth(backend)
         if record:
-            from hal.recorder import RunRecorder
+            from botlab.hal.recorder import RunRecorder
             recorder = RunRecorder(out / "run.lcm")
         versions: dict = {}
         stamped = 0
@@ -367,7 +367,7 @@ def _trajectory_outputs(summary: dict, trajectory: list, out: Path) -> None:
     if not trajectory:
         return
     import numpy as np
-    from plugins.evaluation import absolute_trajectory_error
+    from botlab.plugins.evaluation import absolute_trajectory_error
     arr = np.array(trajectory)
     np.savetxt(out / "trajectory.csv", arr, delimiter=",", fmt="%.6f",
                header="t_s,est_x_m,est_y_m,est_theta_rad,true_x_m,true_y_m,true_theta_rad", comments="")
@@ -394,7 +394,7 @@ def _map_outputs(summary: dict, grid, robot, out: Path) -> None:
     summary["map"] = {"file": str(out / "map.map"), "picture": str(out / "map.png"),
                       "shape": list(grid.cells.shape), "resolution": grid.resolution, "origin": list(grid.origin)}
     if hasattr(robot.inner, "true_occupancy"):
-        from plugins.evaluation import map_accuracy
+        from botlab.plugins.evaluation import map_accuracy
         truth = robot.true_occupancy(grid.cells.shape, grid.origin, grid.resolution)
         summary["map_accuracy"] = map_accuracy(grid.cells, truth, tolerance_cells=1)
         summary["coverage"] = _coverage(grid, truth, robot.places().get("start"))
@@ -404,7 +404,7 @@ def _tallest_stack(crates: list[dict], place) -> dict:
     """The tallest stack of crates (grouped by sim2d.scoring.stacks_of): ids bottom first,
     height (crates), where its base stands and how far that is from the `stack` place [m] (None
     without one); ties go to the one nearest the place."""
-    from sim2d.scoring import stacks_of
+    from botlab.sim2d.scoring import stacks_of
     by_id = {c["id"]: c for c in crates}
     stacks = []
     for base, ids in stacks_of(crates).items():

@@ -16,7 +16,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 
-from plugins.control import WaypointController, WaypointParams
+from botlab.plugins.control import WaypointController, WaypointParams
 
 from .collisions import describe_stuck, first_collision, with_leaves
 

@@ -1,6 +1,6 @@
 """hal: the robot contract (messages, `Robot`, the safety wrapper) and its backends.
 
-    import hal
+    from botlab import hal
     with hal.connect("sim", world="drive_maze", seed=1) as robot:
         robot.drive(0.2, 0.0)
         robot.step()
@@ -23,9 +23,9 @@ from .safety import SafetyWrapper
 
 #: Backend name -> "module:Class", imported on first use.
 BACKENDS = {
-    "sim": "hal.backends.sim:SimRobot",
-    "replay": "hal.backends.replay:ReplayRobot",
-    "mbot": "hal.backends.mbot:MbotRobot",
+    "sim": "botlab.hal.backends.sim:SimRobot",
+    "replay": "botlab.hal.backends.replay:ReplayRobot",
+    "mbot": "botlab.hal.backends.mbot:MbotRobot",
 }
 
 

@@ -679,7 +679,7 @@ class CameraRenderer:
 # --- benchmark -------------------------------------------------------------------------------
 def _bench_world() -> World:
     """A 4 m x 3 m arena with a few thick interior walls (~30 edges)."""
-    from sim2d.world import polygon_edges, thick_segment
+    from botlab.sim2d.world import polygon_edges, thick_segment
 
     outline = np.array([[-2.0, -1.5], [2.0, -1.5], [2.0, 1.5], [-2.0, 1.5]])
     polys = [outline]
@@ -713,7 +713,7 @@ def benchmark_render(n_frames: int = 200, seed: int | None = None) -> dict:
             "height": renderer.model.height}
 
 
-if __name__ == "__main__":  # python -m sim2d.camera
+if __name__ == "__main__":  # python -m botlab.sim2d.camera
     import json
 
     print(json.dumps(benchmark_render()))

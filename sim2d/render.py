@@ -1,6 +1,6 @@
 """Top-down pictures and videos of a world and a run (OpenCV; optional, never on a hot path).
 
-    from sim2d.render import render_run
+    from botlab.sim2d.render import render_run
     render_run(world, "run.png", true_path=truth, estimated_path=estimate, scan_points=pts,
                waypoints=[(1.0, 0.0), (1.0, 1.0), (1.0, 0.0)])
 

@@ -2,7 +2,7 @@
 
 Usable on its own, like a gym environment::
 
-    from sim2d import Simulator, load_world
+    from botlab.sim2d import Simulator, load_world
     sim = Simulator(load_world("drive_maze"), seed=1)
     sim.command_body_velocity(0.2, 0.0)
     for _ in range(250):

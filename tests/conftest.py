@@ -30,8 +30,8 @@ def accurate_run(tmp_path_factory) -> Path:
     """maze_explore for 10 s of sim time with a noise-free lidar and --video: full SLAM, an
     estimate within a few mm of the truth while the robot turns at up to 1.1 rad/s. Its
     topdown.png, run.avi, trajectory.png and replay are what the picture tests look at."""
-    from behaviors.mission import load_mission
-    from behaviors.runner import run_mission
+    from botlab.behaviors.mission import load_mission
+    from botlab.behaviors.runner import run_mission
     out = tmp_path_factory.mktemp("accurate") / "maze"
     run_mission(load_mission(ROOT / "missions" / "maze_explore.yaml"), out, timeout=10.0, view=False, video=True,
                 robot_options={"lidar": dict(EXACT_LIDAR)})

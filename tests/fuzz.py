@@ -77,7 +77,7 @@ def _seeds(kind: str) -> list[Path]:
 def _map_seed(folder: Path) -> Path:
     import numpy as np
 
-    from plugins.mapping import OccupancyGrid
+    from botlab.plugins.mapping import OccupancyGrid
     grid = OccupancyGrid(width=24, height=16, resolution=0.05, origin=(-0.6, -0.4))
     grid.cells[:] = np.arange(24 * 16).reshape(16, 24) % 200 - 100
     path = folder / "seed.map"
@@ -90,8 +90,8 @@ def _log_seed(folder: Path) -> Path:
 
     import numpy as np
 
-    from hal.lcm import LogWriter
-    from hal.messages import LidarScan, Pose2D
+    from botlab.hal.lcm import LogWriter
+    from botlab.hal.messages import LidarScan, Pose2D
     path = folder / "seed.log"
     t0 = 1_678_117_365_000_000
     with LogWriter(path) as w:
@@ -110,7 +110,7 @@ LOCATED = re.compile(r"^\S+:\d+(:\d+)?: ")
 
 
 def _check_mission(path: Path) -> str:
-    from behaviors.mission import MissionError, load_mission
+    from botlab.behaviors.mission import MissionError, load_mission
     try:
         load_mission(path)
         return "accepted"
@@ -122,8 +122,8 @@ def _check_mission(path: Path) -> str:
 
 
 def _check_world(path: Path) -> str:
-    import sim2d
-    from sim2d.errors import Sim2dError
+    from botlab import sim2d
+    from botlab.sim2d.errors import Sim2dError
     try:
         sim2d.load_world(str(path))
         return "accepted"
@@ -133,8 +133,8 @@ def _check_world(path: Path) -> str:
 
 
 def _check_map(path: Path) -> str:
-    from plugins.mapping import OccupancyGrid
-    from plugins.mapping.grid import MapFileError
+    from botlab.plugins.mapping import OccupancyGrid
+    from botlab.plugins.mapping.grid import MapFileError
     try:
         OccupancyGrid.load(path)
         return "accepted"
@@ -143,7 +143,7 @@ def _check_map(path: Path) -> str:
 
 
 def _check_log(path: Path) -> str:
-    from behaviors.replay import replay
+    from botlab.behaviors.replay import replay
     out = path.parent / (path.stem + "_out")
     s = replay(path, out, slam="full", particles=100, progress=False)
     return "rejected" if s.get("problems") else "accepted"
@@ -156,8 +156,8 @@ _SAMPLE_SUMMARY: dict = {}
 def _check_expect(path: Path) -> str:
     """A mission whose check was mutated: refused with file:line:col at load, or judged on a
     real summary (a pass or failure sentences, never an exception)."""
-    from behaviors.expect import evaluate
-    from behaviors.mission import MissionError, load_mission
+    from botlab.behaviors.expect import evaluate
+    from botlab.behaviors.mission import MissionError, load_mission
     try:
         mission = load_mission(path)
     except MissionError as e:
@@ -187,7 +187,7 @@ CHECK_TOKENS = ["__class__", "__self__", ".__globals__", "['__builtins__']", "ab
 def mutate_check(check: str, rng: random.Random) -> str:
     """One seeded mutation of a check's text: a name swapped for another field of the summary
     (well-formed, often ill-typed), tokens inserted, characters cut or swapped."""
-    from behaviors.summary_schema import SUMMARY
+    from botlab.behaviors.summary_schema import SUMMARY
     out = check
     if rng.random() < 0.3:
         names = re.findall(r"[a-z_]+", out)
@@ -214,8 +214,8 @@ def _expect_case(check: str) -> bytes:
 def _tiny_run(folder: Path) -> Path:
     """A real run folder (0.3 m in the empty world, a second of robot time): the summary mutated
     checks are judged on, and the recording the fuzzed viewer replays."""
-    from behaviors.mission import load_mission
-    from behaviors.runner import run_mission
+    from botlab.behaviors.mission import load_mission
+    from botlab.behaviors.runner import run_mission
     path = folder / "tiny.yaml"
     path.write_bytes(_expect_case("ticks > 1"))
     out = folder / "tiny_run"
@@ -388,9 +388,9 @@ def _viewer_verdict(server, outcome: str, status, claims: dict) -> str | None:
 
 def _viewer_servers(run_dir: Path):
     """A replay server over `run_dir` and a live one (a frame published, commands obeyed)."""
-    from behaviors.viewer.live import LiveSource, RunControl
-    from behaviors.viewer.replay import RunReplay
-    from behaviors.viewer.server import ViewerServer
+    from botlab.behaviors.viewer.live import LiveSource, RunControl
+    from botlab.behaviors.viewer.replay import RunReplay
+    from botlab.behaviors.viewer.server import ViewerServer
     replay = ViewerServer(port=0).start(RunReplay(run_dir))
     live = ViewerServer(port=0).start(LiveSource({"mode": "live", "mission": "fuzz"}, RunControl()))
     live.publish({"tick": 1, "t": 0.02})
@@ -514,9 +514,11 @@ def fuzz(missions: int = 50, worlds: int = 20, maps: int | None = None, logs: in
          progress: bool = False, checks: int = 50, requests: int = 100) -> dict:
     """Run the mutated cases; the figures of each kind and every failure (traceback, hang,
     unlocated rejection, memory over the limit; for the viewer, see `_viewer_verdict`)."""
-    import behaviors.mission  # noqa: F401 - loaded before forking, so each child starts warm
-    import behaviors.replay  # noqa: F401
-    import sim2d  # noqa: F401
+    from botlab import behaviors
+    import botlab.behaviors.mission  # noqa: F401 - loaded before forking, so each child starts warm
+    from botlab import behaviors
+    import botlab.behaviors.replay  # noqa: F401
+    from botlab import sim2d  # noqa: F401
     global _SAMPLE_SUMMARY
     rng = random.Random(seed)
     counts = {"mission": missions, "world": worlds, "map": worlds if maps is None else maps, "log": logs,

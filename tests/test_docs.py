@@ -72,7 +72,7 @@ def test_every_table_in_the_docs_renders(doc):
 def test_the_sim_options_the_docs_set_on_the_command_line_exist():
     # A mission's robot options are `--set robot.KEY`; the sim's groups one level down
     # (`robot.robot.slip`, `robot.lidar.dropout`): each such key the docs show is a real one.
-    from hal.backends.sim import GROUPS, option_keys
+    from botlab.hal.backends.sim import GROUPS, option_keys
     keys = {m for doc in DOCS for m in re.findall(r"--set '?robot\.([\w.]+)=", doc.read_text())}
     grouped = {k for k in keys if k.split(".")[0] in GROUPS}
     assert {"robot.slip", "lidar.dropout"} <= grouped               # docs/hal.md's, at least
@@ -81,7 +81,7 @@ def test_the_sim_options_the_docs_set_on_the_command_line_exist():
 
 def test_the_places_table_in_sim2d_md_is_the_worlds_places():
     # docs/sim2d.md lists each built-in world's places (and poses): the ones `botlab worlds` gives.
-    from hal.backends.sim import builtin_worlds, describe_world
+    from botlab.hal.backends.sim import builtin_worlds, describe_world
     text = (ROOT / "docs" / "sim2d.md").read_text()
     rows = {m[0]: m[1] for m in re.findall(r"^\| `([\w:.]+)` \| (.*?) \|", text, re.M)}
     for world in builtin_worlds():
@@ -95,7 +95,7 @@ def test_the_places_table_in_sim2d_md_is_the_worlds_places():
 
 
 def test_every_summary_field_a_check_may_name_is_in_the_docs():
-    from behaviors.summary_schema import SUMMARY
+    from botlab.behaviors.summary_schema import SUMMARY
     text = (ROOT / "docs" / "missions.md").read_text()
     section = text[text.index("## Checks: the language of `expect.checks`"):text.index("## Collisions")]
     table = section[section.index("| field | type | what |"):]

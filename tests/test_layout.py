@@ -16,7 +16,7 @@ def test_import_contracts_are_kept():
 
 
 def test_plugins_and_messages_import_without_simulator_or_serial():
-    code = ("import sys, hal.messages, plugins.control; "
+    code = ("import sys, botlab.hal.messages, botlab.plugins.control; "
             "bad = [m for m in ('pymunk', 'sim2d', 'serial', 'cv2') if m in sys.modules]; "
             "print(','.join(bad)); sys.exit(1 if bad else 0)")
     result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))      # run from a checkout
 
-from behaviors.emulated import load_truth, true_errors  # noqa: E402
+from botlab.behaviors.emulated import load_truth, true_errors  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -29,8 +29,8 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from behaviors.compete.table import read_results  # noqa: E402
-from behaviors.report import wilson  # noqa: E402
+from botlab.behaviors.compete.table import read_results  # noqa: E402
+from botlab.behaviors.report import wilson  # noqa: E402
 
 MATRIX = ROOT / "tools" / "robustness_matrix.yaml"
 RUNS = ROOT / "runs" / "robustness"
@@ -59,7 +59,7 @@ def first_seeds(seeds: str, n: int | None, start: int | None = None) -> str:
 
 def command(event: str, cell: dict, out: Path, seeds_per_cell: int | None, workers: int,
             first_seed: int | None = None) -> list[str]:
-    cmd = [sys.executable, "-m", "behaviors.cli", "compete", event, "--worlds", cell["worlds"],
+    cmd = [sys.executable, "-m", "botlab.behaviors.cli", "compete", event, "--worlds", cell["worlds"],
            "--seeds", first_seeds(str(cell["seeds"]), seeds_per_cell, first_seed), "--out", str(out),
            "--workers", str(workers),
            "--json"]
@@ -125,8 +125,8 @@ def rescored(folder: Path, results: list[dict]) -> list[dict]:
     """`results` scored again by the event's rules of today, from each episode's summary.json
     (a batch run under older rules, e.g. the matrix before the fixes, is then compared on the
     same terms). A summary without the fork's stack capacity gets the default fork's."""
-    from hal.forklift import ForkliftConfig
-    from sim2d.scoring import arena, load_event, score_run
+    from botlab.hal.forklift import ForkliftConfig
+    from botlab.sim2d.scoring import arena, load_event, score_run
     batch = json.loads((folder / "batch.json").read_text())
     event = load_event(batch["event"])
     out = []

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import yaml
 
-import hal
+from botlab import hal
 
 from .engines import WORKER_DIED
 from .episode import NONDETERMINISTIC, Episode, file_sha256, split_overrides
@@ -134,8 +134,8 @@ def parse_sweep(items) -> list[tuple[str, list]]:
 def plan_batch(event: str, mission: str | None, worlds=None, seeds: str = "1-10", sweep=None, sets=None,
                traces: str = "failed", time_limit_s: float | None = None) -> Plan:
     """Check everything and list the episodes; raise `PlanError` naming every problem."""
-    from sim2d.errors import WorldError
-    from sim2d.scoring import EventError, arena, load_event
+    from botlab.sim2d.errors import WorldError
+    from botlab.sim2d.scoring import EventError, arena, load_event
 
     from ..mission import MissionError, load_mission
     problems: list[str] = []

@@ -143,7 +143,7 @@ def run_episode(ep: Episode) -> dict:
               "worker": f"{socket.gethostname()}:{os.getpid()}"}
     files: dict = {}
     try:
-        from sim2d.scoring import arena, load_event, score_run
+        from botlab.sim2d.scoring import arena, load_event, score_run
 
         from ..mission import MissionError, load_mission
         from ..runner import run_mission

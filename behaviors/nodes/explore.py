@@ -19,10 +19,10 @@ import math
 
 from py_trees.common import Status
 
-from hal.messages import Pose2D
-from plugins.control import GoToPoseParams, GoToPoseSequence, MotionController, MotionParams
-from plugins.exploration import find_frontiers, hidden_area, reachable_goals
-from plugins.planning import Planner
+from botlab.hal.messages import Pose2D
+from botlab.plugins.control import GoToPoseParams, GoToPoseSequence, MotionController, MotionParams
+from botlab.plugins.exploration import find_frontiers, hidden_area, reachable_goals
+from botlab.plugins.planning import Planner
 
 from .base import DrivingLeaf, Leaf
 from .motion import limits_from, make_pursuit, resolve_pose
@@ -185,7 +185,7 @@ ESCAPE_RADIUS = 0.3
 def _escape_point(grid, xy, radius: float):
     """The nearest known-free point with `radius` of clearance within ESCAPE_RADIUS, or None."""
     import numpy as np
-    from plugins.planning import obstacle_distance
+    from botlab.plugins.planning import obstacle_distance
     d = obstacle_distance(grid.cells, grid.resolution)
     r = grid.resolution
     c0 = int((xy[0] - grid.origin[0]) / r)

@@ -14,7 +14,7 @@ import math
 
 from py_trees.common import Status
 
-import hal
+from botlab import hal
 
 from .base import DrivingLeaf, Leaf
 
@@ -324,7 +324,7 @@ class PlaceOn(DrivingLeaf):
         self.place = _LazyPlace(self)
 
     def initialise(self) -> None:
-        from plugins.control import GoToPoseController, GoToPoseParams, MotionLimits
+        from botlab.plugins.control import GoToPoseController, GoToPoseParams, MotionLimits
         self._t0 = self.ctx.now()
         self._phase = "clear"
         self._error = None

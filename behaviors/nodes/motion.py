@@ -20,8 +20,8 @@ import math
 
 from py_trees.common import Status
 
-from hal.messages import Pose2D
-from plugins.control import (
+from botlab.hal.messages import Pose2D
+from botlab.plugins.control import (
     GoToPoseController, GoToPoseParams, GoToPoseSequence, MotionController, MotionLimits, MotionParams,
     ObstacleMap, PursuitController, PursuitParams,
 )
@@ -210,7 +210,7 @@ def obstacles_from(leaf) -> ObstacleMap | None:
     grid = leaf.read("map")
     if grid is None:
         return None
-    from plugins.planning import obstacle_distance
+    from botlab.plugins.planning import obstacle_distance
     dist = obstacle_distance(grid.cells, grid.resolution, unknown_is_obstacle=False)
     return ObstacleMap(dist, tuple(grid.origin), float(grid.resolution))
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 from py_trees.common import Status
 
-from plugins.mapping import OccupancyGrid
-from plugins.slam import Slam, scan_end
+from botlab.plugins.mapping import OccupancyGrid
+from botlab.plugins.slam import Slam, scan_end
 
 from .base import Leaf
 

@@ -15,8 +15,8 @@ import math
 import numpy as np
 from py_trees.common import Status
 
-from plugins.vision import CameraExtrinsics, TagDetector, TagPoseEstimator, TagSizes
-from plugins.vision.tracking import CrateTracker
+from botlab.plugins.vision import CameraExtrinsics, TagDetector, TagPoseEstimator, TagSizes
+from botlab.plugins.vision.tracking import CrateTracker
 
 from .base import DrivingLeaf, Leaf
 
@@ -128,7 +128,7 @@ class AlignToTag(DrivingLeaf):
     SUCCESS within `tolerance` [m] and `angle_tolerance` [rad]."""
 
     def initialise(self) -> None:
-        from plugins.control import GoToPoseController, GoToPoseParams, MotionLimits
+        from botlab.plugins.control import GoToPoseController, GoToPoseParams, MotionLimits
         self.controller = GoToPoseController(None, GoToPoseParams(
             d_end_crit=self.params["tolerance"], angle_end_crit=self.params["angle_tolerance"],
             limits=MotionLimits(max_vx=self.params["max_speed"], max_wz=1.5)))
@@ -177,7 +177,7 @@ class CrateApproach(Leaf):
         self.place = _LazyPlace(self)
 
     def update(self) -> Status:
-        from hal.messages import Pose2D
+        from botlab.hal.messages import Pose2D
         from .forklift import carried_offset, place_pose, stack_target
         pose = self.read("pose")
         if self.params["of"] == "target":
@@ -215,7 +215,7 @@ class CrateApproach(Leaf):
         first = at(d0)
         if grid is None:
             return first, 0.0
-        from plugins.planning import obstacle_distance
+        from botlab.plugins.planning import obstacle_distance
         if getattr(self, "_dist_version", None) != (id(grid), grid.version):
             # occupied cells only: the pose may lie where the lidar has not looked yet (the path
             # to it then plans through unknown cells, `unknown: free`)
@@ -278,8 +278,8 @@ class CrateLookout(Leaf):
         return bool((window <= 10).all())     # not occupied (unknown counts as clear)
 
     def update(self) -> Status:
-        from hal.messages import Pose2D
-        from plugins.exploration import lookout_points, small_obstacles
+        from botlab.hal.messages import Pose2D
+        from botlab.plugins.exploration import lookout_points, small_obstacles
         grid, pose, crates = self.read("map"), self.read("pose"), self.read("crates") or {}
         if grid is None or pose is None:
             return self.fail("no map or no pose yet")

@@ -18,7 +18,7 @@ import threading
 import time
 from pathlib import Path
 
-from behaviors.targets import Target, judge, report, resolve, verdict
+from botlab.behaviors.targets import Target, judge, report, resolve, verdict
 
 TARGET_OVERHEAD = 0.10
 TARGETS = (
@@ -84,8 +84,8 @@ class BenchClient:
 def bench_viewer(mission_path: str | Path | None = None, duration: float = 60.0, repeats: int = 2,
                  targets: dict | None = None) -> dict:
     """Sim speed of the mission without and with the viewer; the figures and the judged target."""
-    from behaviors.mission import load_mission
-    from behaviors.runner import run_mission
+    from botlab.behaviors.mission import load_mission
+    from botlab.behaviors.runner import run_mission
     from .live import LiveViewer
     wanted = resolve(TARGETS, targets)
 
@@ -134,8 +134,8 @@ def format_bench_viewer(r: dict) -> str:
 
 
 def cmd_bench_viewer(args) -> int:
-    from behaviors.cli import emit_bench
-    from behaviors.mission import MissionError
+    from botlab.behaviors.cli import emit_bench
+    from botlab.behaviors.mission import MissionError
     from .commands import usage_error
     path = Path(args.mission) if args.mission else DEFAULT_MISSION
     if not path.is_file():

@@ -15,9 +15,9 @@ from .server import is_loopback
 
 
 def usage_error(message: str) -> Exception:
-    """behaviors.cli's UsageError (one line, exit 2). (`python -m behaviors.cli` too runs the
+    """behaviors.cli's UsageError (one line, exit 2). (`python -m botlab.behaviors.cli` too runs the
     importable module's main, so this is the class its `except` catches.)"""
-    from behaviors.cli import UsageError
+    from botlab.behaviors.cli import UsageError
     return UsageError(message)
 
 

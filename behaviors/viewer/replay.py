@@ -229,7 +229,7 @@ class RunReplay:
 
     def _final_map_crop(self):
         if not hasattr(self, "_final_crop"):
-            from plugins.mapping import OccupancyGrid
+            from botlab.plugins.mapping import OccupancyGrid
             try:
                 self._final_crop = snapshot.crop_map(OccupancyGrid.load(self.dir / "map.map"))
             except (OSError, ValueError):

@@ -69,7 +69,7 @@ class _ClientErrorsQuiet(logging.Filter):
 
 
 #: The logger of the viewer's HTTP server (aiohttp's `logger`), client errors filtered out.
-SERVER_LOG = logging.getLogger("behaviors.viewer.http")
+SERVER_LOG = logging.getLogger("botlab.behaviors.viewer.http")
 SERVER_LOG.addFilter(_ClientErrorsQuiet())
 
 

@@ -35,7 +35,7 @@ import math
 import numpy as np
 from py_trees.common import Status
 
-from hal.messages import scan_to_world
+from botlab.hal.messages import scan_to_world
 
 LETTER = {Status.SUCCESS: "S", Status.FAILURE: "F", Status.RUNNING: "R", Status.INVALID: "-"}
 #: Particles sent per frame: enough to see the cloud's shape, few enough to draw at 15 Hz.
@@ -271,7 +271,7 @@ def map_image(cells: np.ndarray) -> np.ndarray:
     """BGRA picture of log-odds cells (row 0 at the bottom in, at the top out): free white,
     occupied black (shades between), unknown a faint grey veil, and the frontiers that
     exploration considers (plugins.exploration.find_frontiers, default minimum length) magenta."""
-    from plugins.exploration import find_frontiers
+    from botlab.plugins.exploration import find_frontiers
     v = cells.astype(np.int16)
     grey = np.where(v < 0, 215 + np.minimum(-v, 40), np.where(v > 0, np.maximum(170 - 2 * v, 0), 150)).astype(np.uint8)
     alpha = np.where(v == 0, 60, 255).astype(np.uint8)

@@ -29,11 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-import sim2d
-from sim2d.crates import ForkliftParams
-from sim2d.lidar import LidarParams
-from sim2d.mbot import MBotParams
-from sim2d.simulator import ImuParams, SimConfig, StuckRule
+from botlab import sim2d
+from botlab.sim2d.crates import ForkliftParams
+from botlab.sim2d.lidar import LidarParams
+from botlab.sim2d.mbot import MBotParams
+from botlab.sim2d.simulator import ImuParams, SimConfig, StuckRule
 
 from ..messages import (
     CameraFrame, Encoders, Footprint, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D, WheelLimits,
@@ -362,7 +362,7 @@ class SimRobot(Robot):
         `scan_points` (M, 2) world points [m] (hal.messages.scan_to_world) and its `scan_label`,
         `waypoints` (x, y) [m] in visiting order. A layer not given is not drawn, nor in the legend.
         """
-        from sim2d.render import render_run
+        from botlab.sim2d.render import render_run
         sim = self._sim()
         return render_run(sim.world, path, **self._picture(layers or self.odometry_layers()), crates=sim.crates(),
                           robot_pose=sim.true_pose(), robot_radius=self.config.robot.body_radius, title=title,
@@ -399,7 +399,7 @@ class SimRobot(Robot):
 
     def start_video(self, path: str | Path, fps: float = 10.0):
         """Start a top-down video of the run (one frame per 1/fps s of sim time)."""
-        from sim2d.render import RunVideo
+        from botlab.sim2d.render import RunVideo
         self._video = RunVideo(self._sim().world, path, fps=fps)
         self._video_period = 1.0 / fps
         self._video_next = self._sim().time
@@ -449,7 +449,7 @@ class SimRobot(Robot):
     def true_occupancy(self, shape: tuple[int, int], origin: tuple[float, float], resolution: float) -> np.ndarray:
         """The world's obstacles as a boolean grid (rows = y) of the given geometry (sim only: to
         score a SLAM map against the truth)."""
-        from sim2d.world import rasterize
+        from botlab.sim2d.world import rasterize
         return rasterize(self._sim().world, shape, origin, resolution)
 
 

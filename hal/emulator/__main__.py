@@ -1,4 +1,4 @@
-"""`python -m hal.emulator [--world W] [--seed N] [--lidar-health ok|warning|error]`: see `program`."""
+"""`python -m botlab.hal.emulator [--world W] [--seed N] [--lidar-health ok|warning|error]`: see `program`."""
 
 import sys
 

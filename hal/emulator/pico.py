@@ -52,10 +52,10 @@ from typing import Callable
 
 import numpy as np
 
-import sim2d
-from sim2d.raycast import cast_rays
-from hal.mbot.protocol import HEADER_SIZE, SYNC_FLAG, VERSION_FLAG, checksum, encode, length_checksum
-from hal.mbot.topics import (
+from botlab import sim2d
+from botlab.sim2d.raycast import cast_rays
+from botlab.hal.mbot.protocol import HEADER_SIZE, SYNC_FLAG, VERSION_FLAG, checksum, encode, length_checksum
+from botlab.hal.mbot.topics import (
     TOPICS,
     AnalogIn,
     BodyVelocity,

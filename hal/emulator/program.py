@@ -13,7 +13,7 @@ counters, the last commands the firmware accepted; with `--truth FILE`, the true
 published tick as CSV, stamped with the telemetry's utimes, to score a run's pose estimates and
 checkpoints: `tools/emulated_checkpoints.py`).
 
-Also `python -m hal.emulator ...`. Exit status 0 after a signal, 1 if the emulator failed, 2 for
+Also `python -m botlab.hal.emulator ...`. Exit status 0 after a signal, 1 if the emulator failed, 2 for
 bad input (an unknown world).
 """
 
@@ -48,7 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 def build(world: str = "empty", seed: int = 1, lidar_health: str = "ok", battery: float = 11.1,
           record_truth: bool = False):
     """(pico, lidar): the two emulators sharing one simulator, not started."""
-    from hal.mbot.rplidar import DeviceHealth
+    from botlab.hal.mbot.rplidar import DeviceHealth
     from .pico import PicoEmulator
     from .rplidar import RplidarEmulator, queue_source
     pico = PicoEmulator(world=world, seed=seed, battery_volts=battery, record_truth=record_truth)
@@ -99,7 +99,7 @@ def write_truth(path, truth) -> None:
 
 def run(args) -> int:
     """Run the emulators until SIGINT/SIGTERM (the `botlab emulate` command)."""
-    import sim2d
+    from botlab import sim2d
     try:
         pico, lidar = build(args.world, args.seed, args.lidar_health, args.battery,
                             record_truth=bool(getattr(args, "truth", None)))
@@ -163,7 +163,7 @@ def run(args) -> int:
 
 def main(argv=None) -> int:
     parser = add_arguments(argparse.ArgumentParser(
-        prog="python -m hal.emulator", description="An emulated MBot (Pico firmware + RPLidar) on pseudo-terminals."))
+        prog="python -m botlab.hal.emulator", description="An emulated MBot (Pico firmware + RPLidar) on pseudo-terminals."))
     return run(parser.parse_args(argv))
 
 

@@ -48,7 +48,7 @@ from ..mbot.rplidar import (
 from ..robot import WallClock
 
 if TYPE_CHECKING:
-    from sim2d import Simulator
+    from botlab.sim2d import Simulator
 
 log = logging.getLogger(__name__)
 

@@ -4,7 +4,7 @@ fingerprints and the message encoding are reimplemented from
 `shared/reference/botlab_data_formats.md` (sections a, b) and cross-checked against the `lcm`
 wheel in the tests.
 
-    from hal.lcm import LogReader, LogWriter
+    from botlab.hal.lcm import LogReader, LogWriter
     reader = LogReader("drive_square.log")
     for msg in reader:                      # decoded messages, in file order
         print(msg.channel, msg.utime, msg.to_hal())

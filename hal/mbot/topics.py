@@ -24,7 +24,7 @@ from dataclasses import dataclass, fields
 from enum import IntEnum
 from typing import ClassVar
 
-from hal.robot import HalError
+from botlab.hal.robot import HalError
 
 
 class ProtocolError(HalError, ValueError):

@@ -38,7 +38,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from hal.messages import Encoders
+from botlab.hal.messages import Encoders
 
 LEFT, RIGHT = 0, 1
 WHEELS = ("left", "right")

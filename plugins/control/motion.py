@@ -41,7 +41,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Sequence
 
-from hal.messages import Pose2D, wrap_angle
+from botlab.hal.messages import Pose2D, wrap_angle
 
 
 @dataclass(frozen=True)

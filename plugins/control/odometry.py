@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import math
 
-from hal.messages import Encoders, Imu, Pose2D, RobotInfo, Twist2D, wrap_angle
+from botlab.hal.messages import Encoders, Imu, Pose2D, RobotInfo, Twist2D, wrap_angle
 
 LEFT, RIGHT = 0, 1
 METHODS = ("arc", "midpoint", "euler")

@@ -69,7 +69,7 @@ from typing import Sequence
 
 import numpy as np
 
-from hal.messages import RobotInfo, WheelLimits, wrap_angle
+from botlab.hal.messages import RobotInfo, WheelLimits, wrap_angle
 
 from .motion import MotionController, MotionLimits, MotionParams, Reached, Waypoint, _as_xyt
 

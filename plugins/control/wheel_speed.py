@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from hal.messages import RobotInfo
+from botlab.hal.messages import RobotInfo
 
 from .calibration import Calibration
 

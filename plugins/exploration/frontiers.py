@@ -54,7 +54,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from plugins.mapping.distance import distance_to_zero
+from botlab.plugins.mapping.distance import distance_to_zero
 
 __all__ = ["MIN_FRONTIER_LENGTH", "REACHED_POSITION_THRESHOLD", "Frontier", "FrontierWeights",
            "best_frontier", "explored_fraction", "find_frontiers", "frontier_score"]

@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 from numba import njit
 
-from plugins.mapping.distance import bounding_box, distance_to_zero
+from botlab.plugins.mapping.distance import bounding_box, distance_to_zero
 
 from .frontiers import Frontier
 

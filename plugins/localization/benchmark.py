@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from hal.messages import LidarScan, Pose2D
+from botlab.hal.messages import LidarScan, Pose2D
 
 from .particle_filter import ParticleFilter
 from .sensor_model import SensorModel

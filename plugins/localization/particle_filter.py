@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from hal.messages import LidarScan, Pose2D
+from botlab.hal.messages import LidarScan, Pose2D
 
 from .action_model import ActionModel, OdometryAction, _xyt, wrap_angles
 from .sensor_model import Beams, SensorModel

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from plugins.mapping.distance import bounding_box, distance_to_zero
+from botlab.plugins.mapping.distance import bounding_box, distance_to_zero
 
 INTERPOLATIONS = ("nearest", "bilinear")
 

@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from hal.messages import LidarScan, Pose2D
+from botlab.hal.messages import LidarScan, Pose2D
 
 from .grid import OccupancyGrid
 from .mapper import Mapper, interpolate_poses

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from hal.messages import LidarScan, Pose2D
+from botlab.hal.messages import LidarScan, Pose2D
 
 from .grid import OccupancyGrid
 

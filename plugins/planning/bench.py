@@ -215,7 +215,7 @@ def _equal(a, b) -> bool:
 
 def _course_grids(directory: Path, robot_radius: float):
     """(name, traversable mask, pairs, planner timing function) for each course map with problems."""
-    from plugins.mapping import OccupancyGrid            # reading the course maps only
+    from botlab.plugins.mapping import OccupancyGrid            # reading the course maps only
 
     from .planner import Planner
     out = []

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from plugins.mapping.distance import distance_cells
+from botlab.plugins.mapping.distance import distance_cells
 
 __all__ = ["distance_cells", "obstacle_distance", "obstacle_mask"]
 

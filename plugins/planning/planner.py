@@ -42,8 +42,8 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from hal.messages import Pose2D
-from plugins.mapping.distance import bounding_box
+from botlab.hal.messages import Pose2D
+from botlab.plugins.mapping.distance import bounding_box
 
 from .astar import MAX_EXTRA, collinear_indices, path_rows_cols, shortcut_indices, workspace
 from .distance import distance_cells, obstacle_mask

@@ -19,9 +19,9 @@ from collections import deque
 
 import numpy as np
 
-from hal.messages import LidarScan, Pose2D
-from plugins.localization import ActionModel, ParticleFilter, SensorModel
-from plugins.mapping import Mapper, OccupancyGrid
+from botlab.hal.messages import LidarScan, Pose2D
+from botlab.plugins.localization import ActionModel, ParticleFilter, SensorModel
+from botlab.plugins.mapping import Mapper, OccupancyGrid
 
 MODES = ("full", "localization", "mapping")
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hal.messages import Pose2D
+from botlab.hal.messages import Pose2D
 
 
 @dataclass

@@ -10,9 +10,9 @@ import math
 
 import pytest
 
-from behaviors.bench import bench_planning, bench_sim, bench_slam
-from behaviors.cli import main
-from behaviors.targets import Target, TargetError, judge, parse_overrides, report, resolve
+from botlab.behaviors.bench import bench_planning, bench_sim, bench_slam
+from botlab.behaviors.cli import main
+from botlab.behaviors.targets import Target, TargetError, judge, parse_overrides, report, resolve
 from tests.conftest import shared_file
 
 

@@ -8,8 +8,8 @@ import json
 import cv2
 import numpy as np
 
-from behaviors.cli import main
-from plugins.vision import load_intrinsics
+from botlab.behaviors.cli import main
+from botlab.plugins.vision import load_intrinsics
 
 K_TRUE = np.array([[600.0, 0, 318.0], [0, 598.0, 242.0], [0, 0, 1]])
 

@@ -9,9 +9,9 @@ import sys
 
 import pytest
 
-from behaviors.expect import evaluate
-from behaviors.mission import load_mission
-from behaviors.runner import read_trace, run_mission
+from botlab.behaviors.expect import evaluate
+from botlab.behaviors.mission import load_mission
+from botlab.behaviors.runner import read_trace, run_mission
 
 ROOM = """\
 world: room
@@ -80,14 +80,14 @@ def test_max_collisions_and_a_collision_check_fail_naming_time_place_and_leaf(in
 
 def test_the_run_headline_names_the_first_collision(into_the_wall, tmp_path):
     path, _, _ = into_the_wall
-    done = subprocess.run([sys.executable, "-m", "behaviors.cli", "run", str(path), "--out", str(tmp_path)],
+    done = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "run", str(path), "--out", str(tmp_path)],
                           capture_output=True, text=True)
     assert done.returncode == 1
     assert done.stdout.splitlines()[0].endswith(f" - 1 collision: {FIRST}"), done.stdout
 
 
 def test_the_events_collision_criteria_still_judge_the_count(into_the_wall):
-    from sim2d.scoring import load_event, score_run
+    from botlab.sim2d.scoring import load_event, score_run
     _, _, summary = into_the_wall
     for name in ("maze", "speed_run"):
         scored = score_run(load_event(name), summary)

@@ -10,10 +10,10 @@ import textwrap
 
 import pytest
 
-from behaviors.cli import main
-from behaviors.expect import check_truth_figures, judge, truth_needs
-from behaviors.mission import MissionError, load_mission
-from behaviors.runner import RunError, run_mission
+from botlab.behaviors.cli import main
+from botlab.behaviors.expect import check_truth_figures, judge, truth_needs
+from botlab.behaviors.mission import MissionError, load_mission
+from botlab.behaviors.runner import RunError, run_mission
 
 SUMMARY = {"status": "SUCCESS", "sim_time_s": 12.0, "ticks": 600, "robot": {"backend": "mbot"},
            "pose_error_m": None, "poses": {"fused": {"key": "/pose", "final": [1.0, 0.0, 0.0]}},

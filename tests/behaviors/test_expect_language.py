@@ -12,11 +12,11 @@ import time
 
 import pytest
 
-from behaviors.checklang import CheckError, compile_check, evaluate_check
-from behaviors.expect import evaluate, judge
-from behaviors.mission import MissionError, load_mission
-from behaviors.runner import run_mission
-from behaviors.summary_schema import SUMMARY, Type
+from botlab.behaviors.checklang import CheckError, compile_check, evaluate_check
+from botlab.behaviors.expect import evaluate, judge
+from botlab.behaviors.mission import MissionError, load_mission
+from botlab.behaviors.runner import run_mission
+from botlab.behaviors.summary_schema import SUMMARY, Type
 
 ESCAPE = ("abs.__self__.__dict__[abs.__self__.__loader__.create_module.__globals__['sys'].modules['os']"
           ".environ['BOTLAB_PROBE_SECRET']] == 0")

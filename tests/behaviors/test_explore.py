@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from py_trees.common import Status
 
-from behaviors.mission import load_mission
-from behaviors.runner import run_mission
+from botlab.behaviors.mission import load_mission
+from botlab.behaviors.runner import run_mission
 
 
 def run(tmp_path, tree: str, world="empty", timeout=None):
@@ -24,7 +24,7 @@ def run(tmp_path, tree: str, world="empty", timeout=None):
 
 
 def why(summary):
-    from behaviors.runner import read_trace
+    from botlab.behaviors.runner import read_trace
     out = {}
     for tick in read_trace(summary["trace"]):
         out.update(tick.get("why", {}))
@@ -68,7 +68,7 @@ def test_a_room_hidden_behind_a_wall_end_is_explored_from_a_second_view_point():
     # Maze event, 2 x 2 maze, seed 1: the first view point of the big frontier is beside the
     # inner wall's end, from where the room behind it stays hidden; the frontier is still there
     # when the robot arrives. It must go to a second view point, not declare the maze explored.
-    from behaviors.compete.episode import Episode, file_sha256, run_episode
+    from botlab.behaviors.compete.episode import Episode, file_sha256, run_episode
     mission = "missions/maze_explore.yaml"
     r = run_episode(Episode(event="maze", mission=str(Path(mission).resolve()),
                             mission_sha256=file_sha256(mission), world="maze:rows=2,cols=2", seed=1, traces="none"))
@@ -84,7 +84,7 @@ SHIPPED_ARENAS = [p.stem for p in sorted(Path("sim2d/worlds").glob("*.yaml"))] +
 def _true_grid(world, res):
     """Log-odds cells of the world's true walls and crates (occupied 100, free -100) and the origin."""
     import cv2
-    from sim2d.world import box_polygon, rasterize
+    from botlab.sim2d.world import box_polygon, rasterize
     x0, y0, x1, y1 = world.bounds
     origin = (x0 - 0.3, y0 - 0.3)
     shape = (int((y1 - y0 + 0.6) / res) + 1, int((x1 - x0 + 0.6) / res) + 1)
@@ -110,10 +110,10 @@ def test_the_default_clearance_reaches_every_place_of_every_shipped_arena_off_th
     # grid's resolution: every place and checkpoint is reachable from the start (the default
     # closes no passage), and every path keeps its clearance from the true walls, less the half
     # cell diagonal the grid cannot see.
-    import hal
-    import sim2d
-    from behaviors.registry import Registry
-    from plugins.planning import Planner
+    from botlab import hal
+    from botlab import sim2d
+    from botlab.behaviors.registry import Registry
+    from botlab.plugins.planning import Planner
     res = 0.025
     footprint = hal.footprint("sim")
     clearance = Registry.default().nodes["plan_path"].param("robot_radius").default.resolve(footprint)
@@ -159,8 +159,8 @@ FREE, WALL, RES, ORIGIN = -60, 90, 0.05, (-1.0, -2.0)
 def _exploration_nodes():
     """find_frontier and blacklist_frontier of missions/maze_explore.yaml (its parameters), set up
     on a blackboard of their own with no robot."""
-    from behaviors.mission import build_tree
-    from behaviors.nodes.base import RunContext
+    from botlab.behaviors.mission import build_tree
+    from botlab.behaviors.nodes.base import RunContext
     _, by_path = build_tree(load_mission("missions/maze_explore.yaml"))
     ctx = RunContext()
     find, mark = (next(b for p, b in by_path.items() if p.endswith(name)) for name in ("/find_frontier", "/MarkTried"))
@@ -171,8 +171,8 @@ def _exploration_nodes():
 
 def _put(bb, cells, cell_xy):
     """The map `cells` and the robot standing at cell (ix, iy) on the blackboard."""
-    from hal.messages import Pose2D
-    from plugins.mapping import OccupancyGrid
+    from botlab.hal.messages import Pose2D
+    from botlab.plugins.mapping import OccupancyGrid
     bb.set("/map", OccupancyGrid.from_cells(cells.astype(np.int8), resolution=RES, origin=ORIGIN))
     x, y = (ORIGIN[i] + (cell_xy[i] + 0.5) * RES for i in (0, 1))
     bb.set("/pose", Pose2D(0, x, y, 0.0))

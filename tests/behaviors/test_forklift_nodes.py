@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from behaviors.mission import load_mission
-from behaviors.runner import read_trace, run_mission
+from botlab.behaviors.mission import load_mission
+from botlab.behaviors.runner import read_trace, run_mission
 
 WORLD = """\
 world: one_crate
@@ -70,7 +70,7 @@ def test_the_room_behind_the_body_is_the_nearest_return_in_its_swept_strip():
 
     import numpy as np
 
-    from behaviors.nodes.forklift import free_behind
+    from botlab.behaviors.nodes.forklift import free_behind
     scan = SimpleNamespace(ranges=np.array([0.5, 0.3, 0.0, 0.25]),
                            thetas=np.array([math.pi, math.pi - 0.2, math.pi, 0.0]))   # behind, behind-left, none, ahead
     # behind-left: (0.3 cos(pi-0.2), 0.3 sin(pi-0.2)) = (-0.294, 0.0596): the 0.1 m body reaches it

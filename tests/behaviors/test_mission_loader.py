@@ -10,7 +10,7 @@ import textwrap
 
 import pytest
 
-from behaviors.mission import MissionError, build_tree, load_mission
+from botlab.behaviors.mission import MissionError, build_tree, load_mission
 
 GOOD = """\
 mission: demo
@@ -161,17 +161,17 @@ def test_botlab_validate_prints_every_problem_and_exits_2_as_run_does(tmp_path):
                .replace("wait: {duration: 1.0}", "wait: {duraton: 1.0}")
                .replace("          name: Task\n          memory: true\n", "          name: Task\n"))
     path = write(tmp_path, bad)
-    result = subprocess.run([sys.executable, "-m", "behaviors.cli", "validate", str(path)],
+    result = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "validate", str(path)],
                             capture_output=True, text=True)
     assert result.returncode == 2                          # bad input, as `botlab run` of the same file
-    run = subprocess.run([sys.executable, "-m", "behaviors.cli", "run", str(path), "--out", str(tmp_path / "r")],
+    run = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "run", str(path), "--out", str(tmp_path / "r")],
                          capture_output=True, text=True)
     assert run.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 3 and all(line.startswith(f"{path}:") for line in lines)
     assert "did you mean 'duration'" in result.stderr and "did you mean 'set_blackboard'" in result.stderr
     assert "missing required parameter 'memory'" in result.stderr
-    ok = subprocess.run([sys.executable, "-m", "behaviors.cli", "validate", "missions/square.yaml",
+    ok = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "validate", "missions/square.yaml",
                          "missions/speed_run.yaml"], capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
 
@@ -203,7 +203,7 @@ def planning_mission(tmp_path, plan="", robot=""):
 
 
 def test_clearances_left_out_are_the_robots_radius_plus_its_clearance_margin(tmp_path):
-    from hal.profiles import MBOT_CLASSIC
+    from botlab.hal.profiles import MBOT_CLASSIC
     clearance = MBOT_CLASSIC.body_radius + MBOT_CLASSIC.clearance_margin
     m = load_mission(planning_mission(tmp_path))
     nodes = {n.type: n for n in m.nodes()}
@@ -218,9 +218,9 @@ def test_clearances_left_out_are_the_robots_radius_plus_its_clearance_margin(tmp
 
 
 def test_a_node_built_without_robot_radius_takes_the_connected_robots_clearance(tmp_path):
-    import hal
-    from behaviors.nodes.base import RunContext
-    from hal.profiles import MBOT_CLASSIC
+    from botlab import hal
+    from botlab.behaviors.nodes.base import RunContext
+    from botlab.hal.profiles import MBOT_CLASSIC
     _, by_path = build_tree(load_mission(planning_mission(tmp_path)))
     plan = next(b for p, b in by_path.items() if p.endswith("plan_path"))
     with hal.connect("sim", world="maze_small", seed=1) as robot:
@@ -242,14 +242,14 @@ def test_a_clearance_below_the_robots_radius_is_a_warning_with_its_position(tmp_
     assert follow.startswith(f"{path}:17:43: parallel/sequence/follow_plan.robot_radius: warning: 0.1 m (from "
                              "$radius)") and "give $radius the value 0.16" in follow
     # botlab validate prints them and still exits 0; --json lists them per file.
-    done = subprocess.run([sys.executable, "-m", "behaviors.cli", "validate", str(path), "--json"],
+    done = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "validate", str(path), "--json"],
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert f"{path}:16:41: parallel/sequence/plan_path.robot_radius: warning: 0.05 m" in done.stderr
     assert f"{path}: ok (6 nodes, 1 warning)" in done.stderr
     assert json.loads(done.stdout)["warnings"][str(path)][0].startswith(f"{path}:16:41:")
     # botlab run says them before anything moves (here the mission then fails at once: no map yet).
-    done = subprocess.run([sys.executable, "-m", "behaviors.cli", "run", str(path), "--out", str(tmp_path / "run"),
+    done = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "run", str(path), "--out", str(tmp_path / "run"),
                            "--timeout", "1"], capture_output=True, text=True)
     assert done.stderr.startswith(f"{path}:16:41: parallel/sequence/plan_path.robot_radius: warning: 0.05 m"), done.stderr
 
@@ -313,7 +313,7 @@ def test_a_mission_cannot_switch_the_safety_layer_off(tmp_path):
     path.write_text("mission: x\ntree: {wait: {duration: 1}}\n")
     with pytest.raises(MissionError, match="--set robot.watchdog"):
         load_mission(path, overrides={"robot.watchdog": False})
-    bad = subprocess.run([sys.executable, "-m", "behaviors.cli", "run", str(path), "--timeout", "nan",
+    bad = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "run", str(path), "--timeout", "nan",
                           "--out", str(tmp_path / "r")], capture_output=True, text=True)
     assert bad.returncode == 2 and "--timeout: must be a finite number, got nan" in bad.stderr and "Traceback" not in bad.stderr
 

@@ -7,8 +7,8 @@ import textwrap
 
 import pytest
 
-from behaviors.mission import load_mission
-from behaviors.runner import run_mission
+from botlab.behaviors.mission import load_mission
+from botlab.behaviors.runner import run_mission
 
 
 def run(tmp_path, tree: str, world="empty", **kw):

@@ -14,11 +14,11 @@ import cv2
 import numpy as np
 import pytest
 
-import sim2d
-from behaviors.mission import load_mission
-from behaviors.pictures import mission_waypoints
-from behaviors.runner import run_mission
-from sim2d.render import CHECKPOINT, EST, SCAN, TopDown
+from botlab import sim2d
+from botlab.behaviors.mission import load_mission
+from botlab.behaviors.pictures import mission_waypoints
+from botlab.behaviors.runner import run_mission
+from botlab.sim2d.render import CHECKPOINT, EST, SCAN, TopDown
 from tests.walls import distance_to_edges, dot_centres, world_obstacles
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]

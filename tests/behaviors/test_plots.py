@@ -8,8 +8,8 @@ import re
 
 import numpy as np
 
-from behaviors.plots import trajectory_figure, trajectory_plot
-from behaviors.report import _unit
+from botlab.behaviors.plots import trajectory_figure, trajectory_plot
+from botlab.behaviors.report import _unit
 
 NUMBER = re.compile(r"^[−-]?\d+(\.\d+)?$")
 

@@ -11,9 +11,9 @@ import sys
 import numpy as np
 import pytest
 
-from behaviors.bench_replay import TARGET_ATE_M, bench_replay
-from hal.lcm import LogReader, LogWriter
-from hal.messages import Pose2D
+from botlab.behaviors.bench_replay import TARGET_ATE_M, bench_replay
+from botlab.hal.lcm import LogReader, LogWriter
+from botlab.hal.messages import Pose2D
 from tests.conftest import SHARED_DATA, shared_file
 
 REAL = "lcm/real"
@@ -44,19 +44,19 @@ def test_every_real_log_maps_and_localizes_better_than_its_dead_reckoning(table)
 
 def test_the_2014_eecs467_log_decodes_into_a_map_and_a_trajectory(tmp_path):
     log = shared_file(f"{REAL}/eecs467_2014_empty_environment.log")
-    r = subprocess.run([sys.executable, "-m", "behaviors.cli", "replay", str(log), "--out", str(tmp_path), "--json"],
+    r = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "replay", str(log), "--out", str(tmp_path), "--json"],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     assert s["generation"] == "eecs467_2014" and s["roles"]["scan"] == "MAEBOT_LASER_SCAN"
     assert s["reference"]["channel"] == "MAEBOT_POSE" and s["scans"] > 400
-    from plugins.mapping import OccupancyGrid
+    from botlab.plugins.mapping import OccupancyGrid
     assert (OccupancyGrid.load(tmp_path / "map.map").cells > 0).sum() > 300
     assert len(np.loadtxt(tmp_path / "trajectory.csv", delimiter=",", skiprows=1)) > 2000
 
 
 def replay_json(log, out):
-    r = subprocess.run([sys.executable, "-m", "behaviors.cli", "replay", str(log), "--out", str(out), "--json"],
+    r = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "replay", str(log), "--out", str(out), "--json"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "Traceback" not in r.stderr

@@ -12,15 +12,15 @@ import jsonschema
 import pytest
 import yaml
 
-from behaviors.builtin import register
-from behaviors.registry import NodeSpec, Registry, RegistryError
-from behaviors.schema import mission_schema
+from botlab.behaviors.builtin import register
+from botlab.behaviors.registry import NodeSpec, Registry, RegistryError
+from botlab.behaviors.schema import mission_schema
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def botlab(*args, env=None, cwd=ROOT):
-    return subprocess.run([sys.executable, "-m", "behaviors.cli", *args], capture_output=True, text=True, env=env,
+    return subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", *args], capture_output=True, text=True, env=env,
                           cwd=cwd)
 
 
@@ -37,8 +37,8 @@ def test_a_users_package_adds_a_node_through_the_entry_point_group(tmp_path):
     (pkg / "mynodes").mkdir(parents=True)
     (pkg / "mynodes" / "__init__.py").write_text(textwrap.dedent('''
         from py_trees.common import Status
-        from behaviors.nodes.base import Leaf
-        from behaviors.registry import NodeSpec, Param
+        from botlab.behaviors.nodes.base import Leaf
+        from botlab.behaviors.registry import NodeSpec, Param
 
         class Beep(Leaf):
             def update(self):
@@ -124,7 +124,7 @@ def test_botlab_worlds_lists_each_built_in_world_with_the_places_a_mission_may_n
     import json
     import subprocess
     import sys
-    r = subprocess.run([sys.executable, "-m", "behaviors.cli", "worlds", "--json"], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "worlds", "--json"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     worlds = {w["name"]: w for w in json.loads(r.stdout)["worlds"]}
     assert {"drive_maze", "maze_small", "empty"} <= set(worlds)

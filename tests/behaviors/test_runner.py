@@ -7,11 +7,11 @@ import textwrap
 
 import pytest
 
-from behaviors.mission import load_mission
-from behaviors.registry import NodeSpec, Registry
-from behaviors.builtin import register as register_builtin
-from behaviors.nodes.base import Leaf
-from behaviors.runner import read_trace, run_mission
+from botlab.behaviors.mission import load_mission
+from botlab.behaviors.registry import NodeSpec, Registry
+from botlab.behaviors.builtin import register as register_builtin
+from botlab.behaviors.nodes.base import Leaf
+from botlab.behaviors.runner import read_trace, run_mission
 
 
 def mission(tmp_path, text, name="m.yaml", registry=None):
@@ -145,8 +145,8 @@ def test_ctrl_c_stops_the_robot_and_still_writes_the_summary(tmp_path):
 
 
 def test_an_unknown_place_is_refused_before_anything_moves(tmp_path):
-    from behaviors.mission import MissionError
-    from behaviors.runner import RunError
+    from botlab.behaviors.mission import MissionError
+    from botlab.behaviors.runner import RunError
     with pytest.raises(MissionError, match="no place 'kitchen' in the world empty"):    # at validate
         mission(tmp_path, "mission: p\nrobot: {world: empty}\ntree: {drive_to: {goal: kitchen}}\n")
     m = mission(tmp_path, "mission: p\nrobot: {world: maze_small}\ntree: {drive_to: {goal: far_corner}}\n")
@@ -172,8 +172,8 @@ tree:
           - wait: {duration: 0.1}
           - check_blackboard: {key: /door, op: "==", value: open}
 """)
-    from behaviors.mission import load_mission
-    from behaviors.runner import run_mission
+    from botlab.behaviors.mission import load_mission
+    from botlab.behaviors.runner import run_mission
     s = run_mission(load_mission(path), tmp_path / "run", view=False)
     assert s["status"] == "FAILURE"
     assert s["reason"].startswith("Again/Try/check_blackboard: /door = 'shut' == 'open': False (t=0.2")
@@ -184,8 +184,8 @@ tree:
 def test_a_run_into_a_folder_of_an_earlier_run_starts_fresh_and_keeps_the_earlier_one_aside(tmp_path):
     import pytest
 
-    from behaviors.mission import load_mission
-    from behaviors.runner import RunError, run_mission
+    from botlab.behaviors.mission import load_mission
+    from botlab.behaviors.runner import RunError, run_mission
     path = tmp_path / "m.yaml"
     path.write_text("mission: fresh\nrobot: {world: empty, seed: 1}\ntree: {wait: {duration: 0.1}}\n")
     out = tmp_path / "run"

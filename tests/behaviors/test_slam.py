@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import hal
-from behaviors.mission import load_mission
-from behaviors.runner import run_mission
-from plugins.mapping import OccupancyGrid
-from plugins.slam import Slam
+from botlab import hal
+from botlab.behaviors.mission import load_mission
+from botlab.behaviors.runner import run_mission
+from botlab.plugins.mapping import OccupancyGrid
+from botlab.plugins.slam import Slam
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -44,7 +44,7 @@ def test_full_slam_maps_the_maze_and_tracks_the_robot(slam_run):
 
 def test_a_recorded_run_replays_with_slam_and_its_error(slam_run, tmp_path):
     out, _ = slam_run
-    result = subprocess.run([sys.executable, "-m", "behaviors.cli", "replay", str(out / "run.lcm"), "--slam", "full",
+    result = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "replay", str(out / "run.lcm"), "--slam", "full",
                              "--particles", "500", "--out", str(tmp_path), "--json"], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     s = json.loads(result.stdout)
@@ -57,13 +57,13 @@ def test_a_recorded_run_replays_with_slam_and_its_error(slam_run, tmp_path):
 
 def test_replay_of_a_damaged_log_skips_what_it_cannot_read_and_goes_on(slam_run, tmp_path):
     out, _ = slam_run
-    from hal.lcm import LogReader
+    from botlab.hal.lcm import LogReader
     data = bytearray((out / "run.lcm").read_bytes()[:2_000_000])
     middle = [e.offset for e, _ in zip(LogReader(out / "run.lcm").events(), range(3000))][2000]
     data[middle:middle + 4] = b"\x00\x00\x00\x00"          # a corrupted event in the middle
     bad = tmp_path / "damaged.lcm"
     bad.write_bytes(bytes(data[:-7]))                      # and truncated at the end
-    result = subprocess.run([sys.executable, "-m", "behaviors.cli", "replay", str(bad), "--slam", "mapping",
+    result = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "replay", str(bad), "--slam", "mapping",
                              "--out", str(tmp_path / "r"), "--json"], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     s = json.loads(result.stdout)

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from behaviors.mission import load_mission
-from behaviors.runner import run_mission
+from botlab.behaviors.mission import load_mission
+from botlab.behaviors.runner import run_mission
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -106,10 +106,10 @@ def test_find_crate_turns_the_short_way_round_to_the_lookouts_heading():
     # After a drive to a lookout, the search turn starts towards the obstacle the lookout faces.
     import math
 
-    import hal
-    from behaviors.nodes.base import NodeBuild, RunContext
-    from behaviors.nodes.vision import FindCrate
-    from hal.messages import Pose2D
+    from botlab import hal
+    from botlab.behaviors.nodes.base import NodeBuild, RunContext
+    from botlab.behaviors.nodes.vision import FindCrate
+    from botlab.hal.messages import Pose2D
     keys = {"crates": "/crates", "pose": "/pose", "skip": "/stack", "face": "/lookout", "target": "/target_crate"}
     for face_theta, sign in ((-1.5, -1.0), (1.5, 1.0), (None, 1.0)):      # none: the default way
         with hal.connect("sim", world="empty", seed=1) as robot:
@@ -133,7 +133,7 @@ def _stack_leaf(leaf_cls, params, places, crates, **roles):
     whose world has `places`."""
     from types import SimpleNamespace
 
-    from behaviors.nodes.base import NodeBuild, RunContext
+    from botlab.behaviors.nodes.base import NodeBuild, RunContext
     keys = {"crates": "/crates", "stack": "/stack", "carried": "/carried", "exhausted": "/search_exhausted",
             "pose": "/pose", "target": "/target_crate", "goal": "/approach", "map": "/map"}
     ctx = RunContext(robot=None, clock=None)
@@ -150,7 +150,7 @@ def _stack_leaf(leaf_cls, params, places, crates, **roles):
 def test_a_crate_standing_at_the_stack_place_is_the_stack_and_the_stack_is_complete_when_all_are_in_it():
     from py_trees.common import Status
 
-    from behaviors.nodes.forklift import StackComplete, stacked_ids
+    from botlab.behaviors.nodes.forklift import StackComplete, stacked_ids
     places = {"stack": (0.7, 0.0, 0.0)}
     leaf, ctx = _stack_leaf(StackComplete, {"count": None, "place": "stack"}, places, {1: (0.5, 0.0), 2: (0.705, 0.0)})
     assert stacked_ids(leaf, leaf.place) == [2]                    # the course's crate 2 is the base
@@ -172,9 +172,9 @@ def test_the_approach_pose_moves_along_its_line_when_another_crate_blocks_it():
 
     from py_trees.common import Status
 
-    from behaviors.nodes.vision import CrateApproach
-    from hal.messages import Pose2D
-    from plugins.mapping import OccupancyGrid
+    from botlab.behaviors.nodes.vision import CrateApproach
+    from botlab.hal.messages import Pose2D
+    from botlab.plugins.mapping import OccupancyGrid
     grid = OccupancyGrid(width=160, height=160, resolution=0.025, origin=(-2.0, -2.0))
     grid.cells[:] = -50
     # crate 1 at the origin, pallet towards +x; another crate stands 0.425 m in front of it, where
@@ -196,8 +196,8 @@ def test_the_approach_pose_moves_along_its_line_when_another_crate_blocks_it():
 
 
 def test_the_courses_set_up_stacks_the_first_crate_on_the_one_already_at_the_stack_place(tmp_path):
-    from behaviors.mission import load_mission
-    from behaviors.runner import run_mission
+    from botlab.behaviors.mission import load_mission
+    from botlab.behaviors.runner import run_mission
     mission = load_mission(ROOT / "missions" / "stack_crates.yaml")
     summary = run_mission(mission, tmp_path, view=False,
                           robot_options={"world": str(ROOT / "sim2d" / "events" / "arenas" / "course_stack.yaml")})
@@ -208,9 +208,9 @@ def test_the_courses_set_up_stacks_the_first_crate_on_the_one_already_at_the_sta
 def test_an_obstacle_whose_centre_moves_on_the_growing_map_is_looked_at_from_each_side_once():
     from py_trees.common import Status
 
-    from behaviors.nodes.vision import CrateLookout
-    from hal.messages import Pose2D
-    from plugins.mapping import OccupancyGrid
+    from botlab.behaviors.nodes.vision import CrateLookout
+    from botlab.hal.messages import Pose2D
+    from botlab.plugins.mapping import OccupancyGrid
 
     def grid_with_box(cy):
         grid = OccupancyGrid(width=160, height=160, resolution=0.025, origin=(-1.0, -1.0))
@@ -219,7 +219,7 @@ def test_an_obstacle_whose_centre_moves_on_the_growing_map_is_looked_at_from_eac
         grid.cells[iy - 4:iy + 4, ix - 4:ix + 4] = 100          # a 0.2 m box, no tag on it
         return grid
 
-    import hal
+    from botlab import hal
     params = {"distance": 0.55, "max_extent": 0.35, "explained_radius": 0.25}
     leaf, ctx = _stack_leaf(CrateLookout, params, {}, {}, pose=Pose2D(0, 0.0, 0.0, 0.0))
     leaf.keys["goal"] = "/lookout"

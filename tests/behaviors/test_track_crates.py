@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from behaviors.mission import load_mission
-from behaviors.runner import run_mission
+from botlab.behaviors.mission import load_mission
+from botlab.behaviors.runner import run_mission
 
 WORLD = """\
 world: two_crates

@@ -7,8 +7,8 @@ import argparse
 
 import pytest
 
-from behaviors import argtypes
-from behaviors.cli import build_parser, main
+from botlab.behaviors import argtypes
+from botlab.behaviors.cli import build_parser, main
 
 #: hal's emulator declares its own flags (hal may not import behaviors); PicoEmulator checks them.
 HAL_PARSERS = {"emulate"}

@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def botlab(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "behaviors.cli", *args], capture_output=True, text=True, cwd=cwd)
+    return subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
 def test_sim_drives_the_route_and_writes_summary_and_picture(tmp_path):

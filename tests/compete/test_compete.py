@@ -26,10 +26,10 @@ from pathlib import Path
 
 import pytest
 
-from behaviors.cli import main
-from behaviors.compete.batch import outcome, plan_batch, run_batch
-from behaviors.compete.engines import WORKER_DIED
-from behaviors.compete.table import read_results
+from botlab.behaviors.cli import main
+from botlab.behaviors.compete.batch import outcome, plan_batch, run_batch
+from botlab.behaviors.compete.engines import WORKER_DIED
+from botlab.behaviors.compete.table import read_results
 
 ROOT = Path(__file__).resolve().parents[2]
 LAPS = "tests/compete/laps.yaml"
@@ -45,7 +45,7 @@ def at_root(monkeypatch):
 
 
 def botlab(*args, env=None, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "behaviors.cli", *args], cwd=ROOT, capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", *args], cwd=ROOT, capture_output=True, text=True,
                           env={**os.environ, **(env or {})}, timeout=300, **kwargs)
 
 
@@ -107,7 +107,7 @@ def _alive(pid: int) -> bool:
 def test_a_batch_killed_half_way_resumes_to_the_same_results(reference, tmp_path):
     ref, _ = reference
     out = tmp_path / "killed"
-    args = [sys.executable, "-m", "behaviors.cli", "compete", *BATCH, "--seeds", "1-2", "--workers", "2", "--out", str(out)]
+    args = [sys.executable, "-m", "botlab.behaviors.cli", "compete", *BATCH, "--seeds", "1-2", "--workers", "2", "--out", str(out)]
     proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 180
     table = out / "results.jsonl"
@@ -163,7 +163,7 @@ def test_a_batch_killed_half_way_resumes_to_the_same_results(reference, tmp_path
 def test_no_ray_cluster_is_said_in_botlabs_terms_not_rays_address_flag(monkeypatch):
     # What Ray 2.x raises for address="auto" with no cluster running: its advice is a flag of
     # `ray start`, which botlab compete does not have.
-    from behaviors.compete.engines import EngineError, RayEngine
+    from botlab.behaviors.compete.engines import EngineError, RayEngine
 
     def no_cluster(**kwargs):
         raise ConnectionError("Could not find any running Ray instance. Please specify the one to connect to by "

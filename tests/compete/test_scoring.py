@@ -10,8 +10,8 @@ import math
 
 import pytest
 
-from sim2d import load_world
-from sim2d.scoring import EVENTS_DIR, EventError, Randomize, arena, event_names, load_event, rank_key, score_run, world_for_seed
+from botlab.sim2d import load_world
+from botlab.sim2d.scoring import EVENTS_DIR, EventError, Randomize, arena, event_names, load_event, rank_key, score_run, world_for_seed
 
 
 def test_the_three_course_events_are_shipped_and_load():

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from behaviors.mission import load_mission
-from behaviors.runner import RunObserver, run_mission
-from sim2d.scoring import arena, load_event, score_run
+from botlab.behaviors.mission import load_mission
+from botlab.behaviors.runner import RunObserver, run_mission
+from botlab.sim2d.scoring import arena, load_event, score_run
 
 ROOT = Path(__file__).resolve().parents[2]
 MISSION = ROOT / "missions" / "compete_speed_run.yaml"

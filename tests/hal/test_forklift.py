@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-import hal
-from hal.forklift import ForkliftConfig, ForkliftError, ServoConfig
+from botlab import hal
+from botlab.hal.forklift import ForkliftConfig, ForkliftError, ServoConfig
 
 
 def test_named_heights_and_stack_levels():

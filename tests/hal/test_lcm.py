@@ -11,14 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import hal
-from hal import lcm
-from hal.lcm import types as lcm_types
-from hal.lcm import (
+from botlab import hal
+from botlab.hal import lcm
+from botlab.hal.lcm import types as lcm_types
+from botlab.hal.lcm import (
     TYPES, UNDECODABLE_FINGERPRINTS, LogReader, LogWriter, decode, from_hal, get_type, parse_lcm, to_hal,
 )
-from hal.messages import Encoders, Imu, LidarScan, MotorPwm, MotorVelocity, Pose2D, Twist2D
-from hal.recorder import RunRecorder
+from botlab.hal.messages import Encoders, Imu, LidarScan, MotorPwm, MotorVelocity, Pose2D, Twist2D
+from botlab.hal.recorder import RunRecorder
 from tests.conftest import shared_file
 
 # Every fingerprint of botlab_data_formats.md section (b), generation by generation.

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from hal.logclock import FROM_TIMESTAMPS, KEPT, SHIFTED, align_sensors, plan_clocks
+from botlab.hal.logclock import FROM_TIMESTAMPS, KEPT, SHIFTED, align_sensors, plan_clocks
 
 S = 1_000_000                      # us
 T0 = 1_500_000_000 * S             # the logger's clock: a Unix time in us

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-import hal
-from hal.backends.replay import ReplayRobot
-from hal.lcm import LogWriter
-from hal.messages import Pose2D
-from hal.profiles import MAEBOT, MBOT_CLASSIC, EncoderOdometry, get_profile, profile_for
+from botlab import hal
+from botlab.hal.backends.replay import ReplayRobot
+from botlab.hal.lcm import LogWriter
+from botlab.hal.messages import Pose2D
+from botlab.hal.profiles import MAEBOT, MBOT_CLASSIC, EncoderOdometry, get_profile, profile_for
 from tests.conftest import shared_file
 from tests.hal.test_lcm import f32, record_sim_run
 
@@ -238,7 +238,7 @@ class FakeTime:
 def test_real_time_pacing_waits_for_the_wall_clock_at_the_rate_asked(recorded, monkeypatch):
     path, _ = recorded
     fake = FakeTime()
-    monkeypatch.setattr("hal.backends.replay.time", fake)
+    monkeypatch.setattr("botlab.hal.backends.replay.time", fake)
     with connect_replay(log=path, rate=4.0, end=0.4) as robot:
         assert robot.info.realtime
         fake.sleep(1.0)                           # a user who waits before the first step
@@ -291,7 +291,7 @@ def test_a_real_velocity_log_replays_its_velocities():
 
 
 def test_robot_info_defaults_are_the_mbot_classic_profile():
-    from hal.messages import RobotInfo
+    from botlab.hal.messages import RobotInfo
     info, p = RobotInfo(backend="x", period=0.02), MBOT_CLASSIC
     assert (info.wheel_radius, info.base_radius, info.ticks_per_rev) == (p.wheel_radius, p.base_radius, p.ticks_per_rev)
     assert info.footprint.clearance == p.footprint.clearance == p.body_radius + p.clearance_margin

@@ -12,10 +12,10 @@ import sys
 import numpy as np
 import pytest
 
-import hal
-from hal.lcm import TYPES, LogReader, LogWriter, detect_generation
-from hal.messages import LidarScan, Pose2D
-from plugins.slam import Slam
+from botlab import hal
+from botlab.hal.lcm import TYPES, LogReader, LogWriter, detect_generation
+from botlab.hal.messages import LidarScan, Pose2D
+from botlab.plugins.slam import Slam
 
 S = 1_000_000
 T0 = 1_512_764_253 * S             # a 2017 Unix time [us]
@@ -80,13 +80,13 @@ def test_a_2017_log_is_recognised_and_its_clockwise_scans_mirrored(tmp_path):
 def test_full_slam_on_the_2017_log_places_the_walls_where_the_robot_turning_on_the_spot_sees_them(tmp_path):
     path = tmp_path / "botlab2017.log"
     write_botlab2017(path, seconds=6.0)
-    result = subprocess.run([sys.executable, "-m", "behaviors.cli", "replay", str(path), "--slam", "full",
+    result = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "replay", str(path), "--slam", "full",
                              "--out", str(tmp_path / "out"), "--json"], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     s = json.loads(result.stdout)
     assert s["generation"] == "botlab2019" and s["reference"]["channel"] == "TRUE_POSE"
     assert s["ate"]["rms"] < 0.01 and s["ate"]["heading_rms"] < 0.03
-    from plugins.mapping import OccupancyGrid
+    from botlab.plugins.mapping import OccupancyGrid
     grid = OccupancyGrid.load(tmp_path / "out" / "map.map")
     occupied = np.argwhere(grid.cells > 0)
     xy = grid.origin + (occupied[:, ::-1] + 0.5) * grid.resolution
@@ -233,7 +233,7 @@ def test_a_replay_without_lidar_says_so_and_exits_1_and_the_odometry_alone_repla
     with LogWriter(path) as w:
         for i in range(50):
             w.write("MBOT_ODOMETRY", Pose2D(T0 + i * 20_000, 0.01 * i, 0.0, 0.0))
-    run = [sys.executable, "-m", "behaviors.cli", "replay", str(path), "--out", str(tmp_path / "o"), "--json"]
+    run = [sys.executable, "-m", "botlab.behaviors.cli", "replay", str(path), "--out", str(tmp_path / "o"), "--json"]
     full = subprocess.run(run, capture_output=True, text=True)
     assert full.returncode == 1, full.stderr
     assert "no lidar scans for --slam full" in json.loads(full.stdout)["problems"][0]
@@ -242,7 +242,7 @@ def test_a_replay_without_lidar_says_so_and_exits_1_and_the_odometry_alone_repla
     empty = tmp_path / "unknown.log"
     with LogWriter(empty) as w:
         w.write_event("SOMETHING", b"\x00" * 16, T0)
-    nothing = subprocess.run([sys.executable, "-m", "behaviors.cli", "replay", str(empty), "--out", str(tmp_path / "e"),
+    nothing = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "replay", str(empty), "--out", str(tmp_path / "e"),
                               "--slam", "none"], capture_output=True, text=True)
     assert nothing.returncode == 1 and "no odometry" in nothing.stdout
 
@@ -253,7 +253,7 @@ def test_bad_replay_input_is_one_line_and_exit_2(tmp_path):
         w.write("MBOT_ODOMETRY", Pose2D(T0, 0.0, 0.0, 0.0))
     for extra, message in ((["--slam", "localization"], "needs the map"),
                            (["--seed=-3"], "--seed: must be a whole number >= 0, got -3"), (["--k1", "nan"], "finite")):
-        r = subprocess.run([sys.executable, "-m", "behaviors.cli", "replay", str(path), "--out", str(tmp_path / "x")]
+        r = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "replay", str(path), "--out", str(tmp_path / "x")]
                            + extra, capture_output=True, text=True)
         assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, (extra, r.stderr)
 
@@ -269,7 +269,7 @@ def test_a_nan_pose_or_range_in_a_log_is_left_out_not_a_traceback(tmp_path):
                 ranges = np.full(90, 1.0, np.float32)
                 ranges[3], ranges[4] = np.nan, np.inf
                 w.write("LIDAR", scan_value(t, np.arange(90) * (2 * math.pi / 90), ranges), timestamp=t)
-    r = subprocess.run([sys.executable, "-m", "behaviors.cli", "replay", str(path), "--out", str(tmp_path / "o"),
+    r = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "replay", str(path), "--out", str(tmp_path / "o"),
                         "--json"], capture_output=True, text=True)
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
     s = json.loads(r.stdout)

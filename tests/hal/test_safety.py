@@ -8,9 +8,9 @@ import math
 
 import pytest
 
-import hal
-from hal.messages import Limits, WheelLimits
-from hal.profiles import MBOT_CLASSIC_CALIBRATION
+from botlab import hal
+from botlab.hal.messages import Limits, WheelLimits
+from botlab.hal.profiles import MBOT_CLASSIC_CALIBRATION
 
 
 def drive_for(robot, vx, wz, seconds):
@@ -74,7 +74,7 @@ def test_a_wheel_rate_command_beyond_a_wheel_is_scaled_too():
 
 
 def test_the_mbot_backend_takes_table_ii_or_the_robots_own_calibration():
-    from hal.backends.mbot import MbotRobot
+    from botlab.hal.backends.mbot import MbotRobot
     default = MbotRobot(log=None).wheel_limits
     assert default.right_forward == pytest.approx(0.6883, abs=1e-4)
     own = {"left": {**MBOT_CLASSIC_CALIBRATION["left"], "slope_pos": 0.06},

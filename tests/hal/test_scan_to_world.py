@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-import hal
-from hal.messages import LidarScan, Pose2D, scan_to_world
+from botlab import hal
+from botlab.hal.messages import LidarScan, Pose2D, scan_to_world
 from tests.walls import distance_to_edges
 
 #: A noise-free lidar: what is left between a drawn point and its wall is the drawing's error.

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-import hal
-from hal.messages import Limits
+from botlab import hal
+from botlab.hal.messages import Limits
 
 
 def drive_for(robot, vx, wz, seconds):
@@ -212,7 +212,7 @@ def test_realtime_pacing_goes_on_at_real_speed_after_a_pause():
     # time; it must not then race through the missed seconds, as a real robot could not.
     import time
 
-    from hal.backends.sim import SimRobot
+    from botlab.hal.backends.sim import SimRobot
     robot = SimRobot(world="empty", seed=1, realtime=True)      # the backend alone: its pacing
     robot.connect()
     try:
@@ -230,8 +230,8 @@ def test_realtime_pacing_goes_on_at_real_speed_after_a_pause():
 
 
 def test_the_footprint_is_the_simulated_chassis_plus_the_mbot_classics_clearance_margin():
-    from hal.profiles import MBOT_CLASSIC
-    from sim2d.mbot import MBotParams
+    from botlab.hal.profiles import MBOT_CLASSIC
+    from botlab.sim2d.mbot import MBotParams
     # Known before anything is built, and the same as the connected robot tells.
     before = hal.footprint("sim", world="empty")
     assert before.body_radius == MBotParams().body_radius == MBOT_CLASSIC.body_radius

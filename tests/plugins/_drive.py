@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from plugins.control import Gyrodometry, MotionController, MotionParams, WheelOdometry
+from botlab.plugins.control import Gyrodometry, MotionController, MotionParams, WheelOdometry
 
 #: The course's test: a 1 m square, counter-clockwise from the origin heading +x, four times,
 #: ending back at the origin facing +x.

@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-import hal
-from behaviors.calibrate import compare_with_sim, format_table, run_calibration
-from hal.messages import Encoders
-from plugins.control import CalibrationProcedure, MotorLine, fit_line
+from botlab import hal
+from botlab.behaviors.calibrate import compare_with_sim, format_table, run_calibration
+from botlab.hal.messages import Encoders
+from botlab.plugins.control import CalibrationProcedure, MotorLine, fit_line
 
 TPR = 3744
 

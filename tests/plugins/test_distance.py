@@ -3,7 +3,7 @@
 import numpy as np
 from scipy import ndimage
 
-from plugins.mapping.distance import distance_cells, distance_to_zero
+from botlab.plugins.mapping.distance import distance_cells, distance_to_zero
 
 
 def _grid(size: int, seed: int = 1) -> np.ndarray:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from plugins.evaluation import absolute_trajectory_error, associate
+from botlab.plugins.evaluation import absolute_trajectory_error, associate
 
 
 def circle(n=200, noise=0.0, rng=None, dt=0.1):

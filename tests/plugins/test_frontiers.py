@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from plugins.exploration import (
+from botlab.plugins.exploration import (
     MIN_FRONTIER_LENGTH,
     FrontierWeights,
     best_frontier,

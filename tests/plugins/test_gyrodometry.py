@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-import hal
-from hal.messages import Encoders, Imu
-from plugins.control import Gyrodometry
+from botlab import hal
+from botlab.hal.messages import Encoders, Imu
+from botlab.plugins.control import Gyrodometry
 
 from ._drive import SQUARE_4, drive_waypoints, pose_error
 

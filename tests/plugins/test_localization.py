@@ -14,13 +14,13 @@ import cv2
 import numpy as np
 import pytest
 
-import sim2d
-from hal.messages import LidarScan, Pose2D
-from plugins.localization import (
+from botlab import sim2d
+from botlab.hal.messages import LidarScan, Pose2D
+from botlab.plugins.localization import (
     ActionModel, ParticleFilter, SensorModel, benchmark_filter, cast_scan, effective_sample_size,
     format_benchmark, low_variance_resample, normalize_log_weights, synthetic_arena,
 )
-from plugins.localization.benchmark import log_likelihood_numpy
+from botlab.plugins.localization.benchmark import log_likelihood_numpy
 
 RES = 0.025
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from hal.messages import LidarScan, Pose2D
-from plugins.mapping import MapFileError, Mapper, OccupancyGrid, benchmark_mapper, interpolate_poses
+from botlab.hal.messages import LidarScan, Pose2D
+from botlab.plugins.mapping import MapFileError, Mapper, OccupancyGrid, benchmark_mapper, interpolate_poses
 from tests.conftest import shared_file
 
 

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-import hal
-from plugins.control import GoToPoseController, GoToPoseParams, MotionController, MotionLimits, MotionParams
+from botlab import hal
+from botlab.plugins.control import GoToPoseController, GoToPoseParams, MotionController, MotionLimits, MotionParams
 
 from ._drive import SQUARE_4, drive_waypoints
 

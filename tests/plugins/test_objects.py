@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from plugins.exploration import lookout_points, small_obstacles
+from botlab.plugins.exploration import lookout_points, small_obstacles
 
 
 def test_a_crate_sized_blob_is_found_and_a_wall_is_not():

@@ -7,9 +7,9 @@ import math
 
 import pytest
 
-import hal
-from hal.messages import Encoders
-from plugins.control import WheelOdometry, integrate_pose, wheel_speeds
+from botlab import hal
+from botlab.hal.messages import Encoders
+from botlab.plugins.control import WheelOdometry, integrate_pose, wheel_speeds
 
 R, B, TPR = 0.04185, 0.07786, 3744
 

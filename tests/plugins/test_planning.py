@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from behaviors.astar_test import format_astar_test, read_poses_file, run_astar_test
-from plugins.planning import (FAILURE_REASONS, GOAL_IN_CLEARANCE, GOAL_IN_OBSTACLE, GOAL_OFF_MAP, START_IN_CLEARANCE,
+from botlab.behaviors.astar_test import format_astar_test, read_poses_file, run_astar_test
+from botlab.plugins.planning import (FAILURE_REASONS, GOAL_IN_CLEARANCE, GOAL_IN_OBSTACLE, GOAL_OFF_MAP, START_IN_CLEARANCE,
                               START_IN_OBSTACLE, START_OFF_MAP, UNREACHABLE, Planner, astar_grid,
                               benchmark_planning, collinear_indices, obstacle_distance, path_is_valid, plan,
                               segment_is_clear, warm_up)
@@ -122,7 +122,7 @@ def test_astar_grid_4_connected_and_edge_cases():
 def test_astar_grid_4_connected_is_optimal_against_dijkstra():
     # The 4-connected unit-move search has its own open list (two stacks): many problems on
     # non-square grids, searches that reuse the work arrays, starts and goals on the border.
-    from plugins.planning.astar import _NO_EXTRA, workspace
+    from botlab.plugins.planning.astar import _NO_EXTRA, workspace
     rng = np.random.default_rng(99)
     problems = found = 0
     for k in range(12):

@@ -10,9 +10,9 @@ import math
 import numpy as np
 import pytest
 
-from hal.messages import WheelLimits
-from plugins.control import MotionLimits, ObstacleMap, PursuitController, PursuitParams, plan_path
-from plugins.control.pursuit import MAX_TURN
+from botlab.hal.messages import WheelLimits
+from botlab.plugins.control import MotionLimits, ObstacleMap, PursuitController, PursuitParams, plan_path
+from botlab.plugins.control.pursuit import MAX_TURN
 
 from .test_motion import Unicycle
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from plugins.vision.tracking import CrateTracker
+from botlab.plugins.vision.tracking import CrateTracker
 
 
 def test_sightings_from_moving_robot_fuse_to_the_crate_map_pose():

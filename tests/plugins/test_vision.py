@@ -9,12 +9,12 @@ import cv2
 import numpy as np
 import pytest
 
-from plugins.vision import (CameraExtrinsics, IntrinsicsError, TagDetector, TagPoseEstimator, TagSizeError,
+from botlab.plugins.vision import (CameraExtrinsics, IntrinsicsError, TagDetector, TagPoseEstimator, TagSizeError,
                             TagSizes, calibrate_camera, load_intrinsics, save_intrinsics)
-from plugins.vision.detect import diagonal_center
-from plugins.vision.pose import tag_object_points
-from sim2d.camera import CameraModel, CameraRenderer, CrateView, tag_corners_world
-from sim2d.world import World, polygon_edges
+from botlab.plugins.vision.detect import diagonal_center
+from botlab.plugins.vision.pose import tag_object_points
+from botlab.sim2d.camera import CameraModel, CameraRenderer, CrateView, tag_corners_world
+from botlab.sim2d.world import World, polygon_edges
 
 pytest.importorskip("pupil_apriltags")
 
@@ -222,7 +222,7 @@ def test_calibration_recovers_intrinsics(tmp_path):
 def test_detect_cli(tmp_path, frames, capsys):
     import argparse
 
-    from behaviors.detect_cli import cmd_detect
+    from botlab.behaviors.detect_cli import cmd_detect
     img_path = tmp_path / "frame.png"
     cv2.imwrite(str(img_path), frames[1][0])
     cal = tmp_path / "cam.json"
@@ -239,7 +239,7 @@ def test_detect_cli(tmp_path, frames, capsys):
 
 
 def test_bench_vision_smoke():
-    from behaviors.bench_vision import benchmark_vision, format_table
+    from botlab.behaviors.bench_vision import benchmark_vision, format_table
     r = benchmark_vision(distances=(0.5, 1.0), angles=(0.0, 40.0), blurs=(0.0,), noises=(4.0,), scenes=2, clutter=3)
     for b in ("apriltag", "opencv", "reference"):
         f = r["backends"][b]
@@ -252,7 +252,7 @@ def test_bench_vision_smoke():
 
 
 def test_bench_vision_names_the_target_its_default_backend_misses():
-    from behaviors.bench_vision import benchmark_vision
+    from botlab.behaviors.bench_vision import benchmark_vision
     r = benchmark_vision(distances=(0.5,), angles=(0.0,), blurs=(0.0,), noises=(4.0,), scenes=0, clutter=0,
                          backends=("apriltag",), reference=False, targets={"detection_rate_near": 1.01})
     assert not r["meets_targets"] and r["targets"]["detection_rate_near"] == 1.01
@@ -296,7 +296,7 @@ def test_rescue_can_be_turned_off():
 def test_no_tag_on_noise_texture_and_fake_tags(backend):
     """Fixed-seed clutter: Gaussian and uniform noise, random rectangles, a warped checkerboard,
     text, smooth texture, black squares with random bits, other marker dictionaries."""
-    from behaviors.bench_vision import clutter_images
+    from botlab.behaviors.bench_vision import clutter_images
     detector = TagDetector("tag36h11", backend=backend)
     kinds = set()
     for kind, image in clutter_images(16, seed=3):
@@ -310,7 +310,7 @@ def test_no_tag_on_noise_texture_and_fake_tags(backend):
 def test_decode_patch_reads_every_rotation(frames):
     """The rescue pass's own bit reader: the right id and corner order whichever corner the quad
     starts from."""
-    from plugins.vision.detect import _order_ccw, decode_patch, rectify
+    from botlab.plugins.vision.detect import _order_ccw, decode_patch, rectify
     for img, crate, (pix, _R, _t) in frames:
         gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY).astype(np.float32)
         for r in range(4):

@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-import hal
-from plugins.control import Calibration, LowPass, MotorLine, PidGains, WheelSpeedController, wheel_speeds
+from botlab import hal
+from botlab.plugins.control import Calibration, LowPass, MotorLine, PidGains, WheelSpeedController, wheel_speeds
 
 TARGET = (8.0, -8.0)        # wheel rates [rad/s] in their own frames: forward at 0.33 m/s
 

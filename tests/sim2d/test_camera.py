@@ -8,14 +8,14 @@ import cv2
 import numpy as np
 import pytest
 
-from sim2d.camera import (
+from botlab.sim2d.camera import (
     APRILTAG_PIXEL_OFFSET,
     CameraModel,
     CameraRenderer,
     CrateView,
     tag_corners_world,
 )
-from sim2d.world import World, polygon_edges, thick_segment
+from botlab.sim2d.world import World, polygon_edges, thick_segment
 
 pupil_apriltags = pytest.importorskip("pupil_apriltags")
 

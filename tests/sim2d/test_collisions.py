@@ -10,10 +10,10 @@ import cv2
 import numpy as np
 import pytest
 
-import sim2d
-from sim2d.render import COLLISION, TopDown, render_run
-from sim2d.simulator import SimConfig, StuckRule
-from sim2d.world import CrateSpec, Pose
+from botlab import sim2d
+from botlab.sim2d.render import COLLISION, TopDown, render_run
+from botlab.sim2d.simulator import SimConfig, StuckRule
+from botlab.sim2d.world import CrateSpec, Pose
 
 #: A 1.2 m x 1 m room; the robot starts at x = 0.3 facing the wall whose inner face is x = 1.185.
 ROOM = """\

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-import sim2d
-from sim2d.crategen import APPROACH, CRATE_GAP, STACK_GAP, WALL_GAP, crate_arena
-from sim2d.errors import WorldError
+from botlab import sim2d
+from botlab.sim2d.crategen import APPROACH, CRATE_GAP, STACK_GAP, WALL_GAP, crate_arena
+from botlab.sim2d.errors import WorldError
 
 
 @pytest.mark.parametrize("seed", range(20))

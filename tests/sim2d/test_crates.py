@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-import sim2d
-from sim2d.world import CrateSpec, Pose
+from botlab import sim2d
+from botlab.sim2d.world import CrateSpec, Pose
 
 
 def world_with_crates():

@@ -11,10 +11,10 @@ import numpy as np
 import pymunk
 import pytest
 
-import sim2d
-from sim2d.lidar import LidarParams
-from sim2d.simulator import SimConfig
-from sim2d.world import Pose
+from botlab import sim2d
+from botlab.sim2d.lidar import LidarParams
+from botlab.sim2d.simulator import SimConfig
+from botlab.sim2d.world import Pose
 from tests.conftest import shared_file
 
 
@@ -151,7 +151,7 @@ def test_a_scan_taken_while_turning_is_skewed_like_the_real_one():
     p[:, 2] = np.unwrap(p[:, 2])
     ray_t = scan.times * 1e-6
     heading = np.interp(ray_t, t, p[:, 2])
-    from sim2d.raycast import cast_rays
+    from botlab.sim2d.raycast import cast_rays
     at_ray_time = cast_rays(np.column_stack([np.interp(ray_t, t, p[:, 0]), np.interp(ray_t, t, p[:, 1])]),
                             heading + scan.thetas, world.edges)
     end = np.interp(scan.utime * 1e-6, t, p[:, 2])

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import sim2d
-from sim2d.mapfile import outline_edges, read_map, write_map
-from sim2d.raycast import cast_rays
-from sim2d.world import Grid
+from botlab import sim2d
+from botlab.sim2d.mapfile import outline_edges, read_map, write_map
+from botlab.sim2d.raycast import cast_rays
+from botlab.sim2d.world import Grid
 from tests.conftest import shared_file
 
 
@@ -75,8 +75,8 @@ def test_a_world_from_the_drive_maze_map_has_outlines_not_cells():
     ("0 0 2 1 0.05", "0 100000", "-128..127"),
 ])
 def test_a_map_header_or_cell_out_of_range_is_a_one_line_error(tmp_path, header, cells, words):
-    from sim2d.errors import WorldError
-    from sim2d.mapfile import read_map
+    from botlab.sim2d.errors import WorldError
+    from botlab.sim2d.mapfile import read_map
     path = tmp_path / "bad.map"
     path.write_text(f"{header}\n{cells}\n")
     with pytest.raises(WorldError, match=words):
@@ -84,8 +84,8 @@ def test_a_map_header_or_cell_out_of_range_is_a_one_line_error(tmp_path, header,
 
 
 def test_world_files_that_are_not_text_or_nest_too_deeply_are_located_errors(tmp_path):
-    import sim2d
-    from sim2d.errors import WorldError
+    from botlab import sim2d
+    from botlab.sim2d.errors import WorldError
     path = tmp_path / "w.yaml"
     path.write_bytes(b"world: w\nstart: [0, 0, 0]\ndescription: caf\xe9\n")
     with pytest.raises(WorldError, match=r"w.yaml:3:17: byte 0xe9 is not UTF-8"):
@@ -93,6 +93,6 @@ def test_world_files_that_are_not_text_or_nest_too_deeply_are_located_errors(tmp
     path.write_text("world: w\nstart: [0, 0, 0]\nwalls: " + "[" * 3000 + "]" * 3000 + "\n")
     with pytest.raises(WorldError, match=r"w.yaml:\d+:\d+: "):
         sim2d.load_world(str(path))
-    from sim2d.worldfile import load_world_file
+    from botlab.sim2d.worldfile import load_world_file
     with pytest.raises(WorldError, match="not a regular file"):
         load_world_file("/dev/zero")

@@ -10,9 +10,9 @@ import cv2
 import numpy as np
 import pytest
 
-from sim2d import Simulator, WorldError, generate_maze, load_world
-from sim2d.mazegen import maze_layout
-from sim2d.world import polygon_edges, rasterize, thick_segment
+from botlab.sim2d import Simulator, WorldError, generate_maze, load_world
+from botlab.sim2d.mazegen import maze_layout
+from botlab.sim2d.world import polygon_edges, rasterize, thick_segment
 
 RASTER = 0.005      # [m] a sixth of the wall thickness: any gap of 1 cm or more shows as free cells
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import sim2d
-from sim2d.render import CHECKPOINT, COLLISION, EST, SCAN, TRUE, TopDown, draw_run
+from botlab import sim2d
+from botlab.sim2d.render import CHECKPOINT, COLLISION, EST, SCAN, TRUE, TopDown, draw_run
 
 
 @pytest.fixture(scope="module")

@@ -9,8 +9,8 @@ import textwrap
 import numpy as np
 import pytest
 
-import sim2d
-from sim2d import WorldError, load_world
+from botlab import sim2d
+from botlab.sim2d import WorldError, load_world
 
 GOOD = """\
 world: test_box
@@ -104,7 +104,7 @@ def test_broken_yaml_and_missing_start(tmp_path):
 ])
 def test_botlab_sim_prints_one_line_and_no_traceback(tmp_path, mutation, expected):
     path = write(tmp_path, GOOD.replace(*mutation))
-    result = subprocess.run([sys.executable, "-m", "behaviors.cli", "sim", "--world", str(path), "--out", str(tmp_path)],
+    result = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "sim", "--world", str(path), "--out", str(tmp_path)],
                             capture_output=True, text=True)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
@@ -113,7 +113,7 @@ def test_botlab_sim_prints_one_line_and_no_traceback(tmp_path, mutation, expecte
 
 
 def test_botlab_sim_on_a_missing_file_is_one_line(tmp_path):
-    result = subprocess.run([sys.executable, "-m", "behaviors.cli", "sim", "--world", str(tmp_path / "gone.yaml")],
+    result = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "sim", "--world", str(tmp_path / "gone.yaml")],
                             capture_output=True, text=True)
     assert result.returncode == 2
     assert result.stderr.strip() == f"botlab sim: {tmp_path / 'gone.yaml'}: no such world file"

@@ -34,8 +34,8 @@ def find_chromium() -> str | None:
 @pytest.fixture(scope="session")
 def recorded_run(tmp_path_factory) -> Path:
     """A short maze exploration (10 s of sim time: maps, plans, a failed re-plan), recorded."""
-    from behaviors.mission import load_mission
-    from behaviors.runner import run_mission
+    from botlab.behaviors.mission import load_mission
+    from botlab.behaviors.runner import run_mission
     out = tmp_path_factory.mktemp("viewer") / "maze"
     run_mission(load_mission(MAZE), out, timeout=10.0, view=False)
     return out
@@ -53,7 +53,7 @@ class Background:
     """A botlab command in the background; its stderr read on a thread, so it never blocks."""
 
     def __init__(self, *args: str):
-        self.proc = subprocess.Popen([sys.executable, "-m", "behaviors.cli", *args], cwd=ROOT, text=True,
+        self.proc = subprocess.Popen([sys.executable, "-m", "botlab.behaviors.cli", *args], cwd=ROOT, text=True,
                                      stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         self.lines: queue.Queue = queue.Queue()
         self.stderr: list[str] = []

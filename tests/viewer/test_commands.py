@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from behaviors.cli import main
+from botlab.behaviors.cli import main
 
 from .conftest import MAZE, ROOT
 
@@ -32,7 +32,7 @@ def busy_port():
 
 def test_view_of_a_folder_that_is_not_a_run_is_one_line_exit_2(tmp_path, capsys):
     # As a user runs it (a process of its own; `python -m` runs the CLI as __main__) ...
-    result = subprocess.run([sys.executable, "-m", "behaviors.cli", "view", str(tmp_path), "--port", "0"],
+    result = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "view", str(tmp_path), "--port", "0"],
                             capture_output=True, text=True, cwd=ROOT, timeout=60, stdin=subprocess.DEVNULL)
     assert result.returncode == 2
     assert result.stderr == f"botlab view: {tmp_path}: not a run folder (no trace.jsonl; `botlab run` writes one)\n"

@@ -7,8 +7,8 @@ import logging
 
 import pytest
 
-from behaviors.viewer.live import LiveSource, RunControl
-from behaviors.viewer.server import SERVER_LOG, ViewerServer
+from botlab.behaviors.viewer.live import LiveSource, RunControl
+from botlab.behaviors.viewer.server import SERVER_LOG, ViewerServer
 from tests.fuzz import _send_request
 
 
@@ -70,8 +70,8 @@ def test_closing_with_a_request_half_sent_leaves_no_pending_task_message():
     import subprocess
     import sys
     from pathlib import Path
-    code = ("from behaviors.viewer.live import LiveSource, RunControl\n"
-            "from behaviors.viewer.server import ViewerServer\n"
+    code = ("from botlab.behaviors.viewer.live import LiveSource, RunControl\n"
+            "from botlab.behaviors.viewer.server import ViewerServer\n"
             "from tests.fuzz import _send_request\n"
             "s = ViewerServer(port=0).start(LiveSource({'mode': 'live'}, RunControl()))\n"
             "p = s.port\n"

@@ -13,9 +13,9 @@ import pytest
 
 aiohttp = pytest.importorskip("aiohttp")
 
-from behaviors.mission import load_mission
-from behaviors.runner import run_mission
-from behaviors.viewer.live import LiveViewer
+from botlab.behaviors.mission import load_mission
+from botlab.behaviors.runner import run_mission
+from botlab.behaviors.viewer.live import LiveViewer
 
 from .conftest import MAZE
 
@@ -154,7 +154,7 @@ def test_a_slow_page_gets_the_newest_frame_and_skips_the_rest():
     """The tick loop never waits for a page: the page here holds its first acknowledgement until
     all 200 frames are published; then it is sent the newest and never the ones in between
     (at most ACK_WINDOW unacknowledged frames, then the newest)."""
-    from behaviors.viewer.server import ACK_WINDOW, ViewerServer
+    from botlab.behaviors.viewer.server import ACK_WINDOW, ViewerServer
 
     class Source:
         def info(self):

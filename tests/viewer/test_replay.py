@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from behaviors.runner import read_trace
-from behaviors.viewer import RunReplay, ViewerError
-from behaviors.viewer.record import DETAIL_EVERY, POSE_EVERY
+from botlab.behaviors.runner import read_trace
+from botlab.behaviors.viewer import RunReplay, ViewerError
+from botlab.behaviors.viewer.record import DETAIL_EVERY, POSE_EVERY
 
 
 def test_every_run_records_what_the_replay_needs_and_read_trace_still_works(recorded_run):
@@ -106,8 +106,8 @@ def test_a_folder_that_is_not_a_run_is_named_with_what_is_wrong(tmp_path, make, 
 def test_a_compete_episode_opens_in_the_viewer(tmp_path, monkeypatch, capsys):
     # One episode of the speed-run event on its test double (seconds of robot time), its trace
     # kept as compete keeps a failure's: episodes/ID/trace.jsonl.gz and view/.
-    from behaviors.cli import main
-    from behaviors.compete.table import read_results
+    from botlab.behaviors.cli import main
+    from botlab.behaviors.compete.table import read_results
     root = Path(__file__).resolve().parents[2]
     monkeypatch.chdir(root)
     out = tmp_path / "compete"
@@ -125,7 +125,7 @@ def test_a_compete_episode_opens_in_the_viewer(tmp_path, monkeypatch, capsys):
     assert last["est"] is not None and last["true"] is not None and last["scan"]["pts"]
     # ... served as `botlab view` serves it: the page's info, a frame and its map.
     import urllib.request
-    from behaviors.viewer.server import ViewerServer
+    from botlab.behaviors.viewer.server import ViewerServer
     with ViewerServer(port=0).start(replay) as server:
         with urllib.request.urlopen(server.url + "api/info", timeout=5) as r:
             assert json.loads(r.read())["mode"] == "replay"

@@ -13,9 +13,9 @@ import cv2
 import numpy as np
 import pytest
 
-from hal import HalError
-from hal.messages import CameraFrame
-from hal.mbot.camera import Camera, CameraError, EndOfVideo, libcamera_pipeline
+from botlab.hal import HalError
+from botlab.hal.messages import CameraFrame
+from botlab.hal.mbot.camera import Camera, CameraError, EndOfVideo, libcamera_pipeline
 
 W, H, N = 320, 240, 12
 K = np.array([[300.0, 0.0, 160.0], [0.0, 300.0, 120.0], [0.0, 0.0, 1.0]])
@@ -85,7 +85,7 @@ def test_rotation_180_turns_the_image_upside_down(video):
 
 
 def test_what_the_device_gives_is_read_back_and_a_difference_warned(video, caplog):
-    with caplog.at_level(logging.WARNING, logger="hal.mbot.camera"):
+    with caplog.at_level(logging.WARNING, logger="botlab.hal.mbot.camera"):
         with Camera(video, clock=fake_clock(), width=640, height=480, fps=10) as cam:
             assert cam.size == (W, H) and cam.fps == pytest.approx(50)
     assert "gives 320x240, configured 640x480" in caplog.text

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from behaviors.cli import main
-from hal.emulator.pico import PERIOD_US
-from hal.emulator.program import build
+from botlab.behaviors.cli import main
+from botlab.hal.emulator.pico import PERIOD_US
+from botlab.hal.emulator.program import build
 from tests.hal.mbot._missions import robot_square
 
 ROOT = Path(__file__).resolve().parents[3]

@@ -23,14 +23,14 @@ from pathlib import Path
 
 import pytest
 
-from behaviors.cli import main
-from hal.emulator.pico import PERIOD_US
-from hal.lcm import LogReader
+from botlab.behaviors.cli import main
+from botlab.hal.emulator.pico import PERIOD_US
+from botlab.hal.lcm import LogReader
 from tests.hal.mbot._missions import SQUARE, robot_square
 
 ROOT = Path(__file__).resolve().parents[3]
 _SCRIPT = Path(sys.executable).with_name("botlab")
-BOTLAB = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "behaviors.cli"]
+BOTLAB = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "botlab.behaviors.cli"]
 SHORT = {"loops": 1, "side": 0.3}
 #: [s] telemetry silence that ends a run here (the backend's default is 0.3 s).
 LINK_TIMEOUT = 1.0
@@ -39,12 +39,12 @@ PICO_CHANNELS = ("MBOT_ENCODERS", "MBOT_ODOMETRY", "MBOT_IMU", "MBOT_VEL", "MBOT
 
 
 class EmulatorProcess:
-    """`botlab emulate` (or `python -m hal.emulator`) as a subprocess; `ports` from its first line."""
+    """`botlab emulate` (or `python -m botlab.hal.emulator`) as a subprocess; `ports` from its first line."""
 
     def __init__(self, tmp: Path, *extra: str, module: bool = False):
         self.report_path = tmp / "emulator.json"
         self.stderr = open(tmp / "emulator.err", "w")
-        command = [sys.executable, "-m", "hal.emulator"] if module else [*BOTLAB, "emulate"]
+        command = [sys.executable, "-m", "botlab.hal.emulator"] if module else [*BOTLAB, "emulate"]
         self.proc = subprocess.Popen([*command, "--report", str(self.report_path), *extra], cwd=ROOT,
                                      stdout=subprocess.PIPE, stderr=self.stderr, text=True)
         ready, _, _ = select.select([self.proc.stdout], [], [], 20.0)
@@ -92,8 +92,8 @@ def last_waypoint(summary: dict) -> list[float]:
 
 
 def test_square_mission_over_ptys_matches_the_sim_run(emulator, tmp_path):
-    from behaviors.mission import load_mission
-    from behaviors.runner import run_mission
+    from botlab.behaviors.mission import load_mission
+    from botlab.behaviors.runner import run_mission
     square = robot_square(tmp_path)
     # The sim run of the same mission first: nothing else then competes with the mbot run's
     # real-time loop for the CPU.
@@ -179,7 +179,7 @@ def test_a_frozen_emulator_ends_the_run_with_a_stop_the_firmware_receives(emulat
     mission = tmp_path / "drive.yaml"
     mission.write_text("mission: drive\nrobot: {backend: sim, world: empty, seed: 1}\n"
                        "tree:\n  drive_to: {goal: [1.5, 0.0], max_speed: 0.1}\n")
-    emu = emulator(module=True)                       # python -m hal.emulator
+    emu = emulator(module=True)                       # python -m botlab.hal.emulator
     out = tmp_path / "run"
     proc = run_command(["run", str(mission), "--backend", "mbot", "--port", emu.ports["pico"],
                         "--lidar-port", emu.ports["lidar"], "--set", f"robot.telemetry_timeout={LINK_TIMEOUT}",
@@ -247,7 +247,7 @@ def test_run_refuses_a_pty_that_is_not_an_mbot(tmp_path, capsys):
 
 
 def test_run_refuses_a_lidar_in_protection_stop(tmp_path, capsys):
-    from hal.emulator.program import build
+    from botlab.hal.emulator.program import build
     pico, lidar = build(lidar_health="error")
     lidar.start()
     pico.start()

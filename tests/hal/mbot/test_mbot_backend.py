@@ -19,17 +19,17 @@ import cv2
 import numpy as np
 import pytest
 
-import hal
-from hal.backends.mbot import (
+from botlab import hal
+from botlab.hal.backends.mbot import (
     LIDAR_UDEV_LINK, PICO_UDEV_LINK, MbotLinkError, MbotRobot, find_lidar_port, find_pico_port,
 )
-from hal.emulator.pico import PERIOD_US, PicoEmulator
-from hal.emulator.rplidar import RplidarEmulator, queue_source
-from hal.lcm import LogReader
-from hal.mbot.rplidar import HEALTH_ERROR
-from hal.mbot.servos import PwmServo, PwmServoBus
-from hal.mbot.topics import BodyVelocityCommand, MotorPwmCommand, MotorVelocityCommand, OdometryReset
-from hal.messages import Encoders, Imu, LidarScan, Pose2D, Twist2D
+from botlab.hal.emulator.pico import PERIOD_US, PicoEmulator
+from botlab.hal.emulator.rplidar import RplidarEmulator, queue_source
+from botlab.hal.lcm import LogReader
+from botlab.hal.mbot.rplidar import HEALTH_ERROR
+from botlab.hal.mbot.servos import PwmServo, PwmServoBus
+from botlab.hal.mbot.topics import BodyVelocityCommand, MotorPwmCommand, MotorVelocityCommand, OdometryReset
+from botlab.hal.messages import Encoders, Imu, LidarScan, Pose2D, Twist2D
 
 
 class Emulated:
@@ -315,7 +315,7 @@ def test_the_port_vanishing_mid_run_is_a_clear_error_and_close_still_works(emula
 
 
 def test_commands_beyond_the_wheels_reach_the_firmware_scaled_keeping_their_curvature(emulated):
-    from hal.mbot.topics import MotorVelocityCommand
+    from botlab.hal.mbot.topics import MotorVelocityCommand
     e = emulated()
     robot = e.connect(lidar_port=False)
     wl, base = robot.info.wheel_limits, robot.info.base_radius
@@ -335,8 +335,8 @@ def test_commands_beyond_the_wheels_reach_the_firmware_scaled_keeping_their_curv
 
 
 def test_runner_ends_the_mission_cleanly_when_the_link_dies(emulated, tmp_path):
-    from behaviors.mission import load_mission
-    from behaviors.runner import run_mission
+    from botlab.behaviors.mission import load_mission
+    from botlab.behaviors.runner import run_mission
     mission_file = tmp_path / "drive.yaml"
     mission_file.write_text("mission: drive\nrobot: {backend: sim, world: empty}\n"
                             "tree:\n  drive_to: {goal: [1.5, 0.0], max_speed: 0.1}\n")
@@ -370,8 +370,8 @@ def test_a_check_that_cannot_be_evaluated_fails_the_mission_on_the_robot_as_in_s
     """A check naming a figure this run does not give (`tracked_crates`: no crate was tracked)
     fails the run with the reason (a typo is refused before, at validate); the expectations
     under `ground_truth:` are not judged on the robot, and the summary says so."""
-    from behaviors.mission import load_mission
-    from behaviors.runner import run_mission
+    from botlab.behaviors.mission import load_mission
+    from botlab.behaviors.runner import run_mission
     mission_file = tmp_path / "drive.yaml"
     mission_file.write_text("mission: drive\nrobot: {backend: sim, world: empty}\n"
                             "tree:\n  drive_to: {goal: [0.1, 0.0], max_speed: 0.2}\n"

@@ -18,9 +18,9 @@ import time
 import pytest
 import serial
 
-from hal.emulator.pico import MODE_MBOT_VEL, MODE_MOTOR_PWM, MODE_MOTOR_VEL_OL, PERIOD_US, PicoEmulator
-from hal.mbot.protocol import TELEMETRY_ORDER, StreamDecoder, encode_for_pico, encode_packet, length_checksum
-from hal.mbot.topics import (
+from botlab.hal.emulator.pico import MODE_MBOT_VEL, MODE_MOTOR_PWM, MODE_MOTOR_VEL_OL, PERIOD_US, PicoEmulator
+from botlab.hal.mbot.protocol import TELEMETRY_ORDER, StreamDecoder, encode_for_pico, encode_packet, length_checksum
+from botlab.hal.mbot.topics import (
     BodyVelocity,
     BodyVelocityCommand,
     Encoders,

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hal.mbot.protocol import (
+from botlab.hal.mbot.protocol import (
     HOST_TOPIC_IDS,
     TELEMETRY_ORDER,
     StreamDecoder,
@@ -22,7 +22,7 @@ from hal.mbot.protocol import (
     encode_packet,
     length_checksum,
 )
-from hal.mbot.topics import (
+from botlab.hal.mbot.topics import (
     TOPICS,
     AnalogIn,
     BodyVelocityCommand,

@@ -19,10 +19,10 @@ import serial
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hal.emulator.rplidar import (
+from botlab.hal.emulator.rplidar import (
     A1_INFO, RplidarEmulator, ScanRelay, encode_revolution, queue_source, simulator_source,
 )
-from hal.mbot.rplidar import (
+from botlab.hal.mbot.rplidar import (
     CMD_GET_HEALTH, CMD_GET_INFO, CMD_RESET, CMD_SCAN, CMD_STOP, HEALTH_ERROR, HEALTH_WARNING, MBOT_MOUNT_YAW,
     SCAN_DESCRIPTOR, Descriptor, DeviceHealth, DeviceInfo, RevolutionAssembler, Rplidar, RplidarError,
     RplidarHealthError, RplidarTimeout, SampleParser, Samples, ScanStats, decode_samples, encode_request,

@@ -21,8 +21,8 @@ import tty
 
 import pytest
 
-from hal.forklift import ForkliftConfig, ForkliftError
-from hal.mbot.servos import (DirectionLine, DynamixelBus, DynamixelServo, ForkliftServos, PwmServo, PwmServoBus,
+from botlab.hal.forklift import ForkliftConfig, ForkliftError
+from botlab.hal.mbot.servos import (DirectionLine, DynamixelBus, DynamixelServo, ForkliftServos, PwmServo, PwmServoBus,
                              ServoError)
 
 HEADER = b"\xff\xff\xfd\x00"
