@@ -1,23 +1,63 @@
-"""The import rules of DESIGN.md hold: checked by import-linter's contracts in pyproject.toml."""
+"""The import rules of DESIGN.md hold: checked by import-linter's contracts in pyproject.toml.
 
+The packages import as one namespace, `botlab.*`, mapped onto the top-level folders (setup.py).
+import-linter (grimp) reads a root package from its folder, and `botlab/` holds only the
+namespace's `__init__.py`, so the contracts are checked on the tree as the wheel lays it out:
+the folders' Python files copied under one `botlab/`.
+"""
+
+import ast
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The folders mapped to botlab.<folder>, as setup.py lists them.
+ROOTS = next(ast.literal_eval(node.value) for node in ast.parse((ROOT / "setup.py").read_text()).body
+             if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "ROOTS")
 
 
-def test_import_contracts_are_kept():
+def namespace_tree(dest: Path) -> Path:
+    """`dest/botlab/`: botlab/__init__.py and each folder of ROOTS as `botlab/<folder>/`, Python
+    files only. Returns `dest`."""
+    def ignore(folder, names):
+        return [n for n in names if n == "__pycache__" or (Path(folder, n).is_file() and not n.endswith(".py"))]
+    shutil.copytree(ROOT / "botlab", dest / "botlab", ignore=ignore)
+    for folder in ROOTS:
+        shutil.copytree(ROOT / folder, dest / "botlab" / folder, ignore=ignore)
+    return dest
+
+
+def test_import_contracts_are_kept(tmp_path):
     exe = shutil.which("lint-imports") or str(Path(sys.executable).parent / "lint-imports")
-    result = subprocess.run([exe, "--no-cache"], cwd=ROOT, capture_output=True, text=True)
+    tree = namespace_tree(tmp_path)
+    result = subprocess.run([exe, "--no-cache", str(ROOT / "pyproject.toml")], cwd=tree, capture_output=True,
+                            text=True, env={k: v for k, v in __import__("os").environ.items() if k != "PYTHONPATH"})
     assert result.returncode == 0, result.stdout + result.stderr
     assert "Contracts: 6 kept, 0 broken" in result.stdout
 
 
 def test_plugins_and_messages_import_without_simulator_or_serial():
     code = ("import sys, botlab.hal.messages, botlab.plugins.control; "
-            "bad = [m for m in ('pymunk', 'sim2d', 'serial', 'cv2') if m in sys.modules]; "
+            "bad = [m for m in ('pymunk', 'botlab.sim2d', 'serial', 'cv2') if m in sys.modules]; "
             "print(','.join(bad)); sys.exit(1 if bad else 0)")
     result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
-    assert result.returncode == 0, f"importing hal.messages pulled in: {result.stdout} {result.stderr}"
+    assert result.returncode == 0, f"importing botlab.hal.messages pulled in: {result.stdout} {result.stderr}"
+
+
+def test_nothing_of_ours_at_the_top_level(tmp_path):
+    """Installed (editable here), the packages are botlab.*; `import hal` finds nothing."""
+    code = ("import importlib.util as u, botlab.hal, botlab.behaviors, botlab.plugins, botlab.sim2d, botlab.missions; "
+            "print([m for m in ('hal', 'behaviors', 'plugins', 'sim2d', 'missions') if u.find_spec(m)])")
+    result = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[]"
+
+
+def test_the_codemod_has_nothing_left_to_rewrite():
+    """Code merged from a branch written before the namespace still says `import hal`:
+    `python3 tools/namespace_codemod.py` converts it (this test names what is left)."""
+    result = subprocess.run([sys.executable, str(ROOT / "tools" / "namespace_codemod.py"), "--check"],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr
