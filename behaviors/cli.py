@@ -125,6 +125,8 @@ def _load(path, sets, world: str | None = None, backend: str | None = None):
     mission's place names are checked against) and --backend (its options the ones the robot
     options are checked against)."""
     from .mission import MissionError, load_mission
+    from .shipped import resolve
+    path = resolve(path)                       # a file, or the name of a shipped mission
     overrides = mission_overrides(sets, world=world, backend=backend)
     try:
         return load_mission(path, overrides=overrides or None)
@@ -258,11 +260,12 @@ def cmd_validate(args) -> int:
     that backend cannot give: expectations and nodes that need ground truth off the simulator."""
     from .expect import has_ground_truth
     from .mission import MissionError, load_mission
+    from .shipped import resolve
     failed = 0
     results, warnings = {}, {}
     for path in args.files:
         try:
-            m = load_mission(path, overrides=mission_overrides(args.set, backend=getattr(args, "backend", None)))
+            m = load_mission(resolve(path), overrides=mission_overrides(args.set, backend=getattr(args, "backend", None)))
             results[path], warnings[path] = [], m.warnings
             for warning in m.warnings:
                 print(warning, file=sys.stderr)
@@ -521,8 +524,18 @@ def emit_bench(args, payload: dict, human: str) -> int:
     return exit_status(payload)
 
 
+def _version() -> str:
+    """The installed distribution's version (botlab-robotics)."""
+    from importlib import metadata
+    try:
+        return metadata.version("botlab-robotics")
+    except metadata.PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = BotlabParser(prog="botlab", description="Behaviour-tree missions for the MBot, in sim and on the robot.")
+    parser.add_argument("--version", action="version", version=f"botlab {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("sim", help="drive a world's checkpoints in simulation; write a picture and summary.json")
@@ -540,7 +553,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_sim)
 
     p = sub.add_parser("run", help="run a mission (sim by default); write summary.json, trace and picture")
-    p.add_argument("mission", help="mission YAML file")
+    p.add_argument("mission", help="mission YAML file, or the name of a shipped one (botlab missions lists them)")
     p.add_argument("--include-dir", action="append", default=None, metavar="DIR",
                    help="a folder besides the mission's own that include: may read from (repeatable)")
     p.add_argument("--backend", default=None, help="robot backend (default: the mission's, else sim)")
@@ -708,6 +721,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     from .compete.commands import add_parsers as add_compete_parsers   # compete, report
     add_compete_parsers(sub)
+
+    from .shipped import add_parsers as add_shipped_parsers   # missions, init
+    add_shipped_parsers(sub)
     return parser
 
 

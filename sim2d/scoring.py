@@ -6,7 +6,7 @@ your own works too)::
     event: maze                      # its name (the file's stem for the shipped ones)
     kind: maze                       # which metrics are measured: speed_run | stack | maze
     title: "Event 3: maze exploration"
-    mission: missions/maze_explore.yaml      # the mission a team would start from
+    mission: maze_explore            # the mission a team would start from (a shipped one's name, or a path)
     arenas: ["maze:rows=3,cols=3"]   # default worlds (built-in names, files, maze specs)
     time_limit_s: 600                # robot time; a run still going is stopped: TIMEOUT
     randomize: {start_xy_m: 0.03, start_theta_rad: 0.1}   # per episode, from its seed

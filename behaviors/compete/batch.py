@@ -159,11 +159,13 @@ def plan_batch(event: str, mission: str | None, worlds=None, seeds: str = "1-10"
     for key in keys:
         if key in RESERVED:
             problems.append(f"{key}: compete sets it itself; use {RESERVED[key]}")
+    from ..shipped import resolve
+    from_event = not mission
     mission = mission or ev.mission
     if not mission:
         problems.append(f"event {ev.name} names no mission; give one with --mission")
         raise PlanError(problems)
-    path = Path(mission)
+    path = resolve(mission, prefer_shipped=from_event)   # a file, or a shipped mission's name
     if not path.exists():
         hint = f" (the event's mission {ev.mission} is not written yet?)" if mission == ev.mission else ""
         raise PlanError(problems + [f"--mission {mission}: no such file{hint}"])

@@ -7,7 +7,7 @@ description: >
   Explore an unknown maze until the map covers the free space reachable from the start, then
   return home. Scored on time, with seconds added for the part of the maze not mapped, the
   distance from home at the end and collisions.
-mission: missions/maze_explore.yaml
+mission: maze_explore          # a shipped mission (botlab missions), found wherever botlab is installed
 arenas: [maze_small, "maze:rows=3,cols=3"]    # a maze spec without seed= is a new maze per episode
 time_limit_s: 600
 randomize: {start_xy_m: 0.03, start_theta_rad: 0.1}

@@ -8,7 +8,7 @@ description: >
   A mapping lap of the arena, then the timed lap: every checkpoint in order and back home, as
   fast as possible. Missed checkpoints and collisions cost seconds; the true pose error at each
   checkpoint is measured. Only the timed lap is timed.
-mission: missions/compete_speed_run.yaml
+mission: compete_speed_run          # a shipped mission (botlab missions), found wherever botlab is installed
 arenas: [drive_maze]
 time_limit_s: 180
 randomize: {start_xy_m: 0.03, start_theta_rad: 0.05}

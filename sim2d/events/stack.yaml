@@ -10,7 +10,7 @@ description: >
   (`crates:crates=3`, a new layout per seed: crates, their headings and the start drawn from it),
   and the course's own set-up, two crates, the second 0.2 m beyond the first
   (`--worlds sim2d/events/arenas/course_stack.yaml`; its second crate is the stack's base).
-mission: missions/stack_crates.yaml
+mission: stack_crates          # a shipped mission (botlab missions), found wherever botlab is installed
 arenas: ["crates:crates=3"]
 time_limit_s: 400
 randomize: {start_xy_m: 0.02, start_theta_rad: 0.05, crate_xy_m: 0.02, crate_theta_rad: 0.05}   # on top of the layout
