@@ -1,11 +1,12 @@
 # Two commands for a fresh machine (see README.md):
 #   make demo   set up .venv, install botlab, run the speed-run mission in the drive_maze arena (sim)
 #   make test   run the test suite (first adding the `cluster` extra, Ray, for the Ray engine's test)
+#   make wheel-check  build the wheel, install it alone in a fresh venv, run it from an empty folder
 VENV ?= .venv
 PYTHON ?= python3
 BIN := $(VENV)/bin
 
-.PHONY: demo test bench robustness clean
+.PHONY: demo test wheel-check bench robustness clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +25,9 @@ demo: $(VENV)/.installed
 
 test: $(VENV)/.cluster
 	$(BIN)/python -m pytest
+
+wheel-check: $(VENV)/.installed
+	PY=$(BIN)/python bash .ci/wheel_check
 
 bench: $(VENV)/.installed
 	$(BIN)/botlab bench sim
