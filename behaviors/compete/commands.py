@@ -86,7 +86,7 @@ def cmd_compete(args) -> int:
     if args.cluster:
         import importlib.util
         if importlib.util.find_spec("ray") is None:
-            return _fail(args, "--cluster needs Ray, which is not installed: pip install 'botlab[cluster]'")
+            return _fail(args, "--cluster needs Ray, which is not installed: pip install 'botlab-robotics[cluster]'")
     try:
         plan = plan_batch(args.event, args.mission, worlds=args.worlds, seeds=args.seeds, sweep=args.sweep,
                           sets=args.set, traces=args.traces, time_limit_s=args.time_limit)

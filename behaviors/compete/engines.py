@@ -18,7 +18,7 @@ started again.
 `RayEngine`: `ray.init(address=...)` (`auto`: the cluster this machine belongs to; an address
 such as `127.0.0.1:6379`; `local`: a Ray instance of this process's own, with `capacity` CPUs);
 one task per episode with `num_cpus=1` and the same one-thread environment. Every node needs
-botlab installed (`pip install 'botlab[cluster]'`) and the mission file at the same path.
+botlab installed (`pip install 'botlab-robotics[cluster]'`) and the mission file at the same path.
 """
 
 from __future__ import annotations
@@ -132,7 +132,7 @@ class RayEngine:
         try:
             import ray
         except ImportError:
-            raise EngineError("--cluster needs Ray, which is not installed: pip install 'botlab[cluster]'") from None
+            raise EngineError("--cluster needs Ray, which is not installed: pip install 'botlab-robotics[cluster]'") from None
         self._ray = ray
         runtime_env = {"env_vars": dict(WORKER_ENV)}
         try:

@@ -178,7 +178,7 @@ def test_no_ray_cluster_is_said_in_botlabs_terms_not_rays_address_flag(monkeypat
 
 
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None,
-                    reason="Ray is not installed (pip install 'botlab[cluster]'): the Ray engine is not tested")
+                    reason="Ray is not installed (pip install 'botlab-robotics[cluster]'): the Ray engine is not tested")
 def test_ray_and_the_process_pool_give_identical_episodes(reference, tmp_path):
     ref, _ = reference
     head = subprocess.Popen([sys.executable, str(ROOT / "tests" / "compete" / "ray_head.py"), "2"], cwd=ROOT,
