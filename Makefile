@@ -8,9 +8,12 @@ BIN := $(VENV)/bin
 
 .PHONY: demo test wheel-check bench robustness clean
 
-$(VENV)/.installed: pyproject.toml
+# The distribution was called `botlab` before 0.1.0 (its editable install still maps `hal`,
+# `behaviors`, ... and registers `behaviors.builtin` a second time): removed from an old .venv.
+$(VENV)/.installed: pyproject.toml setup.py
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip uninstall --quiet --yes botlab 2>/dev/null || true
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $@
 
