@@ -11,6 +11,14 @@ names can be brought over after a merge by running it again:
 
 It is idempotent: what it writes never matches again (a second run changes nothing).
 
+On a tree where other branches have landed since, regenerate the codemod's commit instead of
+merging it (the hand-made commits of issue 20 then apply as they are): rebase the branch onto
+main with that commit's `pick` line replaced by
+
+    exec python3 tools/namespace_codemod.py && git add -A && git commit -m "Run tools/namespace_codemod.py"
+
+(or, after a plain merge, run the script and commit what it changed; `--check` must say 0).
+
 What it rewrites, in every file git knows of (tracked, or new and not ignored) ending in .py,
 .md, .toml, .yaml/.yml, .cfg, .ini, .sh, .txt, and in Makefile and .ci/run:
 
