@@ -283,8 +283,11 @@ def check_firmware(port: str, duration: float, connect_timeout: float = 1.0) -> 
     expected = {"Encoders", "Odometry", "Imu", "BodyVelocity", "MotorVelocity", "MotorPwm"}
     missing = sorted(expected - set(received))
     has_analog = "AnalogIn" in received
-    data = {"telemetry_hz": None if rate is None else round(rate, 2),
-            "arrival_hz": None if arrival is None else round(arrival, 2), "measured_s": duration,
+    # Rounded once: the detail and the data then say the same figure (24.0496 was "24.0" in the
+    # sentence and 24.05, read "24.1", in the data).
+    rate = None if rate is None else round(rate, 2)
+    arrival = None if arrival is None else round(arrival, 2)
+    data = {"telemetry_hz": rate, "arrival_hz": arrival, "measured_s": duration,
             "received": received, "decoder": decoder, "analog": has_analog}
     bad = decoder["bad_checksum"] + decoder["wrong_size"] + decoder["unknown_topic"]
     if rate is None:

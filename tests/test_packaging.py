@@ -39,4 +39,4 @@ def test_building_the_wheel_prints_no_warning(tmp_path):
         pytest.skip("pip cannot fetch setuptools for the build (no package index)")
     assert done.returncode == 0, output
     assert not re.search(r"deprecat|warning", output, re.I), output
-    assert len(list((tmp_path / "wheel").glob("botlab-*.whl"))) == 1
+    assert len(list((tmp_path / "wheel").glob("botlab_robotics-*.whl"))) == 1
