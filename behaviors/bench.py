@@ -259,7 +259,8 @@ def bench_frontiers(repeats: int = 15) -> dict:
     return out
 
 
-def default_astar_folder() -> "Path":
+def default_astar_folder():
+    """The course's A* test grids: $BOTLAB_SHARED_DATA/botlab/astar, or ../shared/data beside the checkout (a Path)."""
     import os
     from pathlib import Path
     root = os.environ.get("BOTLAB_SHARED_DATA")

@@ -21,7 +21,7 @@ from pathlib import Path
 import yaml
 
 from botlab import hal
-import botlab.hal.profiles
+from botlab.hal import profiles as hal_profiles
 
 from .argtypes import (BotlabParser, int_at_least, non_negative_float, non_negative_int, port,
                        positive_float, positive_int, positive_int_list)
@@ -619,7 +619,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--slam", default="full", choices=["full", "mapping", "localization", "none"])
     p.add_argument("--map", default=None, help=".map file (localization)")
     p.add_argument("--particles", type=positive_int, default=1000)
-    p.add_argument("--robot", default=None, help=f"robot profile: {', '.join(sorted(hal.profiles.PROFILES))} "
+    p.add_argument("--robot", default=None, help=f"robot profile: {', '.join(sorted(hal_profiles.PROFILES))} "
                                                  "(default: the one of the log's message generation)")
     p.add_argument("--truth-channel", default=None,
                    help="reference pose channel (default: GROUND_TRUTH_POSE, TRUE_POSE, MAEBOT_POSE, a "

@@ -514,9 +514,7 @@ def fuzz(missions: int = 50, worlds: int = 20, maps: int | None = None, logs: in
          progress: bool = False, checks: int = 50, requests: int = 100) -> dict:
     """Run the mutated cases; the figures of each kind and every failure (traceback, hang,
     unlocated rejection, memory over the limit; for the viewer, see `_viewer_verdict`)."""
-    from botlab import behaviors
     import botlab.behaviors.mission  # noqa: F401 - loaded before forking, so each child starts warm
-    from botlab import behaviors
     import botlab.behaviors.replay  # noqa: F401
     from botlab import sim2d  # noqa: F401
     global _SAMPLE_SUMMARY

@@ -61,3 +61,14 @@ def test_the_codemod_has_nothing_left_to_rewrite():
     result = subprocess.run([sys.executable, str(ROOT / "tools" / "namespace_codemod.py"), "--check"],
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_the_code_passes_pyflakes_rules():
+    # ruff's F rules (undefined names, unused imports and variables, redefinitions) and syntax
+    # errors, over the packages, the tests and the tools: a name that does not exist fails here,
+    # not in the one branch a user hits.
+    exe = shutil.which("ruff") or str(Path(sys.executable).parent / "ruff")
+    result = subprocess.run([exe, "check", "--no-cache", "--select", "F,E9", "--output-format", "concise",
+                             "hal", "behaviors", "plugins", "sim2d", "botlab", "tests", "tools"],
+                            cwd=ROOT, capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from py_trees.common import Status
 
 from botlab.plugins.vision import CameraExtrinsics, TagDetector, TagPoseEstimator, TagSizes
@@ -279,7 +278,7 @@ class CrateLookout(Leaf):
 
     def update(self) -> Status:
         from botlab.hal.messages import Pose2D
-        from botlab.plugins.exploration import lookout_points, small_obstacles
+        from botlab.plugins.exploration import small_obstacles
         grid, pose, crates = self.read("map"), self.read("pose"), self.read("crates") or {}
         if grid is None or pose is None:
             return self.fail("no map or no pose yet")

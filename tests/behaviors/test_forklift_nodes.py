@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from botlab.behaviors.mission import load_mission
-from botlab.behaviors.runner import read_trace, run_mission
+from botlab.behaviors.runner import run_mission
 
 WORLD = """\
 world: one_crate

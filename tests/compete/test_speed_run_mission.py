@@ -4,7 +4,6 @@ read from the safety wrapper each tick, within the laps' configured limits."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np

@@ -4,7 +4,6 @@ it was sent, only slower; the firmware alone clamps the saturating duty and curv
 
 from __future__ import annotations
 
-import math
 
 import pytest
 

@@ -34,7 +34,7 @@ def test_association_matches_nearest_times_within_the_window():
 
 
 def test_agrees_with_evo_ape():
-    evo = pytest.importorskip("evo", reason="evo is not installed (pip install evo) - the cross-check needs it")
+    pytest.importorskip("evo", reason="evo is not installed (pip install evo) - the cross-check needs it")
     from evo.core import metrics, sync
     from evo.core.trajectory import PoseTrajectory3D
 

@@ -306,7 +306,7 @@ def test_moving_scan_correction_keeps_a_wall_straight():
         x, y = g.cell_to_world(ix, iy)
         return x.max() - x.min(), y.max() - y.min()
 
-    (with_dx, with_dy), (without_dx, without_dy) = spread(start, end), spread(end, end)
+    (with_dx, with_dy), (without_dx, _) = spread(start, end), spread(end, end)
     assert with_dy > 2.0                                           # the wall is seen over > 2 m
     assert with_dx <= 1e-9                                         # one column: straight
     assert without_dx >= 20 * 0.025                                # skewed by >= 20 cells (0.675 m)
