@@ -121,6 +121,19 @@ def first_cause(episode_dir: Path) -> str | None:
     return f"{path.rsplit('/', 1)[-1]}: {message}"
 
 
+def cause_of(episode_dir: Path, failure: str) -> str | None:
+    """What made an episode fail: for a collision rule, the first collision (when, what it hit,
+    the leaf that was driving: the run itself may have succeeded); otherwise `first_cause`."""
+    if failure.startswith("collisions"):
+        summary = episode_dir / "summary.json"
+        events = json.loads(summary.read_text()).get("collision_events") if summary.exists() else None
+        if events:
+            e = events[0]
+            leaf = str(e.get("leaf") or "?").rsplit("/", 1)[-1]
+            return f"{leaf}: hit a {e.get('hit', '?')} at t={e.get('t')} s ({e.get('x')}, {e.get('y')})"
+    return first_cause(episode_dir)
+
+
 def rescored(folder: Path, results: list[dict]) -> list[dict]:
     """`results` scored again by the event's rules of today, from each episode's summary.json
     (a batch run under older rules, e.g. the matrix before the fixes, is then compared on the
@@ -159,7 +172,7 @@ def cell_stats(folder: Path, rescore: bool = False) -> dict | None:
             groups.setdefault(r.get("failure") or r.get("status") or "failed", []).append(r)
     out = []
     for failure, rs in sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0])):
-        causes = Counter((first_cause(folder / "episodes" / r["id"]) or r.get("reason") or "?") for r in rs)
+        causes = Counter((cause_of(folder / "episodes" / r["id"], failure) or r.get("reason") or "?") for r in rs)
         out.append({"failure": failure, "count": len(rs), "seeds": sorted(r["seed"] for r in rs),
                     "causes": causes.most_common(3)})
     command_txt = folder / "command.txt"
@@ -226,11 +239,13 @@ def report(tag: str, beside: str | None, doc: Path | None, runs: Path = RUNS, be
         lines.append("")
         for cell in cells:
             s, b = stats[cell["label"]]
+            if s is None and b is None:
+                continue
+            command = s["command"] if s is not None and s["command"] else None
+            lines.append(f"- **{cell['label']}**" + (f": `{command}`" if command else ": not run yet"))
             for name, st in ((tag, s), (beside, b)):
                 if st is None:
                     continue
-                if name == tag and st["command"]:
-                    lines.append(f"- **{cell['label']}**: `{st['command']}`")
                 for g in st["groups"]:
                     causes = "; ".join(f"{c} (x{k})" for c, k in g["causes"])
                     seeds = ", ".join(map(str, g["seeds"][:12])) + (" ..." if len(g["seeds"]) > 12 else "")

@@ -47,3 +47,14 @@ def test_a_new_report_replaces_only_its_own_section(tmp_path):
     assert "second" in text and "first" not in text
     assert text.count(tool.BEGIN) == 1 and "figures of the fuzz run" in text
     assert text.index(tool.END) < text.index("# Fuzz")
+
+
+def test_a_collision_failure_is_explained_by_its_first_collision_not_the_last_leaf_message(tmp_path):
+    tool = _tool()
+    episode = tmp_path / "e1"
+    episode.mkdir()
+    (episode / "summary.json").write_text(json.dumps({"status": "SUCCESS", "collision_events": [
+        {"t": 112.6, "x": 1.19, "y": 3.14, "hit": "wall", "leaf": "Maze/Explore/GoToFrontier/follow_plan"}]}))
+    assert tool.cause_of(episode, "collisions out of bounds (== 0)") == \
+        "follow_plan: hit a wall at t=112.6 s (1.19, 3.14)"
+    assert tool.cause_of(episode, "coverage out of bounds (>= 0.9)") is None     # no trace: no leaf's word
