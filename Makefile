@@ -15,6 +15,9 @@ $(VENV)/.installed: pyproject.toml setup.py
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip uninstall --quiet --yes botlab 2>/dev/null || true
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@# numba's on-disk caches name the module they were compiled in (before 0.1.0: `sim2d...`,
+	@# `plugins...`); a stale one fails to load under botlab.*. Compiled again on first use.
+	find hal behaviors plugins sim2d -name '*.nbi' -o -name '*.nbc' | xargs rm -f
 	touch $@
 
 # The tests also cover `botlab compete --cluster` on a local Ray cluster: Ray (an 80 MB wheel)
