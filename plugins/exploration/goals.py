@@ -28,6 +28,7 @@ import numpy as np
 from numba import njit
 
 from botlab.plugins.mapping.distance import bounding_box, distance_to_zero
+from botlab.plugins.planning.astar import segment_free
 
 from .frontiers import Frontier
 
@@ -128,51 +129,6 @@ def reachable_goals(cells, origin, resolution: float, frontiers, robot_xy, clear
 
 
 @njit(cache=True, error_model="numpy")
-def _sees(free, w, r0, c0, r1, c1):
-    """Whether cell (r1, c1) is in view from cell (r0, c0) of the flat (., w) mask `free`: every
-    cell the straight segment between their centres touches on the way, the two ends excepted,
-    is free, and where it passes exactly through a cell corner both cells beside the corner are
-    free. Exact integer traversal."""
-    dr = r1 - r0
-    dc = c1 - c0
-    sr = 1 if dr > 0 else (-1 if dr < 0 else 0)
-    sc = 1 if dc > 0 else (-1 if dc < 0 else 0)
-    adr = abs(dr)
-    adc = abs(dc)
-    r = r0
-    c = c0
-    i = 0
-    j = 0
-    while i < adc or j < adr:
-        if j >= adr:
-            move = 1
-        elif i >= adc:
-            move = 2
-        else:
-            lhs = (2 * i + 1) * adr          # next column boundary at t = (2i+1) / (2 adc)
-            rhs = (2 * j + 1) * adc          # next row boundary at t = (2j+1) / (2 adr)
-            move = 1 if lhs < rhs else (2 if lhs > rhs else 3)
-        if move == 1:
-            c += sc
-            i += 1
-        elif move == 2:
-            r += sr
-            j += 1
-        else:
-            if free[r * w + c + sc] == 0 or free[(r + sr) * w + c] == 0:
-                return False
-            c += sc
-            r += sr
-            i += 1
-            j += 1
-        if r == r1 and c == c1:
-            return True
-        if free[r * w + c] == 0:
-            return False
-    return True
-
-
-@njit(cache=True, error_model="numpy")
 def _first_in_view(free, w, cand, targets, max_d2):
     """Index of the first of the flat cells `cand` that has one of the flat cells `targets` in
     view no farther than sqrt(max_d2) cells; -1 when none has."""
@@ -183,7 +139,7 @@ def _first_in_view(free, w, cand, targets, max_d2):
             r1 = targets[j] // w
             c1 = targets[j] - r1 * w
             # Walked from the frontier's end: a blocked view mostly stops at the wall beside it.
-            if (r1 - r0) ** 2 + (c1 - c0) ** 2 <= max_d2 and _sees(free, w, r1, c1, r0, c0):
+            if (r1 - r0) ** 2 + (c1 - c0) ** 2 <= max_d2 and segment_free(free, w, r1, c1, r0, c0, False):
                 return i
     return -1
 
@@ -195,7 +151,7 @@ def _in_view_from(free, w, r0, c0, targets, max_d2):
     for j in range(targets.shape[0]):
         r1 = targets[j] // w
         c1 = targets[j] - r1 * w
-        out[j] = (r1 - r0) ** 2 + (c1 - c0) ** 2 <= max_d2 and _sees(free, w, r1, c1, r0, c0)
+        out[j] = (r1 - r0) ** 2 + (c1 - c0) ** 2 <= max_d2 and segment_free(free, w, r1, c1, r0, c0, False)
     return out
 
 

@@ -323,9 +323,10 @@ def _search4(free, h, w, start, goal, mark, base, g, parent, hpos, s0, s1):
 
 
 @njit(cache=True, error_model="numpy")
-def _segment_clear(free, w, r0, c0, r1, c1):
-    """Whether every cell the straight segment between the centres of (r0, c0) and (r1, c1)
-    touches is free; where the segment passes exactly through a cell corner, both cells beside
+def segment_free(free, w, r0, c0, r1, c1, ends):
+    """Whether the straight segment between the centres of cells (r0, c0) and (r1, c1) of the
+    flat (., w) mask `free` touches only free cells (with `ends` False the two end cells are not
+    looked at: a line of sight); where it passes exactly through a cell corner, both cells beside
     the corner must be free as well (the no-corner-cutting rule). Exact integer traversal."""
     dr = r1 - r0
     dc = c1 - c0
@@ -335,7 +336,7 @@ def _segment_clear(free, w, r0, c0, r1, c1):
     adc = abs(dc)
     r = r0
     c = c0
-    if free[r * w + c] == 0:
+    if ends and free[r * w + c] == 0:
         return False
     i = 0
     j = 0
@@ -361,6 +362,8 @@ def _segment_clear(free, w, r0, c0, r1, c1):
             r += sr
             i += 1
             j += 1
+        if not ends and r == r1 and c == c1:
+            return True
         if free[r * w + c] == 0:
             return False
     return True
@@ -376,7 +379,7 @@ def _shortcut(free, w, rows, cols):
     a = 0
     while a < n - 1:
         b = a + 1
-        while b + 1 < n and _segment_clear(free, w, rows[a], cols[a], rows[b + 1], cols[b + 1]):
+        while b + 1 < n and segment_free(free, w, rows[a], cols[a], rows[b + 1], cols[b + 1], True):
             b += 1
         out[m] = b
         m += 1
@@ -485,7 +488,7 @@ def segment_is_clear(free, a, b) -> bool:
     shape = np.shape(free)
     r0, c0 = _cell(a, shape, "a")
     r1, c1 = _cell(b, shape, "b")
-    return bool(_segment_clear(mask, shape[1], r0, c0, r1, c1))
+    return bool(segment_free(mask, shape[1], r0, c0, r1, c1, True))
 
 
 def shortcut_indices(free, rows, cols) -> np.ndarray:
