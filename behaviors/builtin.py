@@ -13,6 +13,15 @@ from .registry import REQUIRED, ROBOT_CLEARANCE, NodeSpec, Param, PluginSpec, Re
 
 POSE_IN = {"pose": "/pose"}
 
+def scan_guard_params(default: bool) -> tuple:
+    """The scan guard's switch and margin (plugins.control.scan_guard): the forward speed cut so
+    the body stops short of a lidar return in the direction of travel, whatever the estimate."""
+    return (Param("scan_guard", "bool", default, "", "limit the speed so the body stops short of lidar returns "
+                  "in the direction of travel (off for nodes that dock into what is in front)"),
+            Param("guard_margin", "float", 0.02, "m", "what the scan guard keeps between body and returns",
+                  minimum=0.0, maximum=0.2))
+
+
 MOTION_LIMITS = (
     Param("max_speed", "float", 0.3, "m/s", "forward speed limit", minimum=0.01, maximum=0.8),
     Param("max_turn_rate", "float", 2.0 * math.pi / 3.0, "rad/s", "turn rate limit", minimum=0.05, maximum=math.pi),
@@ -149,12 +158,12 @@ def register(registry: Registry) -> None:
                      "RUNNING for ever; run it in a parallel beside the task."))
     add(NodeSpec("drive_to", "leaf", motion.DriveTo, (
         Param("goal", "pose", REQUIRED, "m, rad", "[x, y] or [x, y, theta], or a place name"),
-        controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE), reads=POSE_IN,
-        optional_reads={"map": "/map"}, doc="Drive to a pose on the pose estimate."))
+        controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE, *scan_guard_params(False)),
+        reads=POSE_IN, optional_reads={"map": "/map"}, doc="Drive to a pose on the pose estimate."))
     add(NodeSpec("follow_path", "leaf", motion.FollowPath, (
         Param("waypoints", "poses", REQUIRED, "m, rad", "points in order: [x, y], [x, y, theta] or place names"),
-        controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE), reads=POSE_IN,
-        optional_reads={"map": "/map"},
+        controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE, *scan_guard_params(False)),
+        reads=POSE_IN, optional_reads={"map": "/map"},
         doc="Drive through waypoints in order (controller turn_drive: turn, drive, final turn at each; pursuit: "
             "through them without stopping)."))
     add(NodeSpec("turn", "leaf", motion.Turn, (
@@ -221,7 +230,8 @@ def register(registry: Registry) -> None:
         UNKNOWN_PARAM,
         controller_param(),
         *[p if p.name != "tolerance" else Param("tolerance", "float", 0.05, "m", "waypoint reached within",
-                                                minimum=0.001) for p in MOTION_LIMITS], *PURSUIT_PARAMS),
+                                                minimum=0.001) for p in MOTION_LIMITS], *PURSUIT_PARAMS,
+        *scan_guard_params(True)),
         reads={"map": "/map", "pose": "/pose", "path": "/path"}, writes={"path": "/path"},
         doc="Drive the planned path, re-planning as the map grows; FAILURE when no way is left."))
 

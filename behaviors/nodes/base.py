@@ -142,8 +142,42 @@ class DrivingLeaf(Leaf):
     """A leaf that commands the wheels: the robot's drive command, sent each tick, and the stop
     when it finishes or is interrupted (a latched command would keep the wheels turning)."""
 
+    def scan_guard(self):
+        """The node's `ScanGuard` (plugins.control.scan_guard) when its `scan_guard` parameter is
+        on, fed with the robot's latest scan in the robot frame; None when off (docking nodes
+        never use it: they drive the fork into what is in front of them)."""
+        if not self.params.get("scan_guard", False) or self.robot is None:
+            return None
+        guard = getattr(self, "_scan_guard", None)
+        info = self.robot.info
+        if guard is None:
+            from botlab.plugins.control import ScanGuard, ScanGuardParams
+            guard = self._scan_guard = ScanGuard(ScanGuardParams(
+                body_radius=info.body_radius, margin=self.params.get("guard_margin", 0.02),
+                decel=self.params.get("max_accel", 0.5),
+                latency=info.response_lag if info.response_lag is not None else 0.1))
+        twist = self.robot.velocity()
+        self._guard_motion = None if twist is None else (twist.vx, twist.wz)
+        speed = twist.vx if twist is not None else getattr(self.robot, "last_command", (0.0, 0.0))[0]
+        guard.observe_scan(self.robot.scan(), self.ctx.now(), getattr(info, "lidar_offset", (0.0, 0.0)), speed)
+        return guard
+
+    def guarded(self, vx: float, wz: float) -> tuple[float, float]:
+        """(vx, wz) as the scan guard lets them through (unchanged when it is off)."""
+        guard = self.scan_guard()
+        if guard is None:
+            return vx, wz
+        out = guard.limit(vx, wz, self.robot.info.period, moving=getattr(self, "_guard_motion", None))
+        if guard.blocked and not getattr(self, "_guard_was_blocked", False):
+            self.ctx.event(self.path, "scan_guard_stop", room_m=round(guard.room, 4), vx=round(vx, 4),
+                           by=guard.nearest_in_way(vx))
+        self._guard_was_blocked = guard.blocked
+        return out
+
     def send(self, vx: float, wz: float, controller) -> Status:
-        """Drive (vx [m/s], wz [rad/s]); SUCCESS (and stop) once `controller` is done."""
+        """Drive (vx [m/s], wz [rad/s]) through the scan guard (when on); SUCCESS (and stop) once
+        `controller` is done."""
+        vx, wz = self.guarded(vx, wz)
         self.robot.drive(vx, wz)
         self.feedback_message = controller.status
         if controller.done:

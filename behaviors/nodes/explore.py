@@ -232,6 +232,13 @@ class PlanPath(Leaf):
         return Status.SUCCESS
 
 
+#: The scan guard (plugins.control.scan_guard): how long follow_plan stands stopped by it before
+#: backing off [s], how far it backs off [m] and how fast [m/s]; then it re-plans.
+GUARD_HOLD = 0.3
+GUARD_BACKOFF = 0.05
+GUARD_BACKOFF_SPEED = 0.08
+
+
 class FollowPlan(DrivingLeaf):
     """Drive the path on role `path`, re-planning to its end every `replan_period` seconds of
     robot time on the current map; SUCCESS at the end, FAILURE when no way is left."""
@@ -240,6 +247,8 @@ class FollowPlan(DrivingLeaf):
         self.controller = None
         self._last_plan = self.ctx.now()
         self._goal = None
+        self._blocked_since = None      # robot time the scan guard stopped the robot [s]
+        self._backing = 0.0             # still to back off after a stop [m]
 
     def _start(self, poses, pose=None) -> None:
         points = [(p.x, p.y) for p in poses[1:]] or [(poses[-1].x, poses[-1].y)]
@@ -273,5 +282,31 @@ class FollowPlan(DrivingLeaf):
                 return self.fail(f"re-plan to ({self._goal[0]:.2f}, {self._goal[1]:.2f}) failed: {reason}")
             self.write("path", result.poses)
             self._start(result.poses, here)
+        if self._backing > 0.0:
+            return self._back_off(now)
         vx, wz = self.controller.command((pose.x, pose.y, pose.theta), self.robot.info.period)
-        return self.send(vx, wz, self.controller)
+        status = self.send(vx, wz, self.controller)
+        guard = getattr(self, "_scan_guard", None)
+        if guard is not None and guard.blocked and status == Status.RUNNING:
+            if self._blocked_since is None:
+                self._blocked_since = now
+            elif now - self._blocked_since >= GUARD_HOLD:
+                # The scan says the body is about to touch something the plan says is clear:
+                # the estimate is off. Back off a little, then re-plan from where it then is.
+                self._blocked_since = None
+                self._backing = GUARD_BACKOFF
+                self.ctx.event(self.path, "scan_guard_backoff", room_m=round(guard.room, 4))
+        else:
+            self._blocked_since = None
+        return status
+
+    def _back_off(self, now: float) -> Status:
+        period = self.robot.info.period
+        vx, wz = self.guarded(-GUARD_BACKOFF_SPEED, 0.0)
+        self.robot.drive(vx, wz)
+        self._backing -= abs(vx) * period
+        if vx == 0.0 or self._backing <= 0.0:
+            self._backing = 0.0
+            self._last_plan = -math.inf          # re-plan on the next tick
+        self.feedback_message = "scan guard: backing off before re-planning"
+        return Status.RUNNING

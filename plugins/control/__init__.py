@@ -10,6 +10,8 @@ Pure algorithms (arrays and `hal.messages` in, results out), robot-agnostic:
 * `PursuitController`, `PursuitParams`, `plan_path` (pursuit.py): through waypoints without
   stopping: rounded corners, a planned speed profile, pure pursuit on it.
 * `WaypointController` (waypoint.py): the minimal go-to-point controller.
+* `ScanGuard`, `room_ahead` (scan_guard.py): the speed the raw scan allows in the direction of
+  travel, so the body stops short of a return whatever the pose estimate says.
 """
 
 from .calibration import (
@@ -21,6 +23,7 @@ from .motion import (
 )
 from .odometry import Gyrodometry, WheelOdometry, integrate_pose, wheel_rotations, wheel_speeds
 from .pursuit import ObstacleMap, PlannedPath, PursuitController, PursuitParams, plan_path
+from .scan_guard import ScanGuard, ScanGuardParams, allowed_speed, room_ahead
 from .waypoint import WaypointController, WaypointParams
 from .wheel_speed import LowPass, PidGains, WheelSpeedController
 
@@ -28,6 +31,6 @@ __all__ = [
     "Calibration", "CalibrationProcedure", "CalibrationSample", "GoToPoseController", "GoToPoseParams",
     "GoToPoseSequence", "ObstacleMap", "PlannedPath", "PursuitController", "PursuitParams", "plan_path",
     "Gyrodometry", "LineFit", "LowPass", "MotionController", "MotionLimits", "MotionParams", "MotorLine",
-    "PidGains", "RateLimiter", "Reached", "WaypointController", "WaypointParams", "Waypoint", "WheelOdometry",
-    "WheelSpeedController", "fit_calibration", "fit_line", "integrate_pose", "wheel_rotations", "wheel_speeds",
+    "PidGains", "RateLimiter", "Reached", "ScanGuard", "ScanGuardParams", "WaypointController", "WaypointParams", "Waypoint", "WheelOdometry",
+    "WheelSpeedController", "fit_calibration", "fit_line", "integrate_pose", "allowed_speed", "room_ahead", "wheel_rotations", "wheel_speeds",
 ]

@@ -1,0 +1,184 @@
+"""A guard on the raw lidar scan in the driving path, independent of the pose estimate.
+
+A path planned on the SLAM map keeps its clearance from the walls *on the estimate*; when the
+estimate is a few centimetres off for a moment (seen: 5 cm in 0.6 m maze cells) the margin
+between the clearance and the body is used up and the body touches a wall. The scan itself
+still shows where the walls are relative to the robot. `ScanGuard` takes the returns of the
+latest revolution in the robot frame (x forward, y left [m]) and limits the forward (or
+backward) speed so the body, a circle of `body_radius` plus `margin`, can stop before it
+touches a return in the direction of travel:
+
+* the room ahead: for each return with along-track a > 0 (a = x driving forward, -x backward)
+  and |y| < R = body_radius, the body can move a - sqrt(R^2 - y^2) straight on before it
+  touches it; the room is the least of these (inf: nothing in the way), less `margin`. A return
+  beside the body's sweep (|y| >= R) never stops it, so driving along a wall, however near, is
+  not slowed (an inflated circle would stop the robot beside every wall nearer than R + margin:
+  seen as a dead lock in 0.6 m maze cells); heading toward the wall brings its returns into the
+  sweep.
+* the speed allowed: v with v * latency + v^2 / (2 decel) <= room, so the robot stops within the
+  room after a command's latency; 0 when the room is used up. Turning on the spot is never
+  limited (the body is a circle about the centre of rotation).
+* returns the lidar no longer sees (nearer than its minimum range, 0.15 m on the RPLidar A1)
+  are kept: between scans the guard's points move with the commanded motion, and a point nearer
+  than `min_range` stays after the next scan (which cannot show it) until it is out of it.
+
+Pure computation on numbers; a node feeds it the scan's points (`hal.messages.scan_to_world`
+with the identity pose gives them in the robot frame).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from botlab.hal.messages import Pose2D, scan_to_world
+
+
+@dataclass(frozen=True)
+class ScanGuardParams:
+    """body_radius [m]; margin [m] kept between body and returns; decel [m/s^2] the stop may
+    use; latency [s] between a command and the motion; min_range [m]: the lidar's, below which
+    a return drops out of the scan (those are kept, moved with the robot, until seen again)."""
+
+    body_radius: float = 0.10
+    margin: float = 0.02
+    decel: float = 0.5
+    latency: float = 0.1
+    min_range: float = 0.15
+
+
+def room_ahead(points: np.ndarray, radius: float, direction: float = 1.0) -> float:
+    """How far [m] a circle of `radius` [m] at the origin can move straight along +x
+    (`direction` 1) or -x (-1) before it touches one of `points` ((N, 2) x, y in the robot
+    frame); inf when none is in its way; 0 when one ahead of the centre is inside it already."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if not len(pts):
+        return math.inf
+    a = direction * pts[:, 0]
+    y = np.abs(pts[:, 1])
+    ahead = (a > 0.0) & (y < radius)       # a return inside the circle but behind it: moving away
+    if not ahead.any():
+        return math.inf
+    gap = a[ahead] - np.sqrt(radius * radius - y[ahead] ** 2)
+    return float(max(gap.min(), 0.0))
+
+
+def allowed_speed(room: float, decel: float, latency: float) -> float:
+    """The fastest speed [m/s] from which the robot stops within `room` [m] after `latency` [s]
+    at `decel` [m/s^2]: v latency + v^2 / (2 decel) = room."""
+    if not math.isfinite(room):
+        return math.inf
+    if room <= 0.0:
+        return 0.0
+    at = decel * latency
+    return -at + math.sqrt(at * at + 2.0 * decel * room)
+
+
+class ScanGuard:
+    """Stateful guard: `observe(points, scan_id)` on each new scan, `limit(vx, wz, period)` on each
+    command (module docstring). Between scans its points move with the commanded motion (dead
+    reckoning over a fraction of a second, not the pose estimate); a point that comes nearer
+    than the lidar's minimum range stays in the guard's points after the next scan (which cannot
+    show it) until it is out of that range again. `blocked` is True while the last command was
+    cut to 0 by it; `room` the room in the direction of the last command [m]; `cuts` counts the
+    commands it slowed."""
+
+    def __init__(self, params: ScanGuardParams | None = None):
+        self.params = params or ScanGuardParams()
+        self._points = np.zeros((0, 2))
+        self._scan_id = None
+        self.room = math.inf
+        self.blocked = False
+        self.cuts = 0
+
+    @property
+    def radius(self) -> float:
+        return self.params.body_radius
+
+    @property
+    def points(self) -> np.ndarray:
+        """The returns the guard holds now, in the robot frame (N, 2) [m]."""
+        return self._points
+
+    def observe_scan(self, scan, now: float, lidar_offset=(0.0, 0.0), speed: float = 0.0) -> None:
+        """A new `LidarScan` (the same object again is ignored): its returns in the robot frame
+        (`hal.messages.scan_to_world` from the identity pose), each moved back by the `speed`
+        [m/s] the robot drove at since its own ray time (`scan.times` [us]; `now` [s] on the
+        scan's clock): a revolution lasts ~0.15 s, 4 cm at 0.25 m/s."""
+        if scan is None or id(scan) == self._scan_id:
+            return
+        points = scan_to_world(scan, Pose2D(0, 0.0, 0.0, 0.0), lidar_offset)
+        ranges = np.asarray(scan.ranges, dtype=np.float64)
+        times = np.asarray(scan.times, dtype=np.float64)[np.isfinite(ranges) & (ranges > 0)]
+        ages = now - times * 1e-6
+        if len(ages) != len(points) or not np.all((ages > -0.05) & (ages < 1.0)):
+            ages = np.zeros(len(points))            # not on one clock: take the scan as of now
+        self.observe(points, id(scan), ages=np.clip(ages, 0.0, None), speed=speed)
+
+    def observe(self, points, scan_id=None, ages=0.0, speed: float = 0.0) -> None:
+        """A new revolution: its returns in the robot frame ((N, 2) [m]). `ages` [s] (one, or
+        one per point) since they were seen and the forward `speed` [m/s] meanwhile shift them
+        toward the robot."""
+        if scan_id is not None and scan_id == self._scan_id:
+            return
+        self._scan_id = scan_id
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2).copy()
+        if speed != 0.0:
+            pts[:, 0] -= speed * np.minimum(np.asarray(ages, dtype=np.float64), 0.5)
+        old = self._points
+        if len(old):
+            hidden = old[np.hypot(old[:, 0], old[:, 1]) < self.params.min_range]
+            if len(hidden):
+                pts = np.vstack([pts, hidden])
+        self._points = pts
+
+    def _move(self, vx: float, wz: float, period: float) -> None:
+        """Move the points by the robot's motion over `period` (the frame goes with the robot)."""
+        if not len(self._points) or (vx == 0.0 and wz == 0.0):
+            return
+        dth = wz * period
+        c, s = math.cos(dth), math.sin(dth)
+        x = self._points[:, 0] - vx * period
+        y = self._points[:, 1]
+        self._points = np.column_stack([c * x + s * y, -s * x + c * y])
+
+    def room_for(self, vx: float) -> float:
+        """The room [m] in the direction of `vx`: how far the body can go before it comes within
+        `margin` (along its track) of a return in its sweep."""
+        room = room_ahead(self._points, self.params.body_radius, 1.0 if vx >= 0.0 else -1.0)
+        return room - self.params.margin
+
+    def limit(self, vx: float, wz: float, period: float, moving=None) -> tuple[float, float]:
+        """(vx, wz) with vx cut to what the room in its direction allows; wz unchanged. The
+        points move by `moving` (vx, wz), the robot's measured motion (odometry), over `period`
+        (default: by the command let through)."""
+        p = self.params
+        if vx == 0.0:
+            self.blocked = False
+            self._move(*(moving or (0.0, wz)), period)
+            return vx, wz
+        room = self.room_for(vx)
+        self.room = room
+        v = allowed_speed(room, p.decel, p.latency)
+        out = vx
+        if abs(vx) > v:
+            out = math.copysign(v, vx) if v > 1e-3 else 0.0
+            self.cuts += 1
+        self.blocked = out == 0.0
+        self._move(*(moving or (out, wz)), period)
+        return out, wz
+
+    def nearest_in_way(self, vx: float = 1.0):
+        """The return (x, y) [m] that sets the room in the direction of `vx`, or None."""
+        pts = self._points
+        if not len(pts):
+            return None
+        a, y = (1.0 if vx >= 0 else -1.0) * pts[:, 0], np.abs(pts[:, 1])
+        r = self.params.body_radius
+        ahead = (a > 0) & (y < r)
+        if not ahead.any():
+            return None
+        gap = np.where(ahead, a - np.sqrt(np.clip(r * r - y * y, 0.0, None)), np.inf)
+        return tuple(round(float(v), 4) for v in pts[int(np.argmin(gap))])

@@ -1,0 +1,91 @@
+"""The scan guard (plugins.control.scan_guard) on real scans of the sim backend: the body stops
+short of a wall or a wall's end in its way, whatever the pose estimate, and is not slowed by a
+wall beside it however near."""
+
+import math
+
+import numpy as np
+import pytest
+
+from botlab import hal
+from botlab.plugins.control import ScanGuard, ScanGuardParams, allowed_speed, room_ahead
+
+ARENA = [[-1.5, -1.5], [2.0, -1.5], [2.0, 1.5], [-1.5, 1.5], [-1.5, -1.5]]
+
+
+def world(tmp_path, *walls):
+    lines = ["world: guard_test", "wall_thickness: 0.02", "start: [0.0, 0.0, 0.0]", "walls:",
+             f"  - polyline: {ARENA}"]
+    lines += [f"  - polyline: {w}" for w in walls]
+    path = tmp_path / "guard.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return str(path)
+
+
+def drive_guarded(robot, vx, seconds, margin=0.02):
+    info = robot.info
+    guard = ScanGuard(ScanGuardParams(body_radius=info.body_radius, margin=margin, decel=0.5,
+                                      latency=info.response_lag or 0.1))
+    for _ in range(int(seconds / info.period)):
+        twist = robot.velocity()
+        motion = (0.0, 0.0) if twist is None else (twist.vx, twist.wz)
+        guard.observe_scan(robot.scan(), robot.clock.now(), info.lidar_offset, motion[0])
+        v, w = guard.limit(vx, 0.0, info.period, moving=motion)
+        robot.drive(v, w)
+        robot.step()
+    robot.stop()
+    for _ in range(25):
+        robot.step()
+    return guard
+
+
+def test_room_and_speed_geometry():
+    # a return 0.3 m dead ahead: the body (0.1 m) touches it after 0.2 m; one beside the sweep never
+    assert room_ahead(np.array([[0.3, 0.0]]), 0.1) == pytest.approx(0.2)
+    assert room_ahead(np.array([[0.3, 0.06]]), 0.1) == pytest.approx(0.3 - 0.08)
+    assert room_ahead(np.array([[0.3, 0.1], [-0.3, 0.0]]), 0.1) == math.inf
+    assert room_ahead(np.array([[-0.3, 0.0]]), 0.1, direction=-1.0) == pytest.approx(0.2)
+    assert allowed_speed(0.0, 0.5, 0.1) == 0.0 and allowed_speed(math.inf, 0.5, 0.1) == math.inf
+    v = allowed_speed(0.05, 0.5, 0.1)
+    assert v * 0.1 + v * v / 1.0 == pytest.approx(0.05)
+
+
+def test_the_body_stops_short_of_a_wall_ahead_on_a_real_scan(tmp_path):
+    with hal.connect("sim", world=world(tmp_path, [[0.6, -1.0], [0.6, 1.0]]), seed=1) as robot:
+        guard = drive_guarded(robot, 0.25, 6.0)
+        x = robot.ground_truth().x
+        gap = (0.6 - 0.01) - (x + robot.info.body_radius)      # wall face - body front [m]
+        assert not robot.collision_events()
+        assert 0.0 < gap < 0.05, gap
+        assert guard.blocked
+
+
+def test_a_wall_end_in_the_sweep_stops_it_one_beside_it_does_not(tmp_path):
+    # a wall's end 0.07 m left of the track: the body (0.1 m) would clip it
+    with hal.connect("sim", world=world(tmp_path, [[0.7, 0.07], [0.7, 1.2]]), seed=1) as robot:
+        drive_guarded(robot, 0.25, 6.0)
+        assert not robot.collision_events()
+        assert robot.ground_truth().x < 0.7
+    # a wall along the track 0.12 m left of the centre (2 cm from the body): never slowed
+    with hal.connect("sim", world=world(tmp_path, [[-1.0, 0.13], [1.9, 0.13]]), seed=1) as robot:
+        guard = drive_guarded(robot, 0.25, 3.0)
+        assert not robot.collision_events()
+        assert guard.cuts == 0 and robot.ground_truth().x > 0.6
+
+
+def test_without_the_guard_the_body_hits_the_wall(tmp_path):
+    with hal.connect("sim", world=world(tmp_path, [[0.6, -1.0], [0.6, 1.0]]), seed=1) as robot:
+        for _ in range(int(4.0 / robot.info.period)):
+            robot.drive(0.25, 0.0)
+            robot.step()
+        assert robot.collision_events()
+
+
+def test_the_switch_per_node():
+    from botlab.behaviors.registry import Registry
+    nodes = Registry.default().nodes
+    assert nodes["follow_plan"].param("scan_guard").default is True
+    assert nodes["drive_to"].param("scan_guard").default is False
+    assert nodes["follow_path"].param("scan_guard").default is False
+    for docking in ("insert_fork", "align_to_tag", "place_on"):    # they drive into what is in front
+        assert "scan_guard" not in {p.name for p in nodes[docking].params}
