@@ -80,7 +80,9 @@ subtrees:
                 children:
                   - crate_approach: {of: stack, distance: 0.3, robot_radius: $radius}
                   - plan_path: {robot_radius: $radius, unknown: free, remap: {goal: /approach}}
-                  - follow_plan: {robot_radius: $radius, unknown: free, max_speed: $speed, tolerance: 0.08}
+                  # scan_guard off: the crate on the tines is in the lidar's view, 0.09 m ahead
+                  - follow_plan: {robot_radius: $radius, unknown: free, max_speed: $speed, tolerance: 0.08,
+                                  scan_guard: false}
                   - place_on: {}
             - force_failure:
                 child: {back_off: {distance: 0.25}}
