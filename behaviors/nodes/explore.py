@@ -237,6 +237,8 @@ class PlanPath(Leaf):
 GUARD_HOLD = 0.3
 GUARD_BACKOFF = 0.05
 GUARD_BACKOFF_SPEED = 0.08
+#: After this many back-offs in one run, follow_plan fails (the re-plans keep the blocked way).
+GUARD_MAX_BACKOFFS = 3
 
 
 class FollowPlan(DrivingLeaf):
@@ -249,6 +251,7 @@ class FollowPlan(DrivingLeaf):
         self._goal = None
         self._blocked_since = None      # robot time the scan guard stopped the robot [s]
         self._backing = 0.0             # still to back off after a stop [m]
+        self._backoffs = 0              # back-offs in this run of the node
 
     def _start(self, poses, pose=None) -> None:
         points = [(p.x, p.y) for p in poses[1:]] or [(poses[-1].x, poses[-1].y)]
@@ -294,6 +297,14 @@ class FollowPlan(DrivingLeaf):
                 # The scan says the body is about to touch something the plan says is clear:
                 # the estimate is off. Back off a little, then re-plan from where it then is.
                 self._blocked_since = None
+                self._backoffs += 1
+                if self._backoffs > GUARD_MAX_BACKOFFS:
+                    # Re-planning on the estimate keeps taking the way the scan says is blocked:
+                    # give up, so the tree's recovery acts (a fallback, a retry, the next frontier).
+                    self.robot.stop()
+                    return self.fail(f"scan guard: stopped {self._backoffs} times short of a return "
+                                     f"{guard.room + guard.params.margin:.3f} m ahead of the body that the map "
+                                     f"does not show; giving up this path")
                 self._backing = GUARD_BACKOFF
                 self.ctx.event(self.path, "scan_guard_backoff", room_m=round(guard.room, 4))
         else:
