@@ -13,6 +13,11 @@ from .registry import REQUIRED, ROBOT_CLEARANCE, NodeSpec, Param, PluginSpec, Re
 
 POSE_IN = {"pose": "/pose"}
 
+#: The mapper's max_range must exceed the lidar's minimum range (plugins.slam.MIN_RANGE, 0.15 m on
+#: the RPLidar A1), or no return would ever score: the mapper refuses it at start (a traceback
+#: in a run that `validate` had passed).
+MAP_RANGE_MIN = 0.2
+
 def scan_guard_params(default: bool) -> tuple:
     """The scan guard's switch and margin (plugins.control.scan_guard): the forward speed cut so
     the body stops short of a lidar return in the direction of travel, whatever the estimate."""
@@ -192,7 +197,7 @@ def register(registry: Registry) -> None:
     add(NodeSpec("map", "leaf", slam.Map, (
         Param("hit_odds", "int", 3, "", "log-odds added at a ray's end", minimum=1, maximum=127),
         Param("miss_odds", "int", 2, "", "log-odds taken along a ray", minimum=1, maximum=127),
-        Param("max_range", "float", 5.0, "m", "longest ray that scores its end", minimum=0.1)),
+        Param("max_range", "float", 5.0, "m", "longest ray that scores its end", minimum=MAP_RANGE_MIN)),
         reads={**SLAM_IN, "given_pose": "/true_pose"}, writes={"map": "/map"},
         doc="Service: occupancy-grid mapping from given poses (the sim's truth by default)."))
 
@@ -357,7 +362,7 @@ def register(registry: Registry) -> None:
         *SLAM_PARAMS,
         Param("hit_odds", "int", 3, "", "mapper: log-odds added at a ray's end", minimum=1, maximum=127),
         Param("miss_odds", "int", 2, "", "mapper: log-odds taken along a ray", minimum=1, maximum=127),
-        Param("max_range", "float", 5.0, "m", "mapper: longest ray that scores its end", minimum=0.1),
+        Param("max_range", "float", 5.0, "m", "mapper: longest ray that scores its end", minimum=MAP_RANGE_MIN),
         Param("global_start", "bool", False, "", "unknown start (localization)"),
         Param("sigma_hit", "float", 0.075, "m", "sensor model: std of a ray end's distance to the nearest obstacle "
               "(the course's 0.075)", minimum=0.005, maximum=1.0)),

@@ -89,3 +89,73 @@ def test_the_switch_per_node():
     assert nodes["follow_path"].param("scan_guard").default is False
     for docking in ("insert_fork", "align_to_tag", "place_on"):    # they drive into what is in front
         assert "scan_guard" not in {p.name for p in nodes[docking].params}
+
+
+
+def _map_without_the_wall(tmp_path) -> str:
+    """A .map of the bare arena: what the robot localizes and plans on, while the world it drives
+    in has a wall across its way (a box put down after the map was made, or a map off by a few
+    cm: the plan goes through what only the scan shows)."""
+    from botlab.plugins.mapping import OccupancyGrid
+    from botlab.sim2d import load_world
+    from botlab.sim2d.world import rasterize
+    res, origin = 0.025, (-2.0, -2.0)
+    bare = load_world(world(tmp_path))
+    occ = rasterize(bare, (160, 180), origin, res)
+    path = tmp_path / "bare.map"
+    OccupancyGrid.from_cells(np.where(occ > 0, 100, -100).astype(np.int8), res, origin).save(path)
+    return str(path)
+
+
+def _follow_plan_through_an_unmapped_wall(tmp_path, **follow):
+    from botlab.behaviors.mission import load_mission
+    from botlab.behaviors.runner import run_mission
+    grid = _map_without_the_wall(tmp_path)
+    args = ", ".join(f"{k}: {v}" for k, v in follow.items())
+    text = f"""\
+mission: guard
+robot: {{world: {world(tmp_path, [[0.6, -1.0], [0.6, 1.0]])}, seed: 1}}
+plugins:
+  odo: {{use: gyrodometry}}
+tree:
+  parallel:
+    policy: success_on_one
+    children:
+      - odometry: {{plugin: odo}}                          # the pose: odometry, on the world
+      - localize: {{map: {grid}, remap: {{pose: /mcl_pose}}}}   # the map: without the wall
+      - sequence:
+          memory: true
+          children:
+            - wait: {{duration: 0.5}}
+            - plan_path: {{goal: [1.2, 0.0]}}
+            - follow_plan: {{{args}}}
+"""
+    (tmp_path / "guard_mission.yaml").write_text(text)
+    return run_mission(load_mission(tmp_path / "guard_mission.yaml"), tmp_path / "run", view=False,
+                       timeout=60.0)
+
+
+def test_follow_plan_backs_off_and_gives_up_after_the_fourth_stop_without_touching(tmp_path):
+    from botlab.behaviors.runner import read_trace
+    s = _follow_plan_through_an_unmapped_wall(tmp_path)
+    kinds = [e["kind"] for e in s["events"]]
+    assert s["status"] == "FAILURE"
+    assert kinds.count("scan_guard_backoff") == 3          # GUARD_MAX_BACKOFFS, then it gives up
+    assert kinds.count("scan_guard_stop") >= 4
+    reasons = [t for tick in read_trace(s["trace"]) for t in tick.get("why", {}).values()]
+    assert any("scan guard: stopped 4 times" in r for r in reasons), reasons
+    assert s["collisions"] == 0
+
+
+def test_follow_plan_without_its_guard_drives_into_the_unmapped_wall(tmp_path):
+    s = _follow_plan_through_an_unmapped_wall(tmp_path, scan_guard="false")
+    assert s["collisions"] > 0
+
+
+def test_a_map_range_within_the_lidars_minimum_range_is_refused_at_load(tmp_path):
+    # it used to pass `validate` and raise a ValueError traceback from the mapper at start
+    from botlab.behaviors.mission import MissionError, load_mission
+    path = tmp_path / "short.yaml"
+    path.write_text("mission: short\nrobot: {world: empty}\ntree:\n  map: {max_range: 0.1}\n")
+    with pytest.raises(MissionError, match=r"short.yaml:4:.*max_range"):
+        load_mission(path)
