@@ -134,6 +134,25 @@ def cause_of(episode_dir: Path, failure: str) -> str | None:
     return first_cause(episode_dir)
 
 
+#: An estimate this far off the truth at the end of a failed run is named beside its first cause:
+#: a leaf's last message ("no crate seen in a full turn") may only be what the drift led to.
+ESTIMATE_OFF_M = 0.1
+ESTIMATE_OFF_RAD = 0.1
+
+
+def estimate_off(episode_dir: Path) -> tuple[float, float] | None:
+    """(position [m], heading [rad]) error of the pose estimate at the end of the run, when
+    either is beyond ESTIMATE_OFF_M / ESTIMATE_OFF_RAD; None otherwise (or without a summary)."""
+    summary = episode_dir / "summary.json"
+    if not summary.exists():
+        return None
+    s = json.loads(summary.read_text())
+    pos, head = s.get("pose_error_m"), s.get("heading_error_rad")
+    if pos is None or head is None:
+        return None
+    return (pos, head) if pos > ESTIMATE_OFF_M or abs(head) > ESTIMATE_OFF_RAD else None
+
+
 def rescored(folder: Path, results: list[dict]) -> list[dict]:
     """`results` scored again by the event's rules of today, from each episode's summary.json
     (a batch run under older rules, e.g. the matrix before the fixes, is then compared on the
@@ -173,8 +192,9 @@ def cell_stats(folder: Path, rescore: bool = False) -> dict | None:
     out = []
     for failure, rs in sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0])):
         causes = Counter((cause_of(folder / "episodes" / r["id"], failure) or r.get("reason") or "?") for r in rs)
+        off = [e for e in (estimate_off(folder / "episodes" / r["id"]) for r in rs) if e is not None]
         out.append({"failure": failure, "count": len(rs), "seeds": sorted(r["seed"] for r in rs),
-                    "causes": causes.most_common(3)})
+                    "causes": causes.most_common(3), "estimate_off": off})
     command_txt = folder / "command.txt"
     return {"n": n, "successes": ok, "rate": ok / n, "wilson": (lo, hi), "groups": out,
             "command": command_txt.read_text().strip() if command_txt.exists() else None,
@@ -249,7 +269,11 @@ def report(tag: str, beside: str | None, doc: Path | None, runs: Path = RUNS, be
                 for g in st["groups"]:
                     causes = "; ".join(f"{c} (x{k})" for c, k in g["causes"])
                     seeds = ", ".join(map(str, g["seeds"][:12])) + (" ..." if len(g["seeds"]) > 12 else "")
-                    lines.append(f"  - {name}: {g['count']} x `{g['failure']}`; first cause: {causes}; seeds {seeds}")
+                    off = g.get("estimate_off") or []
+                    drift = (f"; the estimate was off at the end in {len(off)} of them (up to "
+                             f"{max(o[0] for o in off):.2f} m, {max(abs(o[1]) for o in off):.2f} rad)" if off else "")
+                    lines.append(f"  - {name}: {g['count']} x `{g['failure']}`; first cause: {causes}{drift}; "
+                                 f"seeds {seeds}")
         lines.append("")
     text = "\n".join(lines)
     if doc:

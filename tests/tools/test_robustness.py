@@ -58,3 +58,18 @@ def test_a_collision_failure_is_explained_by_its_first_collision_not_the_last_le
     assert tool.cause_of(episode, "collisions out of bounds (== 0)") == \
         "follow_plan: hit a wall at t=112.6 s (1.19, 3.14)"
     assert tool.cause_of(episode, "coverage out of bounds (>= 0.9)") is None     # no trace: no leaf's word
+
+
+def test_a_failure_names_an_estimate_that_was_off_at_the_end(tmp_path):
+    # a timeout's last leaf message ("no crate seen") may only be what a drifted estimate led to
+    tool = _tool()
+    cell = tmp_path / "after" / "stack" / "obstacles"
+    rows = [{"id": f"e{i}", "seed": 101 + i, "success": False, "status": "TIMEOUT", "failure": None,
+             "reason": "still running", "metrics": {}} for i in range(3)]
+    _batch(cell, rows)
+    for i, (pos, head) in enumerate([(0.43, 0.29), (0.04, 0.52), (0.02, 0.01)]):
+        ep = cell / "episodes" / f"e{i}"
+        ep.mkdir(parents=True)
+        (ep / "summary.json").write_text(json.dumps({"pose_error_m": pos, "heading_error_rad": head}))
+    group = tool.cell_stats(cell)["groups"][0]
+    assert sorted(group["estimate_off"]) == [(0.04, 0.52), (0.43, 0.29)]
