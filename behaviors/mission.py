@@ -46,6 +46,7 @@ from typing import Any
 
 from botlab import hal
 
+from .errors import BotlabError
 from .nodes.base import NodeBuild
 from .registry import PARAM_TYPES, Param, Registry, RobotDefault
 from .yamlsource import LocatedDict, LocatedList, Pos, YamlSourceError, load_located
@@ -60,7 +61,7 @@ RUNNER_KEYS = ("/time", "/odometry", "/velocity", "/encoders", "/imu", "/scan", 
                "/true_pose", "/pose")
 
 
-class MissionError(Exception):
+class MissionError(BotlabError):
     """A mission that does not validate; `problems` holds every problem, one line each
     (`warnings`, the warnings found besides them)."""
 

@@ -31,6 +31,7 @@ from botlab.plugins.evaluation import absolute_trajectory_error
 from botlab.plugins.mapping import OccupancyGrid
 from botlab.plugins.slam import Slam, compose, relative
 
+from .errors import BotlabError
 from .plots import trajectory_plot
 
 #: What each kind of reference channel is, for the summary.
@@ -49,7 +50,7 @@ REFERENCE_KINDS = {"GROUND_TRUTH_POSE": "the simulator's truth",
 REAL_K1, REAL_K2 = 0.05, 0.025
 
 
-class ReplayError(Exception):
+class ReplayError(BotlabError):
     """Bad input to a replay (a missing map for localization, an unknown channel option)."""
 
 

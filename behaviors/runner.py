@@ -42,6 +42,7 @@ from py_trees.common import Status
 from botlab import hal
 
 from .collisions import describe_stuck, with_leaves
+from .errors import BotlabError
 from .expect import has_ground_truth, judge, truth_needs
 from .mission import Mission, build_tree
 from .nodes.base import Blackboard, Leaf, RunContext
@@ -55,7 +56,7 @@ STATUS_LETTER = {Status.SUCCESS: "S", Status.FAILURE: "F", Status.RUNNING: "R", 
 FULL_SNAPSHOT_EVERY = 100
 
 
-class RunError(Exception):
+class RunError(BotlabError):
     """A mission that cannot start (bad robot options, unknown place, ...); nothing moved."""
 
 

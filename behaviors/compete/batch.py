@@ -25,6 +25,7 @@ import yaml
 
 from botlab import hal
 
+from ..errors import BotlabError
 from .engines import WORKER_DIED
 from .episode import NONDETERMINISTIC, Episode, file_sha256, split_overrides
 from .progress import Progress
@@ -38,7 +39,7 @@ MAX_ATTEMPTS = 2
 RESERVED = {"robot.world": "--worlds", "robot.seed": "--seeds", "robot.backend": "(compete runs in sim)"}
 
 
-class PlanError(Exception):
+class PlanError(BotlabError):
     """Bad input to a batch; `problems` has one line each. Exit status 2."""
 
     def __init__(self, problems: list[str]):

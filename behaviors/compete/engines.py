@@ -28,13 +28,14 @@ import multiprocessing
 import os
 from concurrent.futures.process import BrokenProcessPool
 
+from ..errors import BotlabError
 from .episode import WORKER_ENV, Episode, init_worker, run_episode
 
 #: A result placeholder: the process running the episode died before it could answer.
 WORKER_DIED = object()
 
 
-class EngineError(Exception):
+class EngineError(BotlabError):
     """An engine that cannot start (Ray missing, no cluster at the address); exit status 2."""
 
 

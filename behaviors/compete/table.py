@@ -21,6 +21,8 @@ import json
 import os
 from pathlib import Path
 
+from ..errors import BotlabError
+
 RESULTS = "results.jsonl"
 #: Where garbled lines of results.jsonl are moved to (with their line numbers).
 GARBLED = "results.garbled"
@@ -30,7 +32,7 @@ EPISODES = "episodes"
 IDENTITY = ("event", "event_sha256", "mission_sha256", "overrides")
 
 
-class TableError(Exception):
+class TableError(BotlabError):
     """An output folder that cannot be used (another batch's, or locked); exit status 2."""
 
 

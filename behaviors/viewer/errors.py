@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ..errors import BotlabError
 
-class ViewerError(Exception):
+
+class ViewerError(BotlabError):
     """A folder that is not a run, a port in use, a bad host: the message says which and what to do."""
