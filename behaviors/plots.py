@@ -1,6 +1,6 @@
 """Charts, drawn with matplotlib (a dependency of botlab) on its Agg backend: no display, no
 pyplot state. Every chart of botlab comes from here: the trajectory of a run or a replay
-(`trajectory_plot`, in the manner of report Fig. 8) and the report's plots (`behaviors.report`).
+(`trajectory_plot`, in the manner of report Fig. 8) and the report's plots (`behaviors.compete.report`).
 
 Axes carry their quantity and unit ("x [m]", "time [s]"); tick labels are plain numbers
 (`plain_ticks`: no offset, no 1e-16 for a zero), so what a chart reads is what it means.

@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from botlab.behaviors.compete.table import read_results  # noqa: E402
-from botlab.behaviors.report import wilson  # noqa: E402
+from botlab.behaviors.compete.report import wilson  # noqa: E402
 
 MATRIX = ROOT / "tools" / "robustness_matrix.yaml"
 RUNS = ROOT / "runs" / "robustness"

@@ -23,10 +23,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .emulated import load_truth, true_errors
+from ..emulated import load_truth, true_errors
 from .targets import Target, judge, report, resolve, verdict
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]          # the checkout (its missions/)
 SPEED_RUN = ROOT / "missions" / "compete_speed_run.yaml"
 #: drive_maze's checkpoints: the emulated robot knows the world's places only through options.
 CHECKPOINTS = {"cp1": [1.75, 0.05], "cp2": [1.25, -0.55], "cp3": [1.2, -1.2], "cp4": [-0.1, -1.35]}

@@ -31,14 +31,14 @@ MIN_TRAVEL_M = 0.05
 
 def default_folder() -> Path:
     root = os.environ.get("BOTLAB_SHARED_DATA")
-    base = Path(root) if root else Path(__file__).resolve().parents[2] / "shared" / "data"
+    base = Path(root) if root else Path(__file__).resolve().parents[3] / "shared" / "data"   # beside the checkout
     return base / "lcm" / "real"
 
 
 def bench_replay(folder: str | Path | None = None, targets: dict | None = None) -> tuple[dict, str]:
     """Replay every `*.log` of `folder` with full SLAM; (payload, table text). `targets`:
     overrides of `TARGETS` by name."""
-    from .replay import REAL_K1, REAL_K2, replay
+    from ..replay import REAL_K1, REAL_K2, replay
     wanted = {name: t.value for name, t in resolve(TARGETS, targets).items()}
     folder = Path(folder) if folder else default_folder()
     logs = sorted(folder.glob("*.log")) if folder.is_dir() else []

@@ -253,16 +253,4 @@ def format_bench_serial(r: dict) -> str:
     return "\n".join(lines)
 
 
-def cmd_bench_serial(args) -> int:
-    from .cli import EXIT_FAILED, emit_bench
-    try:
-        result = run_bench_serial(port=getattr(args, "port", None), samples=getattr(args, "samples", 20) or 20,
-                                  seed=getattr(args, "seed", 0) or 0, targets=getattr(args, "target_values", None))
-    except (RuntimeError, OSError) as e:
-        import sys
-        print(f"botlab bench serial: {e}", file=sys.stderr)
-        return EXIT_FAILED
-    return emit_bench(args, result, format_bench_serial(result))
-
-
-__all__ = ["cmd_bench_serial", "format_bench_serial", "measure_decoding", "run_bench_serial"]
+__all__ = ["format_bench_serial", "measure_decoding", "run_bench_serial"]

@@ -19,12 +19,14 @@ import math
 from dataclasses import dataclass, replace
 from typing import Iterable, Mapping
 
+from ..errors import BotlabError
+
 #: How a figure meets its threshold.
 _OPS = {">=": (lambda v, t: v >= t, "at least"), ">": (lambda v, t: v > t, "above"),
         "<": (lambda v, t: v < t, "below"), "<=": (lambda v, t: v <= t, "at most")}
 
 
-class TargetError(ValueError):
+class TargetError(BotlabError, ValueError):
     """A `--target` override that names no target of the bench, or whose value is not a number."""
 
 

@@ -43,7 +43,6 @@ wrong id in any set (`TARGETS`; `--target NAME=VALUE` replaces a threshold). The
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import sys
 import tempfile
@@ -682,30 +681,22 @@ def format_table(result: dict) -> str:
     return "\n".join(lines)
 
 
-def cmd_bench_vision(args) -> int:
-    """`botlab bench vision [--quick] [--backend B ...] [--seed N] [--json]`: 0 when the default
-    backend ("apriltag", else the first one asked for) meets the targets, 1 otherwise. `--quick`
-    runs `QUICK` (a smaller sweep and sets: a smoke test; the targets are defined on the full
-    sweep)."""
-    quick = bool(getattr(args, "quick", False))
+def bench_vision(quick: bool = False, backends=None, seed: int = 0, targets: dict | None = None,
+                 show_progress: bool = False) -> tuple[dict, str]:
+    """`botlab bench vision [--quick] [--backend B ...] [--seed N] [--json]`: (result, text); it
+    meets its targets when the default backend ("apriltag", else the first one asked for) does.
+    `quick` runs `QUICK` (a smaller sweep and sets: a smoke test; the targets are defined on the
+    full sweep). `show_progress`: a frame counter on stderr."""
     kw = dict(QUICK) if quick else {}
-    backends = tuple(getattr(args, "backend", None) or BACKENDS)
-    tty = sys.stderr.isatty()
+    backends = tuple(backends or BACKENDS)
     total = (len(kw.get("distances", DISTANCES)) * len(kw.get("angles", ANGLES)) * len(kw.get("blurs", BLURS))
              * len(kw.get("noises", NOISES))) + kw.get("scenes", SCENE_FRAMES)
 
     def progress(i):
-        if tty:
+        if show_progress:
             print(f"\rbench vision: frame {i}/{total}", end="", file=sys.stderr, flush=True)
 
-    result = benchmark_vision(backends=backends, seed=int(getattr(args, "seed", 0) or 0), progress=progress,
-                              targets=getattr(args, "target_values", None), **kw)
-    if tty:
+    result = benchmark_vision(backends=backends, seed=int(seed or 0), progress=progress, targets=targets, **kw)
+    if show_progress:
         print(file=sys.stderr)
-    text = format_table(result) + "\n" + verdict(resolve(TARGETS, result["targets"]), result["missed"])
-    if getattr(args, "json", False):
-        print(json.dumps(result))
-        print(text, file=sys.stderr)
-    else:
-        print(text)
-    return 0 if result["meets_targets"] else 1
+    return result, format_table(result) + "\n" + verdict(resolve(TARGETS, result["targets"]), result["missed"])

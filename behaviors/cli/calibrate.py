@@ -1,4 +1,5 @@
-"""Wheel speed calibration on a connected robot: run `plugins.control.CalibrationProcedure`.
+"""`botlab calibrate`: wheel speed calibration on a connected robot, by
+`plugins.control.CalibrationProcedure` (report Table II).
 
 The robot spins on the spot (both motors get the same raw duty, so in each wheel's outward-axis
 frame both wheels turn the same way) through duty steps 0 -> 1 and 0 -> -1, as the MBot's
@@ -9,15 +10,22 @@ frame both wheels turn the same way) through duty steps 0 -> 1 and 0 -> -1, as t
         print(result["left"], result["right"])
         print(compare_with_sim(result, robot)["max_rel_error"])
 
-The command line (`botlab calibrate`) belongs in behaviors/cli.py, not here.
+    botlab calibrate [--backend sim] [--steps 21] [--hold 0.5] [--out calibration.json] [--json]
+
+Exit 1 when the calibration failed (a wheel did not move, a fit is off).
 """
 
 from __future__ import annotations
 
+import json
+import sys
 from dataclasses import asdict
+from pathlib import Path
 
 from botlab import hal
 from botlab.plugins.control import CalibrationProcedure
+
+from .common import EXIT_FAILED, EXIT_OK, emit, int_at_least, non_negative_int, parse_sets, positive_float
 
 #: The calibration's eight numbers, in table order.
 PARAMS = ("slope_pos", "intercept_pos", "slope_neg", "intercept_neg")
@@ -95,3 +103,53 @@ def format_table(comparison: dict) -> str:
         lines.append(f"{r['wheel']:<6}{r['param']:<15}{r['true']:>11.6f}{r['fitted']:>11.6f}"
                      f"{100 * r['rel_error']:>7.2f}%")
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- the command
+def add_parser(sub) -> None:
+    p = sub.add_parser("calibrate", help="measure the wheel duty/speed lines by driving (report Table II)")
+    p.add_argument("--backend", default="sim", choices=hal.backend_names())
+    p.add_argument("--world", default="empty")
+    p.add_argument("--seed", type=non_negative_int, default=1)
+    p.add_argument("--steps", type=int_at_least(3), default=21, help="duty steps per direction (default 21)")
+    p.add_argument("--hold", type=positive_float, default=0.5, help="seconds per step (default 0.5)")
+    p.add_argument("--out", default=None, help="write the calibration as JSON here")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    options = parse_sets(args.set)
+    if args.backend == "sim":
+        options.setdefault("world", args.world)
+        options.setdefault("seed", args.seed)
+    with hal.connect(args.backend, **options) as robot:
+        show = sys.stderr.isatty() and not args.json
+
+        def progress(r, proc):
+            if show:
+                print(f"\r  {proc.status:40s} {100 * proc.progress:5.1f} %", end="", file=sys.stderr)
+
+        result = run_calibration(robot, steps=args.steps, hold_time=args.hold, on_step=progress)
+        if show:
+            print("", file=sys.stderr)
+        comparison = compare_with_sim(result, robot) if robot.backend == "sim" else None
+    payload = {k: result[k] for k in ("left", "right", "residuals", "points", "warnings", "ok", "duration_s")}
+    if comparison is not None:
+        payload["comparison"] = comparison
+    if args.out:
+        Path(args.out).write_text(json.dumps(payload, indent=2) + "\n")
+    human = [f"calibration {'ok' if result['ok'] else 'FAILED'} in {result['duration_s']:.1f} s of robot time"]
+    for wheel in ("left", "right"):
+        line = result[wheel]
+        human.append(f"  {wheel:5s}: slope_pos {line['slope_pos']:.6f}  intercept_pos {line['intercept_pos']:.6f}  "
+                     f"slope_neg {line['slope_neg']:.6f}  intercept_neg {line['intercept_neg']:.6f}")
+    human += [f"  warning: {w}" for w in result["warnings"]]
+    if comparison is not None:
+        human.append("against the simulator's true motors:\n" + format_table(comparison))
+        human.append(f"  largest error {100 * comparison['max_rel_error']:.2f} %")
+    if args.out:
+        human.append(f"  wrote {args.out}")
+    emit(args, payload, "\n".join(human))
+    return EXIT_OK if result["ok"] else EXIT_FAILED

@@ -1,6 +1,7 @@
 """`botlab detect IMAGE... [--family 36h11] [--backend apriltag|opencv] [--intrinsics FILE --size M]
 [--draw OUT.png] [--json]`: find AprilTags in images, print ids, corners and (with intrinsics and
-a tag size) poses, optionally draw them.
+a tag size) poses, optionally draw them. `botlab calibrate-camera IMAGE... --board 9x6 --square M`:
+camera intrinsics and distortion from checkerboard photos.
 
 Corners are in pixels (OpenCV convention: pixel centres at integers), order bottom-left,
 bottom-right, top-right, top-left of the upright tag; poses in the camera frame (x right, y down,
@@ -13,15 +14,18 @@ import json
 import sys
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from botlab.plugins.vision import IntrinsicsError, TagDetector, TagPoseEstimator, TagSizes, load_intrinsics
+from .common import positive_float
+
+# OpenCV and the detectors load when a command of this module runs: `botlab` builds every
+# command's parser, and the others do not need them.
 
 
 def draw_detections(image: np.ndarray, detections, poses=None, K=None, dist=None) -> np.ndarray:
     """A BGR copy of `image` with each tag's outline (first corner marked), id and, given poses
     and K, its axes (x red, y green, z blue; half the tag size long)."""
+    import cv2
     out = image.copy() if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
     poses = {p.tag_id: p for p in (poses or [])}
     for d in detections:
@@ -46,6 +50,9 @@ def _draw_path(base: str, index: int, count: int) -> Path:
 
 def cmd_detect(args) -> int:
     """Run `botlab detect` on parsed `args` (images, family, backend, intrinsics, size, draw, json)."""
+    import cv2
+    from botlab.plugins.vision import IntrinsicsError, TagDetector, TagPoseEstimator, TagSizes, load_intrinsics
+
     def err(msg):
         print(f"botlab detect: {msg}", file=sys.stderr)
         return 2
@@ -107,6 +114,7 @@ def cmd_calibrate_camera(args) -> int:
     """`botlab calibrate-camera IMAGE... --board COLSxROWS --square M --out FILE [--json]`:
     camera intrinsics and distortion from checkerboard photos (inner corners COLS x ROWS, squares
     M metres), written as the calibration file `--intrinsics` and the mbot backend read."""
+    import cv2
     from botlab.plugins.vision.calibrate import calibrate_camera, save_intrinsics
 
     def err(msg):
@@ -142,3 +150,26 @@ def cmd_calibrate_camera(args) -> int:
     if getattr(args, "json", False):
         print(json.dumps(result))
     return 0
+
+
+def run(args) -> int:
+    return cmd_calibrate_camera(args) if args.command == "calibrate-camera" else cmd_detect(args)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("detect", help="find AprilTags in images: ids, corners, poses; draw them")
+    p.add_argument("images", nargs="+", metavar="IMAGE")
+    p.add_argument("--family", default="36h11", choices=["36h11", "25h9", "16h5"])
+    p.add_argument("--backend", default="apriltag", choices=["apriltag", "opencv"])
+    p.add_argument("--intrinsics", metavar="FILE", help="camera calibration (YAML/JSON: K, dist)")
+    p.add_argument("--size", type=positive_float, metavar="M", help="tag black square side [m] (needs --intrinsics)")
+    p.add_argument("--draw", metavar="OUT.png", help="write the image with the tags drawn")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+    p = sub.add_parser("calibrate-camera", help="camera intrinsics and distortion from checkerboard photos")
+    p.add_argument("images", nargs="+", metavar="IMAGE")
+    p.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners of the board, e.g. 9x6")
+    p.add_argument("--square", required=True, type=positive_float, metavar="M", help="side of one square [m]")
+    p.add_argument("--out", default="camera.yaml", help="calibration file to write (.yaml or .json)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)

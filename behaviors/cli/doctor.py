@@ -37,7 +37,8 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from .registry import Registry
+from ..registry import Registry
+from .common import EXIT_FAILED, EXIT_OK, UsageError, emit, mission_overrides, parse_sets, positive_float
 
 #: Node types that command the fork (they need servos).
 FORK_NODES = frozenset({"set_fork", "raise_fork", "lower_fork", "lift_crate", "place_on"})
@@ -69,7 +70,7 @@ def mission_requirements(mission, registry: Registry | None = None) -> dict:
     """{device: [node paths]} for lidar, camera, forklift and ground_truth (the nodes, and the
     expectations outside `expect.ground_truth` that need it), and {"places": {name: [node
     paths]}} for the named places its pose parameters use."""
-    from .expect import truth_needs
+    from ..expect import truth_needs
     registry = registry or Registry.default()
     needs = {d: [] for d in DEVICES}
     places: dict[str, list[str]] = {}
@@ -148,7 +149,6 @@ def _camera_source(value):
 def run_options(args, mission, backend: str, out: Path) -> dict:
     """Robot options for `botlab run` from --port, --lidar-port, --camera, --intrinsics; checks
     the mission's devices before anything connects (UsageError when one is missing)."""
-    from .cli import UsageError
     flags = {"--port": getattr(args, "port", None), "--lidar-port": getattr(args, "lidar_port", None),
              "--camera": getattr(args, "camera", None), "--intrinsics": getattr(args, "intrinsics", None)}
     if backend != "mbot":
@@ -428,16 +428,14 @@ def check_forklift(robot_options: dict) -> tuple[Check, bool]:
 def diagnose(backend: str = "mbot", port: str | None = None, lidar_port: str | None = None, camera=None,
              intrinsics: str | None = None, mission_path: str | None = None, duration: float = 1.0,
              sets: list | None = None) -> dict:
-    """Every check; {"ok": bool, "checks": [Check as dict, ...], "backend": ...}. Raises UsageError
-    for a mission that does not validate."""
-    from .cli import UsageError, mission_overrides, parse_sets
-    from .mission import MissionError, load_mission
+    """Every check; {"ok": bool, "checks": [Check as dict, ...], "backend": ...}. Raises MissionError
+    for a mission that does not validate, UsageError for other bad input."""
+    from ..mission import load_mission
     mission = needs = None
     if mission_path:
-        try:       # the robot options checked against the backend checked, not the mission's own
-            mission = load_mission(mission_path, overrides=mission_overrides(sets, backend=backend))
-        except MissionError as e:
-            raise UsageError("\n".join(e.problems)) from None
+        # the robot options checked against the backend checked, not the mission's own (a
+        # MissionError, one line per problem, when it does not validate)
+        mission = load_mission(mission_path, overrides=mission_overrides(sets, backend=backend))
         needs = mission_requirements(mission)
     robot_options = {k: v for k, v in (mission.robot if mission else {}).items() if k != "backend"}
     if mission is None and sets:
@@ -508,8 +506,7 @@ def format_report(result: dict) -> str:
     return "\n".join(lines)
 
 
-def cmd_doctor(args) -> int:
-    from .cli import EXIT_FAILED, EXIT_OK, emit
+def run(args) -> int:
     result = diagnose(backend=args.backend, port=args.port, lidar_port=args.lidar_port, camera=args.camera,
                       intrinsics=args.intrinsics, mission_path=args.mission, duration=args.duration, sets=args.set)
     emit(args, result, format_report(result))
@@ -519,7 +516,6 @@ def cmd_doctor(args) -> int:
 
 
 def add_parser(sub) -> None:
-    from .argtypes import positive_float
     p = sub.add_parser("doctor", help="check the robot (ports, firmware rate, battery, lidar, camera) and that a "
                                       "mission fits it, before anything moves")
     p.add_argument("--backend", default="mbot", choices=["mbot", "sim"], help="the backend to check (default mbot)")
@@ -531,9 +527,9 @@ def add_parser(sub) -> None:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="mission parameter or robot.option (repeatable)")
     p.add_argument("--duration", type=positive_float, default=1.0, help="seconds of telemetry to measure the rate over (default 1)")
     p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_doctor)
+    p.set_defaults(func=run)
 
 
 __all__ = ["Check", "DEVICES", "FORK_NODES", "add_parser", "check_camera", "check_firmware", "check_forklift",
-           "check_lidar", "check_pico_port", "cmd_doctor", "diagnose", "format_report", "mission_requirements",
+           "check_lidar", "check_pico_port", "run", "diagnose", "format_report", "mission_requirements",
            "run_options", "unmet"]

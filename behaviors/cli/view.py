@@ -1,7 +1,8 @@
-"""The viewer's command-line pieces: `botlab run --view ...`, `botlab view RUN_DIR`.
+"""`botlab view RUN_DIR`: replay a recorded run in the web viewer; and the viewer's part of
+`botlab run --view ...` (its flags, the live viewer bound before anything moves, `--view-keep`).
 
-`behaviors/cli.py` owns the parsers; these functions do the work and turn the viewer's errors
-into the CLI's usage errors (one line, exit 2).
+The viewer's errors (a folder that is not a run, a port in use) are `ViewerError`s, which
+`main` reports as bad input: one line, exit 2.
 """
 
 from __future__ import annotations
@@ -10,18 +11,19 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import ViewerError
-from .server import is_loopback
+from .common import BotlabError, port
 
 
-def usage_error(message: str) -> Exception:
-    """behaviors.cli's UsageError (one line, exit 2). (`python -m botlab.behaviors.cli` too runs the
-    importable module's main, so this is the class its `except` catches.)"""
-    from botlab.behaviors.cli import UsageError
-    return UsageError(message)
+def add_parser(sub) -> None:
+    p = sub.add_parser("view", help="replay a recorded run in the web viewer: timeline, map, tree, blackboard")
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (what `botlab run` writes)")
+    p.add_argument("--port", type=port, default=8765, help="port (default 8765; 0: any free port)")
+    p.add_argument("--host", default="127.0.0.1", help="address (default 127.0.0.1, this machine only)")
+    p.set_defaults(func=run)
 
 
 def _warn_if_open(host: str, command: str) -> None:
+    from ..viewer.server import is_loopback
     if not is_loopback(host):
         print(f"botlab {command}: warning: serving on {host}, not loopback: anyone who can reach this "
               "machine can see the run" + (" and pause or stop the robot" if command == "run" else ""), file=sys.stderr)
@@ -29,7 +31,6 @@ def _warn_if_open(host: str, command: str) -> None:
 
 def add_run_arguments(p) -> None:
     """`--view`, `--view-port`, `--view-host`, `--view-paused`, `--view-keep` on `botlab run`."""
-    from ..argtypes import port
     p.add_argument("--view", action="store_true", help="serve a live web view of the run (docs/viewer.md)")
     p.add_argument("--view-port", type=port, default=8765, metavar="N", help="viewer port (default 8765; 0: any free port)")
     p.add_argument("--view-host", default="127.0.0.1", metavar="HOST",
@@ -39,12 +40,9 @@ def add_run_arguments(p) -> None:
 
 
 def open_live_viewer(args):
-    """The LiveViewer of `botlab run --view`, bound before anything moves (UsageError if not)."""
-    from .live import LiveViewer
-    try:
-        viewer = LiveViewer(host=args.view_host, port=args.view_port, paused=args.view_paused)
-    except ViewerError as e:
-        raise usage_error(str(e)) from None
+    """The LiveViewer of `botlab run --view`, bound before anything moves (ViewerError if not)."""
+    from ..viewer.live import LiveViewer
+    viewer = LiveViewer(host=args.view_host, port=args.view_port, paused=args.view_paused)
     _warn_if_open(args.view_host, "run")
     print(f"botlab run: viewer at {viewer.url}" + (" (paused: press Resume)" if args.view_paused else ""),
           file=sys.stderr, flush=True)
@@ -53,12 +51,12 @@ def open_live_viewer(args):
 
 def keep_serving(viewer, out: Path) -> None:
     """After a live run: serve its replay from the same address until Ctrl-C."""
-    from .replay import RunReplay
+    from ..viewer.replay import RunReplay
     try:
         replay = RunReplay(out)
-    except ViewerError as e:
+    except BotlabError:                       # a ViewerError: main reports it
         viewer.close()
-        raise usage_error(str(e)) from None
+        raise
     viewer.server.set_source(replay, {"replay": True})
     print(f"botlab run: the run ended; its replay is at {viewer.url} (Ctrl-C to stop)", file=sys.stderr, flush=True)
     _serve_until_interrupted(viewer.server)
@@ -74,15 +72,12 @@ def _serve_until_interrupted(server) -> None:
         server.close(drain_s=0.0)
 
 
-def cmd_view(args) -> int:
+def run(args) -> int:
     """`botlab view RUN_DIR`: serve the recorded run until Ctrl-C."""
-    from .replay import RunReplay
-    from .server import ViewerServer
-    try:
-        replay = RunReplay(args.run_dir)
-        server = ViewerServer(args.host, args.port).start(replay)
-    except ViewerError as e:
-        raise usage_error(str(e)) from None
+    from ..viewer.replay import RunReplay
+    from ..viewer.server import ViewerServer
+    replay = RunReplay(args.run_dir)                       # a ViewerError: main reports it
+    server = ViewerServer(args.host, args.port).start(replay)
     _warn_if_open(args.host, "view")
     info = replay.info()
     print(f"botlab view: {info['mission']} ({info['status']}, {info['last_tick']} ticks, {info['t_end']:.1f} s) "

@@ -6,9 +6,11 @@ seeds and sweep points, locally or on a Ray cluster, into a resumable results ta
 * `engines`: the local process pool and the Ray engine.
 * `table`: the output folder: `batch.json`, `results.jsonl` (crash-safe appends), `episodes/`.
 * `progress`: the terminal progress line.
-* `commands`: `botlab compete`, `botlab report`, `botlab bench compete`.
+* `report`: the report of batch folders (`botlab report`): leaderboard, plots, failures.
+* `bench`: `botlab bench compete`, the batch's throughput with 1 and 2 workers.
 
-docs/compete.md is the how-to; `behaviors.report` writes the report.
+The commands (`botlab compete`, `botlab report`) are `behaviors.cli.compete`; docs/compete.md is
+the how-to.
 """
 
 from .batch import Plan, PlanError, outcome, parse_seeds, parse_sweep, plan_batch, run_batch

@@ -24,7 +24,8 @@ import os
 import statistics
 from pathlib import Path
 
-from .compete.table import BATCH, read_results
+from ..errors import BotlabError
+from .table import BATCH, read_results
 
 Z95 = 1.959964          # two-sided 95 % normal quantile
 #: Episodes listed per failure group in the report (the rest are counted).
@@ -33,7 +34,7 @@ MAX_SHOWN_PER_GROUP = 12
 MAX_EPISODE_ROWS = 2000
 
 
-class ReportError(Exception):
+class ReportError(BotlabError):
     """A folder that is not a batch; exit status 2."""
 
 
@@ -192,7 +193,7 @@ def _unit(metric: str) -> str:
 def _plots(folder: Path, stem: str, rows, results, event) -> list[dict]:
     """The event's plots as PNGs in `folder`: the success rate per sweep point with its
     interval, and the time and pose-error distributions (matplotlib, behaviors/plots.py)."""
-    from .plots import figure, plain_formatter, save
+    from ..plots import figure, plain_formatter, save
     out = []
     labels = [r["point_label"] for r in rows]
     width = max(6.0, 0.9 * len(labels) + 2)

@@ -18,7 +18,7 @@ import threading
 import time
 from pathlib import Path
 
-from botlab.behaviors.targets import Target, judge, report, resolve, verdict
+from ..bench.targets import Target, judge, report, resolve, verdict
 
 TARGET_OVERHEAD = 0.10
 TARGETS = (
@@ -131,17 +131,3 @@ def format_bench_viewer(r: dict) -> str:
             f"  ratio {r['ratio']:.3f}, overhead {100 * r['overhead']:.1f} % "
             f"(target < {100 * r['targets']['overhead']:g} %: {'met' if r['meets_targets'] else 'NOT met'})\n"
             + verdict(resolve(TARGETS, r["targets"]), r["missed"]))
-
-
-def cmd_bench_viewer(args) -> int:
-    from botlab.behaviors.cli import emit_bench
-    from botlab.behaviors.mission import MissionError
-    from .commands import usage_error
-    path = Path(args.mission) if args.mission else DEFAULT_MISSION
-    if not path.is_file():
-        raise usage_error(f"{path}: no such mission file (bench viewer --mission FILE)")
-    try:
-        result = bench_viewer(path, duration=args.duration, targets=getattr(args, "target_values", None))
-    except MissionError as e:
-        raise usage_error("\n".join(e.problems)) from None
-    return emit_bench(args, result, format_bench_viewer(result))

@@ -10,6 +10,8 @@ Pure algorithms (arrays and `hal.messages` in, results out), robot-agnostic:
   O(1) unreachability from cached connected components, poses with headings, explicit
   failure reasons (`FAILURE_REASONS`); `path_is_valid`, the course astar_test rule.
 * `benchmark_planning` (bench.py): A* timings against pyastar2d and networkx.
+* `run_astar_test` (astar_test.py, imported by name): the course's astar_test over a folder of
+  grids (`botlab astar-test`, `botlab bench planning`).
 """
 
 from .astar import astar_grid, collinear_indices, segment_is_clear, shortcut_indices, warm_up

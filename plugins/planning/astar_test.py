@@ -1,4 +1,5 @@
-"""`botlab astar-test DIR`: the course's astar_test over its A* grids (report Table VI).
+"""The course's astar_test over its A* grids (report Table VI): what `botlab astar-test DIR` runs
+and `botlab bench planning` judges (`run_astar_test`, `format_astar_test`).
 
 For every `NAME.map` with a `NAME_poses.txt` beside it (first token N, then N lines
 `start_x start_y goal_x goal_y should_exist` [m]), each problem is planned as the course's

@@ -10,9 +10,11 @@ import math
 
 import pytest
 
-from botlab.behaviors.bench import bench_planning, bench_sim, bench_slam
+from botlab.behaviors.bench.planning import bench_planning
+from botlab.behaviors.bench.sim import bench_sim
+from botlab.behaviors.bench.slam import bench_slam
 from botlab.behaviors.cli import main
-from botlab.behaviors.targets import Target, TargetError, judge, parse_overrides, report, resolve
+from botlab.behaviors.bench.targets import Target, TargetError, judge, parse_overrides, report, resolve
 from tests.conftest import shared_file
 
 

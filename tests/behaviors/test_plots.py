@@ -9,7 +9,7 @@ import re
 import numpy as np
 
 from botlab.behaviors.plots import trajectory_figure, trajectory_plot
-from botlab.behaviors.report import _unit
+from botlab.behaviors.compete.report import _unit
 
 NUMBER = re.compile(r"^[−-]?\d+(\.\d+)?$")
 

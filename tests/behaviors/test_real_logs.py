@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from botlab.behaviors.bench_replay import TARGET_ATE_M, bench_replay
+from botlab.behaviors.bench.replay import TARGET_ATE_M, bench_replay
 from botlab.hal.lcm import LogReader, LogWriter
 from botlab.hal.messages import Pose2D
 from tests.conftest import SHARED_DATA, shared_file

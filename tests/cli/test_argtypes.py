@@ -1,4 +1,4 @@
-"""Every number a `botlab` command takes is validated where argparse parses it (behaviors.argtypes):
+"""Every number a `botlab` command takes is validated where argparse parses it (behaviors.cli.common):
 a bad one is one line on stderr and exit status 2, before anything runs."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import argparse
 
 import pytest
 
-from botlab.behaviors import argtypes
+from botlab.behaviors.cli import common
 from botlab.behaviors.cli import build_parser, main
 
 #: hal's emulator declares its own flags (hal may not import behaviors); PicoEmulator checks them.
@@ -19,12 +19,23 @@ def _subcommands():
     return sub.choices
 
 
-def _numeric_flags():
-    """(command, parser, action) for every option whose value is a number."""
+def _parsers():
+    """(command, the words before its options, parser) for every command and every subcommand
+    (`bench sim`, ...: their errors name the command, `botlab bench: --seed: ...`)."""
     for name, parser in _subcommands().items():
+        yield name, [name], parser
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub, subparser in action.choices.items():
+                    yield name, [name, sub], subparser
+
+
+def _numeric_flags():
+    """(command, words, parser, action) for every option whose value is a number."""
+    for name, words, parser in _parsers():
         for action in parser._actions:
             if action.option_strings and action.type is not None and action.type is not str:
-                yield name, parser, action
+                yield name, words, parser, action
 
 
 def _positionals(parser) -> list[str]:
@@ -34,19 +45,19 @@ def _positionals(parser) -> list[str]:
 
 
 def test_every_numeric_flag_has_a_validating_type():
-    raw = [f"botlab {name} {action.option_strings[-1]}" for name, _, action in _numeric_flags()
+    raw = [f"botlab {' '.join(words)} {action.option_strings[-1]}" for name, words, _, action in _numeric_flags()
            if action.type in (int, float) and name not in HAL_PARSERS]
-    assert raw == [], "use a type from behaviors.argtypes (non_negative_int, positive_float, ...)"
+    assert raw == [], "use a type from behaviors.cli.common (non_negative_int, positive_float, ...)"
     assert sum(1 for _ in _numeric_flags()) >= 25
 
 
 @pytest.mark.parametrize("bad", ["-3", "nan", "inf", "three"])
 def test_a_bad_number_to_any_command_is_one_line_and_exit_2(bad, capsys):
-    for name, parser, action in _numeric_flags():
+    for name, words, parser, action in _numeric_flags():
         if name in HAL_PARSERS:
             continue
         flag = action.option_strings[-1]
-        code = main([name, *_positionals(parser), f"{flag}={bad}"])
+        code = main([*words, *_positionals(parser), f"{flag}={bad}"])
         out, err = capsys.readouterr()
         assert code == 2 and out == "", (name, flag, bad, out, err)
         assert err.startswith(f"botlab {name}: {flag}: ") and len(err.splitlines()) == 1, (name, flag, err)
@@ -83,7 +94,7 @@ def test_good_numbers_parse_to_their_values():
     assert args.workers == [1, 4] and args.episodes == 3
     args = build_parser().parse_args(["sim", "--seed", "0", "--camera-rate", "0", "--timeout", "2.5"])
     assert (args.seed, args.camera_rate, args.timeout) == (0, 0.0, 2.5)
-    assert argtypes.port("0") == 0 and argtypes.fraction("1") == 1.0
+    assert common.port("0") == 0 and common.fraction("1") == 1.0
 
 
 @pytest.mark.parametrize("flag, message", [("--seed=-3", "seed must be a whole number >= 0, got -3"),

@@ -10,7 +10,7 @@ import pytest
 from botlab.behaviors.compete.batch import parse_seeds, parse_sweep
 from botlab.behaviors.compete.progress import Progress, format_duration
 from botlab.behaviors.compete.table import ResultsTable, TableError, read_results
-from botlab.behaviors.report import wilson
+from botlab.behaviors.compete.report import wilson
 
 
 def _result(i):

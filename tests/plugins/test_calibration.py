@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from botlab import hal
-from botlab.behaviors.calibrate import compare_with_sim, format_table, run_calibration
+from botlab.behaviors.cli.calibrate import compare_with_sim, format_table, run_calibration
 from botlab.hal.messages import Encoders
 from botlab.plugins.control import CalibrationProcedure, MotorLine, fit_line
 

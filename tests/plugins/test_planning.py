@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from botlab.behaviors.astar_test import format_astar_test, read_poses_file, run_astar_test
+from botlab.plugins.planning.astar_test import format_astar_test, read_poses_file, run_astar_test
 from botlab.plugins.planning import (FAILURE_REASONS, GOAL_IN_CLEARANCE, GOAL_IN_OBSTACLE, GOAL_OFF_MAP, START_IN_CLEARANCE,
                               START_IN_OBSTACLE, START_OFF_MAP, UNREACHABLE, Planner, astar_grid,
                               benchmark_planning, collinear_indices, obstacle_distance, path_is_valid, plan,

@@ -222,7 +222,7 @@ def test_calibration_recovers_intrinsics(tmp_path):
 def test_detect_cli(tmp_path, frames, capsys):
     import argparse
 
-    from botlab.behaviors.detect_cli import cmd_detect
+    from botlab.behaviors.cli.detect import cmd_detect
     img_path = tmp_path / "frame.png"
     cv2.imwrite(str(img_path), frames[1][0])
     cal = tmp_path / "cam.json"
@@ -239,7 +239,7 @@ def test_detect_cli(tmp_path, frames, capsys):
 
 
 def test_bench_vision_smoke():
-    from botlab.behaviors.bench_vision import benchmark_vision, format_table
+    from botlab.behaviors.bench.vision import benchmark_vision, format_table
     r = benchmark_vision(distances=(0.5, 1.0), angles=(0.0, 40.0), blurs=(0.0,), noises=(4.0,), scenes=2, clutter=3)
     for b in ("apriltag", "opencv", "reference"):
         f = r["backends"][b]
@@ -252,7 +252,7 @@ def test_bench_vision_smoke():
 
 
 def test_bench_vision_names_the_target_its_default_backend_misses():
-    from botlab.behaviors.bench_vision import benchmark_vision
+    from botlab.behaviors.bench.vision import benchmark_vision
     r = benchmark_vision(distances=(0.5,), angles=(0.0,), blurs=(0.0,), noises=(4.0,), scenes=0, clutter=0,
                          backends=("apriltag",), reference=False, targets={"detection_rate_near": 1.01})
     assert not r["meets_targets"] and r["targets"]["detection_rate_near"] == 1.01
@@ -296,7 +296,7 @@ def test_rescue_can_be_turned_off():
 def test_no_tag_on_noise_texture_and_fake_tags(backend):
     """Fixed-seed clutter: Gaussian and uniform noise, random rectangles, a warped checkerboard,
     text, smooth texture, black squares with random bits, other marker dictionaries."""
-    from botlab.behaviors.bench_vision import clutter_images
+    from botlab.behaviors.bench.vision import clutter_images
     detector = TagDetector("tag36h11", backend=backend)
     kinds = set()
     for kind, image in clutter_images(16, seed=3):
