@@ -72,3 +72,63 @@ def test_the_code_passes_pyflakes_rules():
                              "hal", "behaviors", "plugins", "sim2d", "botlab", "tests", "tools"],
                             cwd=ROOT, capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+#: Import cycles among botlab.behaviors' modules that are known and accepted: the registry builds
+#: its default from the installed entry points and, in a tree that is not installed, imports
+#: `builtin` (which declares its specs with the registry's classes) as a fallback.
+KNOWN_CYCLES = [{"botlab.behaviors.builtin", "botlab.behaviors.registry"}]
+
+_CYCLES = r'''
+import json, sys
+sys.path.insert(0, ".")
+import grimp
+
+graph = grimp.build_graph("botlab")
+mods = sorted(m for m in graph.modules if m.startswith("botlab.behaviors"))
+edges = {m: sorted(d for d in graph.find_modules_directly_imported_by(m) if d in mods and d != m) for m in mods}
+# Tarjan's strongly connected components: each one of more than one module is a cycle.
+index, low, stack, on, cycles = {}, {}, [], set(), []
+sys.setrecursionlimit(10000)
+
+def visit(v):
+    index[v] = low[v] = len(index)
+    stack.append(v)
+    on.add(v)
+    for w in edges[v]:
+        if w not in index:
+            visit(w)
+            low[v] = min(low[v], low[w])
+        elif w in on:
+            low[v] = min(low[v], index[w])
+    if low[v] == index[v]:
+        comp = []
+        while True:
+            w = stack.pop()
+            on.discard(w)
+            comp.append(w)
+            if w == v:
+                break
+        if len(comp) > 1:
+            cycles.append({"modules": sorted(comp),
+                           "imports": [f"{a} -> {b}" for a in sorted(comp) for b in edges[a] if b in comp]})
+
+for m in mods:
+    if m not in index:
+        visit(m)
+print(json.dumps(cycles))
+'''
+
+
+def test_no_import_cycle_in_behaviors(tmp_path):
+    """No circle of imports among botlab.behaviors' modules (imports inside functions count: grimp
+    reads them all), above all none through the command line: behaviors.cli imports the core,
+    the core never imports behaviors.cli."""
+    import json
+    tree = namespace_tree(tmp_path)
+    result = subprocess.run([sys.executable, "-c", _CYCLES], cwd=tree, capture_output=True, text=True,
+                            env={k: v for k, v in __import__("os").environ.items() if k != "PYTHONPATH"})
+    assert result.returncode == 0, result.stderr
+    cycles = json.loads(result.stdout)
+    unknown = [c for c in cycles if set(c["modules"]) not in KNOWN_CYCLES]
+    assert unknown == [], "\n".join(" | ".join(c["imports"]) for c in unknown)
