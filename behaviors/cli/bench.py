@@ -141,7 +141,7 @@ def _add_options(name: str, t) -> None:
     if name in ("vision", "emulated", "serial"):
         t.add_argument("--seed", type=non_negative_int, default=None,
                        help={"vision": "seed of the sweep (default 0)", "emulated": "the emulator's seed (default 1)",
-                             "serial": "seed of the commands' phases (default 0)"}[name])
+                             "serial": "the emulator's seed and the commands' phases (default 0)"}[name])
     if name == "vision":
         t.add_argument("--quick", action="store_true", help="a 72-frame sweep and smaller scene and clutter sets (~12 s)")
         t.add_argument("--backend", action="append", choices=["apriltag", "opencv"], help="backends (repeatable; "

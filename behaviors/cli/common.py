@@ -15,8 +15,9 @@ never a traceback from deep inside the work:
 
 `BotlabParser` prints argparse's own errors as one line too (`botlab sim: --seed: ...`).
 
-This module imports nothing of the command modules (they import it), and of botlab only
-`behaviors.errors`, so any of them may use it without an import circle.
+This module imports no command module (they import it), and of botlab at import time only
+`behaviors.errors` (`load_mission_arg` loads the mission loader when called), so any of them
+may use it without an import circle.
 """
 
 from __future__ import annotations
