@@ -73,13 +73,13 @@ def test_a_wheel_rate_command_beyond_a_wheel_is_scaled_too():
 
 
 def test_the_mbot_backend_takes_table_ii_or_the_robots_own_calibration():
-    from botlab.hal.backends.mbot import MbotRobot
-    default = MbotRobot(log=None).wheel_limits
+    from botlab.hal.backends.mbot.robot import MbotRobot
+    default = MbotRobot(log=None).info.wheel_limits
     assert default.right_forward == pytest.approx(0.6883, abs=1e-4)
     own = {"left": {**MBOT_CLASSIC_CALIBRATION["left"], "slope_pos": 0.06},
            "right": MBOT_CLASSIC_CALIBRATION["right"]}
-    assert MbotRobot(log=None, motor_calibration=own).wheel_limits.left_forward == pytest.approx(
+    assert MbotRobot(log=None, motor_calibration=own).info.wheel_limits.left_forward == pytest.approx(
         (1 - 0.064994) / 0.06 * 0.04185)
-    assert MbotRobot(log=None, motor_calibration=None).wheel_limits is None
+    assert MbotRobot(log=None, motor_calibration=None).info.wheel_limits is None
     with pytest.raises(hal.HalError, match="motor_calibration"):
         MbotRobot(log=None, motor_calibration={"left": {}})

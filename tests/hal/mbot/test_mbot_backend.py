@@ -20,9 +20,8 @@ import numpy as np
 import pytest
 
 from botlab import hal
-from botlab.hal.backends.mbot import (
-    LIDAR_UDEV_LINK, PICO_UDEV_LINK, MbotLinkError, MbotRobot, find_lidar_port, find_pico_port,
-)
+from botlab.hal.backends.mbot.ports import LIDAR_UDEV_LINK, PICO_UDEV_LINK, find_lidar_port, find_pico_port
+from botlab.hal.backends.mbot.robot import MbotLinkError, MbotRobot
 from botlab.hal.emulator.pico import PERIOD_US, PicoEmulator
 from botlab.hal.emulator.rplidar import RplidarEmulator, queue_source
 from botlab.hal.lcm import LogReader
@@ -114,7 +113,7 @@ def test_backend_is_registered_and_refuses_bad_options():
         hal.make("mbot", timesync_rate=1.0)
     # a mission's simulator options are ignored, not refused
     robot = hal.make("mbot", world="empty", seed=3, lidar={"dropout": 0.0})
-    assert sorted(robot.inner.ignored_options) == ["lidar", "seed", "world"]
+    assert sorted(robot.inner.options.ignored) == ["lidar", "seed", "world"]
 
 
 # --- connecting -------------------------------------------------------------------------------
@@ -248,7 +247,7 @@ def test_a_pty_that_is_not_an_mbot(noise):
         with pytest.raises(hal.HalError, match="not answering as an MBot") as err:
             robot.connect()
         # it gave the port its connect_timeout (1 s) to answer, then gave up (no hang)
-        timeout = robot.inner.connect_timeout
+        timeout = robot.inner.options.connect_timeout
         assert timeout <= time.monotonic() - t0 < timeout + 10.0
         assert ("stayed silent" if not noise else "bytes arrived but not one valid frame") in str(err.value)
         assert not robot.connected
@@ -286,10 +285,10 @@ def test_firmware_falling_silent_mid_run_stops_the_robot_then_raises(emulated):
             steps_taken += 1
             robot.step()
     silence = float(re.search(r"for (\d+\.\d+) s", str(err.value)).group(1))
-    assert silence >= inner.telemetry_timeout                  # not before the configured timeout
+    assert silence >= inner.options.telemetry_timeout                  # not before the configured timeout
     # Each step waits for the next 20 ms period (never sooner; a late one does not race to catch
     # up), so the silence is found within the timeout's worth of steps, however late they come.
-    assert steps_taken <= math.ceil(inner.telemetry_timeout / inner.period) + 2, steps_taken
+    assert steps_taken <= math.ceil(inner.options.telemetry_timeout / inner.options.period) + 2, steps_taken
     assert inner.stop_sent_at is not None and inner.failed_at <= inner.stop_sent_at   # stop sent once found
     odo = robot.odometry()                  # readings keep their last values
     assert odo is not None and odo.x > 0.02
@@ -398,7 +397,7 @@ def test_timesync_silence_trips_the_firmware_watchdog_after_one_second(emulated)
     while e.pico.comms_ok and time.monotonic() < deadline:
         time.sleep(0.005)
     assert not e.pico.comms_ok and e.pico.stats.watchdog_trips == 1
-    silence = robot._clock.now() - robot.last_timesync        # since the last timesync went out
+    silence = robot.clock.now() - robot.last_timesync        # since the last timesync went out
     # Not before 1 s (the firmware's watchdog); within a generous bound after, however loaded the
     # machine (the trip is seen by polling from this thread).
     assert 1.0 <= silence < 2.0, silence
