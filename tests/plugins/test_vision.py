@@ -11,7 +11,7 @@ import pytest
 
 from botlab.plugins.vision import (CameraExtrinsics, IntrinsicsError, TagDetector, TagPoseEstimator, TagSizeError,
                             TagSizes, calibrate_camera, load_intrinsics, save_intrinsics)
-from botlab.plugins.vision.detect import diagonal_center
+from botlab.plugins.vision.tags import diagonal_center
 from botlab.plugins.vision.pose import tag_object_points
 from botlab.sim2d.camera import CameraModel, CameraRenderer, CrateView, tag_corners_world
 from botlab.sim2d.world import World, polygon_edges
@@ -310,7 +310,7 @@ def test_no_tag_on_noise_texture_and_fake_tags(backend):
 def test_decode_patch_reads_every_rotation(frames):
     """The rescue pass's own bit reader: the right id and corner order whichever corner the quad
     starts from."""
-    from botlab.plugins.vision.detect import _order_ccw, decode_patch, rectify
+    from botlab.plugins.vision.rescue import _order_ccw, decode_patch, rectify
     for img, crate, (pix, _R, _t) in frames:
         gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY).astype(np.float32)
         for r in range(4):
