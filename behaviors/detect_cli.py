@@ -107,7 +107,7 @@ def cmd_calibrate_camera(args) -> int:
     """`botlab calibrate-camera IMAGE... --board COLSxROWS --square M --out FILE [--json]`:
     camera intrinsics and distortion from checkerboard photos (inner corners COLS x ROWS, squares
     M metres), written as the calibration file `--intrinsics` and the mbot backend read."""
-    from botlab.plugins.vision.calibrate import calibrate_camera, save_intrinsics
+    from botlab.plugins.vision.camera_calibration import calibrate_camera, save_intrinsics
 
     def err(msg):
         print(f"botlab calibrate-camera: {msg}", file=sys.stderr)

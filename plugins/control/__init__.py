@@ -4,7 +4,7 @@ Pure algorithms (arrays and `hal.messages` in, results out), robot-agnostic:
 
 * `WheelOdometry`, `Gyrodometry` (odometry.py): dead reckoning from encoders (+ gyro z).
 * `WheelSpeedController` (wheel_speed.py): calibrated feed-forward + per-wheel PID -> duties.
-* `CalibrationProcedure`, `Calibration`, `fit_line` (calibration.py): the duty <-> speed lines.
+* `CalibrationProcedure`, `Calibration`, `fit_line` (motor_calibration.py): the duty <-> speed lines.
 * `MotionController`, `GoToPoseController`, `GoToPoseSequence` (motion.py): waypoints / a pose
   -> (vx, wz), stopping at each waypoint.
 * `PursuitController`, `PursuitParams`, `plan_path` (pursuit.py): through waypoints without
@@ -14,7 +14,7 @@ Pure algorithms (arrays and `hal.messages` in, results out), robot-agnostic:
   travel, so the body stops short of a return whatever the pose estimate says.
 """
 
-from .calibration import (
+from .motor_calibration import (
     Calibration, CalibrationProcedure, CalibrationSample, LineFit, MotorLine, fit_calibration, fit_line,
 )
 from .motion import (

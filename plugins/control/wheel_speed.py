@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 from botlab.hal.messages import RobotInfo
 
-from .calibration import Calibration
+from .motor_calibration import Calibration
 
 LEFT, RIGHT = 0, 1
 

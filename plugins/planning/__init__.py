@@ -2,7 +2,7 @@
 
 Pure algorithms (arrays and `hal.messages` in, results out), robot-agnostic:
 
-* `obstacle_distance`, `obstacle_mask` (distance.py): distance [m] to the nearest obstacle
+* `obstacle_distance`, `obstacle_mask` (obstacle_distance.py): distance [m] to the nearest obstacle
   cell (`cv2.distanceTransform`), with the course rule "log-odds >= 0 is an obstacle".
 * `astar_grid` (astar.py): compiled 8-connected A* without corner cutting, octile heuristic,
   on a boolean mask; `segment_is_clear`, `shortcut_indices`, `collinear_indices` for paths.
@@ -14,7 +14,7 @@ Pure algorithms (arrays and `hal.messages` in, results out), robot-agnostic:
 
 from .astar import astar_grid, collinear_indices, segment_is_clear, shortcut_indices, warm_up
 from .bench import benchmark_planning, format_planning_benchmark, maze_grid, random_grid
-from .distance import obstacle_distance, obstacle_mask
+from .obstacle_distance import obstacle_distance, obstacle_mask
 from .planner import (COST_FORMS, FAILURE_REASONS, GOAL_IN_CLEARANCE, GOAL_IN_OBSTACLE, GOAL_OFF_MAP, OK,
                       START_IN_CLEARANCE, START_IN_OBSTACLE, START_OFF_MAP, UNREACHABLE, PlanResult, Planner,
                       path_is_valid, plan)

@@ -46,7 +46,7 @@ from botlab.hal.messages import Pose2D
 from botlab.plugins.mapping.distance import bounding_box
 
 from .astar import MAX_EXTRA, collinear_indices, path_rows_cols, shortcut_indices, workspace
-from .distance import distance_cells, obstacle_mask
+from .obstacle_distance import distance_cells, obstacle_mask
 
 __all__ = ["FAILURE_REASONS", "COST_FORMS", "PlanResult", "Planner", "plan", "path_is_valid",
            "START_OFF_MAP", "GOAL_OFF_MAP", "START_IN_OBSTACLE", "GOAL_IN_OBSTACLE",
