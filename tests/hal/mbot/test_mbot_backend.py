@@ -116,6 +116,21 @@ def test_backend_is_registered_and_refuses_bad_options():
     assert sorted(robot.inner.options.ignored) == ["lidar", "seed", "world"]
 
 
+def test_the_backend_package_gives_the_names_the_module_gave():
+    """hal/backends/mbot.py became a package; what it exported is still importable from it
+    (hal.BACKENDS and behaviors/doctor.py import from there)."""
+    import botlab.hal.backends.mbot as mbot
+    from botlab.hal.backends.mbot import forklift_loop, options, ports, robot
+    assert sorted(mbot.__all__) == ["MbotLinkError", "MbotRobot", "OPTIONS", "PortChoice", "SIM_OPTIONS", "find_camera",
+                                    "find_lidar_port", "find_pico_port", "make_servo_bus", "usb_ids"]
+    assert (mbot.MbotRobot, mbot.MbotLinkError) == (robot.MbotRobot, robot.MbotLinkError)
+    assert (mbot.find_pico_port, mbot.find_lidar_port, mbot.find_camera, mbot.usb_ids, mbot.PortChoice) == (
+        ports.find_pico_port, ports.find_lidar_port, ports.find_camera, ports.usb_ids, ports.PortChoice)
+    assert mbot.make_servo_bus is forklift_loop.make_servo_bus
+    assert (mbot.OPTIONS, mbot.SIM_OPTIONS) == (options.OPTIONS, options.SIM_OPTIONS)
+    assert type(hal.make("mbot", log=None).inner) is robot.MbotRobot
+
+
 # --- connecting -------------------------------------------------------------------------------
 
 def test_connect_converts_telemetry_and_measures_the_tick_rate(emulated):
