@@ -21,7 +21,9 @@ from .motion import (
     GoToPoseController, GoToPoseParams, GoToPoseSequence, MotionController, MotionLimits, MotionParams, RateLimiter,
     Reached, Waypoint,
 )
-from .odometry import Gyrodometry, WheelOdometry, integrate_pose, wheel_rotations, wheel_speeds
+from .odometry import (
+    Gyrodometry, GyrodometryParams, WheelOdometry, WheelOdometryParams, integrate_pose, wheel_rotations, wheel_speeds,
+)
 from .pursuit import ObstacleMap, PlannedPath, PursuitController, PursuitParams, plan_path
 from .scan_guard import ScanGuard, ScanGuardParams, allowed_speed, room_ahead
 from .waypoint import WaypointController, WaypointParams
@@ -30,7 +32,8 @@ from .wheel_speed import LowPass, PidGains, WheelSpeedController
 __all__ = [
     "Calibration", "CalibrationProcedure", "CalibrationSample", "GoToPoseController", "GoToPoseParams",
     "GoToPoseSequence", "ObstacleMap", "PlannedPath", "PursuitController", "PursuitParams", "plan_path",
-    "Gyrodometry", "LineFit", "LowPass", "MotionController", "MotionLimits", "MotionParams", "MotorLine",
+    "Gyrodometry", "GyrodometryParams", "LineFit", "LowPass", "MotionController", "MotionLimits", "MotionParams", "MotorLine",
     "PidGains", "RateLimiter", "Reached", "ScanGuard", "ScanGuardParams", "WaypointController", "WaypointParams", "Waypoint", "WheelOdometry",
+    "WheelOdometryParams",
     "WheelSpeedController", "fit_calibration", "fit_line", "integrate_pose", "allowed_speed", "room_ahead", "wheel_rotations", "wheel_speeds",
 ]

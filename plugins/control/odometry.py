@@ -21,9 +21,11 @@ Outputs
     `hal.messages.Pose2D` (x, y [m], theta [rad] wrapped to (-pi, pi]); `Twist2D` body velocity.
 Parameters
     | name | type | default | unit | description |
-    | wheel_radius | float | 0.04185 | m | wheel radius R |
-    | base_radius | float | 0.07786 | m | centre to wheel mid-plane B (half the track) |
-    | ticks_per_rev | float | 3744 | ticks | encoder ticks per wheel revolution |
+    (defaults: `WheelOdometryParams` and `GyrodometryParams`; the geometry's are the robot's,
+    `hal.messages.RobotInfo`: the MBot Classic's)
+    | wheel_radius | float | RobotInfo's (0.04185) | m | wheel radius R |
+    | base_radius | float | RobotInfo's (0.07786) | m | centre to wheel mid-plane B (half the track) |
+    | ticks_per_rev | float | RobotInfo's (3744) | ticks | encoder ticks per wheel revolution |
     | encoder_polarity | (int, int) | (1, 1) | - | raw tick sign per wheel-frame turn, (left, right) |
     | method | str | "arc" | - | "arc" (exact for constant curvature), "midpoint", "euler" |
     Gyrodometry adds:
@@ -42,6 +44,7 @@ Version history
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from botlab.hal.messages import Encoders, Imu, Pose2D, RobotInfo, Twist2D, wrap_angle
 
@@ -49,16 +52,42 @@ LEFT, RIGHT = 0, 1
 METHODS = ("arc", "midpoint", "euler")
 
 
-def wheel_rotations(enc: Encoders, ticks_per_rev: float = 3744.0,
-                    encoder_polarity: tuple[int, int] = (1, 1)) -> tuple[float, float]:
+@dataclass(frozen=True)
+class WheelOdometryParams:
+    """Wheel odometry's parameters (the module docstring's table); the geometry's defaults are
+    the robot's (`RobotInfo`), the rest are written here only."""
+
+    wheel_radius: float = RobotInfo.wheel_radius          # [m]
+    base_radius: float = RobotInfo.base_radius            # [m]
+    ticks_per_rev: float = RobotInfo.ticks_per_rev        # [ticks]
+    encoder_polarity: tuple = (1, 1)
+    method: str = "arc"
+
+
+@dataclass(frozen=True)
+class GyrodometryParams(WheelOdometryParams):
+    """Gyrodometry's parameters: wheel odometry's and the gyro's (the module docstring's table)."""
+
+    still_time: float = 0.25                              # [s]
+    bias_window: float = 10.0                             # [s]
+    initial_bias: float = 0.0                             # [rad/s]
+    threshold: float | None = None                        # [rad/s]
+    hold_when_still: bool = True
+
+
+_W, _G = WheelOdometryParams, GyrodometryParams           # the defaults of the signatures below
+
+
+def wheel_rotations(enc: Encoders, ticks_per_rev: float = _W.ticks_per_rev,
+                    encoder_polarity: tuple[int, int] = _W.encoder_polarity) -> tuple[float, float]:
     """The wheels' rotations [rad] over the reading, in each wheel's own (outward-axis) frame."""
     k = 2.0 * math.pi / ticks_per_rev
     return (encoder_polarity[LEFT] * enc.delta_ticks[LEFT] * k,
             encoder_polarity[RIGHT] * enc.delta_ticks[RIGHT] * k)
 
 
-def wheel_speeds(enc: Encoders, ticks_per_rev: float = 3744.0,
-                 encoder_polarity: tuple[int, int] = (1, 1)) -> tuple[float, float]:
+def wheel_speeds(enc: Encoders, ticks_per_rev: float = _W.ticks_per_rev,
+                 encoder_polarity: tuple[int, int] = _W.encoder_polarity) -> tuple[float, float]:
     """The wheels' mean rates [rad/s] over the reading, in their own frames ((0, 0) if
     delta_time <= 0). Right is negative when the robot drives forward."""
     if enc.delta_time <= 0:
@@ -90,9 +119,9 @@ def integrate_pose(x: float, y: float, theta: float, ds: float, dtheta: float,
 class WheelOdometry:
     """Encoder dead reckoning (see the module docstring). State: `pose`, `velocity`."""
 
-    def __init__(self, wheel_radius: float = RobotInfo.wheel_radius, base_radius: float = RobotInfo.base_radius,
-                 ticks_per_rev: float = 3744.0, encoder_polarity: tuple[int, int] = (1, 1),
-                 method: str = "arc", x: float = 0.0, y: float = 0.0, theta: float = 0.0):
+    def __init__(self, wheel_radius: float = _W.wheel_radius, base_radius: float = _W.base_radius,
+                 ticks_per_rev: float = _W.ticks_per_rev, encoder_polarity: tuple[int, int] = _W.encoder_polarity,
+                 method: str = _W.method, x: float = 0.0, y: float = 0.0, theta: float = 0.0):
         for name, value in (("wheel_radius", wheel_radius), ("base_radius", base_radius),
                             ("ticks_per_rev", ticks_per_rev)):
             if not value > 0:
@@ -155,11 +184,11 @@ class Gyrodometry(WheelOdometry):
     their heading from each source).
     """
 
-    def __init__(self, wheel_radius: float = RobotInfo.wheel_radius, base_radius: float = RobotInfo.base_radius,
-                 ticks_per_rev: float = 3744.0, encoder_polarity: tuple[int, int] = (1, 1),
-                 method: str = "arc", still_time: float = 0.25, bias_window: float = 10.0,
-                 initial_bias: float = 0.0, threshold: float | None = None, hold_when_still: bool = True,
-                 x: float = 0.0, y: float = 0.0, theta: float = 0.0):
+    def __init__(self, wheel_radius: float = _G.wheel_radius, base_radius: float = _G.base_radius,
+                 ticks_per_rev: float = _G.ticks_per_rev, encoder_polarity: tuple[int, int] = _G.encoder_polarity,
+                 method: str = _G.method, still_time: float = _G.still_time, bias_window: float = _G.bias_window,
+                 initial_bias: float = _G.initial_bias, threshold: float | None = _G.threshold,
+                 hold_when_still: bool = _G.hold_when_still, x: float = 0.0, y: float = 0.0, theta: float = 0.0):
         if still_time < 0:
             raise ValueError(f"still_time must be >= 0 s, got {still_time}")
         if not bias_window > 0:

@@ -13,15 +13,16 @@ plain arrays (int8 log-odds cells (H, W), origin (x, y) [m], resolution [m], opt
 * `benchmark_filter`, `format_benchmark` (benchmark.py): update times beside Table IV.
 """
 
-from .action_model import ActionModel, OdometryAction, wrap_angles
+from .action_model import ActionModel, ActionModelParams, OdometryAction, wrap_angles
 from .benchmark import REPORT_TABLE_IV, benchmark_filter, cast_scan, format_benchmark, synthetic_arena
 from .particle_filter import (
     ParticleFilter, effective_sample_size, low_variance_resample, normalize_log_weights, weighted_pose,
 )
-from .sensor_model import Beams, LikelihoodField, SensorModel
+from .sensor_model import Beams, LikelihoodField, SensorModel, SensorModelParams
 
 __all__ = [
-    "ActionModel", "Beams", "LikelihoodField", "OdometryAction", "ParticleFilter", "REPORT_TABLE_IV",
-    "SensorModel", "benchmark_filter", "cast_scan", "effective_sample_size", "format_benchmark",
-    "low_variance_resample", "normalize_log_weights", "synthetic_arena", "weighted_pose", "wrap_angles",
+    "ActionModel", "ActionModelParams", "Beams", "LikelihoodField", "OdometryAction", "ParticleFilter",
+    "REPORT_TABLE_IV", "SensorModel", "SensorModelParams", "benchmark_filter", "cast_scan", "effective_sample_size",
+    "format_benchmark", "low_variance_resample", "normalize_log_weights", "synthetic_arena", "weighted_pose",
+    "wrap_angles",
 ]

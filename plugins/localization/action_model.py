@@ -34,7 +34,7 @@ passed to `apply`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -74,8 +74,10 @@ class OdometryAction:
         return self.rot1 + self.rot2
 
 
-class ActionModel:
-    """Odometry motion model (report eq. 1-3). See the module docstring.
+@dataclass(frozen=True)
+class ActionModelParams:
+    """The action model's parameters; their defaults (the course template's) are written here
+    only, and `ActionModel`, the SLAM plugin and the missions' specs read them from here.
 
     k1: rotational noise, variance per radian of rotation [rad^2/rad];
     k2: translational noise, variance per metre of translation [m^2/m];
@@ -83,8 +85,21 @@ class ActionModel:
     reverse_aware: model backwards driving as a negative translation.
     """
 
-    def __init__(self, k1: float = 0.005, k2: float = 0.025, min_dist: float = 0.0025,
-                 min_theta: float = 0.02, reverse_aware: bool = True):
+    k1: float = 0.005
+    k2: float = 0.025
+    min_dist: float = 0.0025
+    min_theta: float = 0.02
+    reverse_aware: bool = True
+
+
+class ActionModel:
+    """Odometry motion model (report eq. 1-3). See the module docstring; the parameters and
+    their defaults are `ActionModelParams`' (`ActionModel.from_params` takes one).
+    """
+
+    def __init__(self, k1: float = ActionModelParams.k1, k2: float = ActionModelParams.k2,
+                 min_dist: float = ActionModelParams.min_dist, min_theta: float = ActionModelParams.min_theta,
+                 reverse_aware: bool = ActionModelParams.reverse_aware):
         for name, value in (("k1", k1), ("k2", k2), ("min_dist", min_dist), ("min_theta", min_theta)):
             if not (value >= 0.0 and math.isfinite(value)):
                 raise ValueError(f"action model {name} must be a finite number >= 0, got {value!r}")
@@ -95,6 +110,11 @@ class ActionModel:
         self.reverse_aware = bool(reverse_aware)
         self._noise: np.ndarray | None = None
         self._heading: np.ndarray | None = None
+
+    @classmethod
+    def from_params(cls, params: ActionModelParams) -> "ActionModel":
+        """The model with these parameters."""
+        return cls(**asdict(params))
 
     def __repr__(self) -> str:
         return (f"ActionModel(k1={self.k1}, k2={self.k2}, min_dist={self.min_dist}, "

@@ -28,7 +28,7 @@ and sine once per particle, no allocation; single-threaded, and it releases the 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numba
 import numpy as np
@@ -234,8 +234,31 @@ def _score_bilinear(particles, lx, ly, quad, ox, oy, inv_res, out):  # pragma: n
         out[i] = acc
 
 
+@dataclass(frozen=True)
+class SensorModelParams:
+    """The sensor model's parameters (see `SensorModel`); their defaults are written here only,
+    and `SensorModel`, the SLAM plugin and the missions' specs read them from here."""
+
+    sigma_hit: float = 0.075                       # [m], the course's
+    z_hit: float = 0.9
+    z_rand: float = 0.1
+    max_range: float = 12.0                        # [m]
+    min_range: float = 0.0                         # [m]
+    beam_stride: int = 1
+    interpolation: str = "bilinear"
+    occupied_threshold: int = 0
+    unknown_uniform: bool = False
+    refresh_versions: int = 5
+    sensor_offset: tuple = (0.0, 0.0, 0.0)         # x [m], y [m], yaw [rad]
+    deskew: bool = True
+
+
+_P = SensorModelParams     # the defaults of the signature below
+
+
 class SensorModel:
-    """Likelihood field sensor model. Parameters (units):
+    """Likelihood field sensor model. Parameters (units; defaults `SensorModelParams`', and
+    `SensorModel.from_params` takes one):
 
     sigma_hit [m]: std of the hit Gaussian (course 0.075);
     z_hit, z_rand: weights of the hit and uniform terms (the uniform density is z_rand / max_range);
@@ -252,10 +275,11 @@ class SensorModel:
       odometry `utime`s on one clock).
     """
 
-    def __init__(self, sigma_hit: float = 0.075, z_hit: float = 0.9, z_rand: float = 0.1,
-                 max_range: float = 12.0, min_range: float = 0.0, beam_stride: int = 1,
-                 interpolation: str = "bilinear", occupied_threshold: int = 0, unknown_uniform: bool = False,
-                 refresh_versions: int = 5, sensor_offset=(0.0, 0.0, 0.0), deskew: bool = True):
+    def __init__(self, sigma_hit: float = _P.sigma_hit, z_hit: float = _P.z_hit, z_rand: float = _P.z_rand,
+                 max_range: float = _P.max_range, min_range: float = _P.min_range, beam_stride: int = _P.beam_stride,
+                 interpolation: str = _P.interpolation, occupied_threshold: int = _P.occupied_threshold,
+                 unknown_uniform: bool = _P.unknown_uniform, refresh_versions: int = _P.refresh_versions,
+                 sensor_offset=_P.sensor_offset, deskew: bool = _P.deskew):
         if not sigma_hit > 0:
             raise ValueError(f"sigma_hit must be > 0 m, got {sigma_hit!r}")
         if not (z_hit > 0 and z_rand >= 0):
@@ -284,6 +308,11 @@ class SensorModel:
         self.field: LikelihoodField | None = None
         #: How many times the field was (re)computed.
         self.field_builds = 0
+
+    @classmethod
+    def from_params(cls, params: SensorModelParams) -> "SensorModel":
+        """The model with these parameters."""
+        return cls(**asdict(params))
 
     # --- the map ----------------------------------------------------------------------------
     def needs_refresh(self, shape, origin, resolution: float, version: int | None) -> bool:

@@ -12,7 +12,7 @@ Pure algorithms (arrays and `hal.messages` in, results out), robot-agnostic:
 
 from .bench import benchmark_mapper, box_room_scans
 from .grid import MapFileError, OccupancyGrid
-from .mapper import MapUpdate, Mapper, interpolate_poses
+from .mapper import MapperParams, MapUpdate, Mapper, interpolate_poses
 
-__all__ = ["MapFileError", "MapUpdate", "Mapper", "OccupancyGrid", "benchmark_mapper", "box_room_scans",
-           "interpolate_poses"]
+__all__ = ["MapFileError", "MapUpdate", "Mapper", "MapperParams", "OccupancyGrid", "benchmark_mapper",
+           "box_room_scans", "interpolate_poses"]

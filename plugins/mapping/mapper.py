@@ -21,7 +21,7 @@ The work is one compiled loop (numba, `cache=True`, single-threaded, no per-cell
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numba
 import numpy as np
@@ -46,8 +46,21 @@ class MapUpdate:
     flips: int
 
 
+@dataclass(frozen=True)
+class MapperParams:
+    """The mapper's parameters (see `Mapper`); their defaults (the course's) are written here
+    only, and `Mapper`, the SLAM plugin and the missions' specs read them from here."""
+
+    hit_odds: int = 3
+    miss_odds: int = 2
+    max_range: float = 5.0                         # [m]
+    min_range: float = 0.0                         # [m]
+    sensor_pose: tuple = (0.0, 0.0, 0.0)           # x [m], y [m], theta [rad]
+
+
 class Mapper:
-    """Integrates lidar scans into an `OccupancyGrid` (in place).
+    """Integrates lidar scans into an `OccupancyGrid` (in place). The defaults are
+    `MapperParams`' (`Mapper.from_params(grid, params)` takes one).
 
     Parameters:
       grid: the map to update.
@@ -63,8 +76,10 @@ class Mapper:
     the same lock or work from `grid.copy()`.
     """
 
-    def __init__(self, grid: OccupancyGrid, hit_odds: int = 3, miss_odds: int = 2, max_range: float = 5.0,
-                 min_range: float = 0.0, sensor_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)):
+    def __init__(self, grid: OccupancyGrid, hit_odds: int = MapperParams.hit_odds,
+                 miss_odds: int = MapperParams.miss_odds, max_range: float = MapperParams.max_range,
+                 min_range: float = MapperParams.min_range,
+                 sensor_pose: tuple[float, float, float] = MapperParams.sensor_pose):
         if not isinstance(grid, OccupancyGrid):
             raise TypeError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
         self.grid = grid
@@ -80,6 +95,11 @@ class Mapper:
         if not all(math.isfinite(v) for v in (sx, sy, sth)):
             raise ValueError(f"sensor_pose must be finite, got {sensor_pose!r}")
         self.sensor_pose = (sx, sy, sth)
+
+    @classmethod
+    def from_params(cls, grid: OccupancyGrid, params: MapperParams) -> "Mapper":
+        """The mapper of `grid` with these parameters."""
+        return cls(grid, **asdict(params))
 
     def update(self, scan: LidarScan, start_pose: Pose2D, end_pose: Pose2D | None = None) -> MapUpdate:
         """Integrate one scan. `start_pose` / `end_pose` are the robot's poses in the map frame at

@@ -1,5 +1,5 @@
 """SLAM: particle-filter localization and occupancy-grid mapping together (report Fig. 1)."""
 
-from .slam import MODES, OdometryHistory, Slam, compose, relative, scan_end
+from .slam import MODES, OdometryHistory, Slam, SlamParams, compose, relative, scan_end
 
-__all__ = ["MODES", "OdometryHistory", "Slam", "compose", "relative", "scan_end"]
+__all__ = ["MODES", "OdometryHistory", "Slam", "SlamParams", "compose", "relative", "scan_end"]

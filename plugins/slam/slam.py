@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
 from botlab.hal.messages import LidarScan, Pose2D
-from botlab.plugins.localization import ActionModel, ParticleFilter, SensorModel
-from botlab.plugins.mapping import Mapper, OccupancyGrid
+from botlab.plugins.localization import ActionModel, ActionModelParams, ParticleFilter, SensorModel, SensorModelParams
+from botlab.plugins.mapping import Mapper, MapperParams, OccupancyGrid
 
 MODES = ("full", "localization", "mapping")
 
@@ -95,6 +96,30 @@ class OdometryHistory:
         return Pose2D(utime, last.x, last.y, last.theta)
 
 
+@dataclass(frozen=True)
+class SlamParams:
+    """The parameters a mission gives the SLAM plugin (`mcl_slam`), by the names it gives them;
+    the defaults are the models' own (`ActionModelParams`, `SensorModelParams`, `MapperParams`)
+    or written here, and `Slam` and the missions' specs read them from here.
+
+    mode: `full` | `localization` | `mapping`; particles: the filter's count; k1 [rad^2/rad],
+    k2 [m^2/m]: the action model's noise; beam_stride, sigma_hit [m]: the sensor model's;
+    hit_odds, miss_odds, max_range [m]: the mapper's; global_start: particles over all the
+    map's free space (unknown start, localization).
+    """
+
+    mode: str = "full"
+    particles: int = 1000
+    k1: float = ActionModelParams.k1
+    k2: float = ActionModelParams.k2
+    beam_stride: int = SensorModelParams.beam_stride
+    hit_odds: int = MapperParams.hit_odds
+    miss_odds: int = MapperParams.miss_odds
+    max_range: float = MapperParams.max_range
+    global_start: bool = False
+    sigma_hit: float = SensorModelParams.sigma_hit
+
+
 class Slam:
     """Particle-filter SLAM on an int8 log-odds grid (see the module docstring).
 
@@ -108,11 +133,13 @@ class Slam:
     spread the particles over the map's free space instead (unknown start, localization only).
     """
 
-    def __init__(self, mode: str = "full", grid: OccupancyGrid | None = None, particles: int = 1000, *,
-                 rng: np.random.Generator, hit_odds: int = 3, miss_odds: int = 2, map_range: float = 5.0,
-                 k1: float | None = None, k2: float | None = None, beam_stride: int = 1,
-                 sigma_hit: float = 0.075, init_std=(0.01, 0.01, 0.01), global_start: bool = False,
-                 refresh_versions: int = 5, min_range: float = MIN_RANGE):
+    def __init__(self, mode: str = SlamParams.mode, grid: OccupancyGrid | None = None,
+                 particles: int = SlamParams.particles, *, rng: np.random.Generator,
+                 hit_odds: int = SlamParams.hit_odds, miss_odds: int = SlamParams.miss_odds,
+                 map_range: float = SlamParams.max_range, k1: float | None = None, k2: float | None = None,
+                 beam_stride: int = SlamParams.beam_stride, sigma_hit: float = SlamParams.sigma_hit,
+                 init_std=(0.01, 0.01, 0.01), global_start: bool = SlamParams.global_start,
+                 refresh_versions: int = SensorModelParams.refresh_versions, min_range: float = MIN_RANGE):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
         if mode == "localization" and grid is None:
@@ -138,6 +165,13 @@ class Slam:
         self._pose: Pose2D | None = None        # posterior at the last scan (map frame)
         self._odom_at_pose: Pose2D | None = None
         self.scans = 0
+
+    @classmethod
+    def from_params(cls, params: SlamParams, *, rng: np.random.Generator, grid: OccupancyGrid | None = None) -> "Slam":
+        """The SLAM a mission's `mcl_slam` plugin declares: `params`, on `grid` when given."""
+        return cls(params.mode, grid=grid, particles=params.particles, rng=rng, k1=params.k1, k2=params.k2,
+                   beam_stride=params.beam_stride, sigma_hit=params.sigma_hit, hit_odds=params.hit_odds,
+                   miss_odds=params.miss_odds, map_range=params.max_range, global_start=params.global_start)
 
     def freeze(self) -> None:
         """Stop mapping: from now on, localize on the map as it is (mode `localization`). The
