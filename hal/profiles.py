@@ -55,8 +55,9 @@ from .robot import HalError
 #:
 #: Summed and rounded: 0.06 m. With it, exploring 5 x 5 mazes keeps the body 0.012 m or more
 #: off the walls (seeds 1-10); with 0.03 m the body came within 0.002 m of them, and with none
-#: (a clearance of the body radius) it touched them 8 to 25 times a run.
-MBOT_CLEARANCE_MARGIN = 0.06
+#: (a clearance of the body radius) it touched them 8 to 25 times a run. (The number is written
+#: once, as `RobotInfo.clearance_margin`'s default: the MBot Classic's.)
+MBOT_CLEARANCE_MARGIN = RobotInfo.clearance_margin
 
 
 @dataclass(frozen=True)
@@ -128,7 +129,7 @@ MBOT_CLASSIC = RobotProfile(
     ticks_per_rev=RobotInfo.ticks_per_rev,
     encoder_polarity=(1, -1),
     encoder_channel="MBOT_ENCODERS",
-    body_radius=0.10,
+    body_radius=RobotInfo.body_radius,
     clearance_margin=MBOT_CLEARANCE_MARGIN,
 )
 

@@ -35,7 +35,7 @@ import math
 import numpy as np
 from py_trees.common import Status
 
-from botlab.hal.messages import scan_to_world
+from botlab.hal.messages import RobotInfo, scan_to_world
 
 LETTER = {Status.SUCCESS: "S", Status.FAILURE: "F", Status.RUNNING: "R", Status.INVALID: "-"}
 #: Particles sent per frame: enough to see the cloud's shape, few enough to draw at 15 Hz.
@@ -238,7 +238,7 @@ def world_info(robot, places: dict) -> dict:
         info["name"] = world.name
         info["edges"] = np.round(np.asarray(world.edges, dtype=np.float64), 3).tolist()
         info["bounds"] = [r3(v) for v in world.bounds]
-        info["robot_radius"] = r3(getattr(robot.info, "body_radius", 0.1))
+        info["robot_radius"] = r3(getattr(robot.info, "body_radius", RobotInfo.body_radius))
     return info
 
 

@@ -22,7 +22,7 @@ Parameters (CalibrationProcedure)
     | rest_time | float | 0.5 | s | zero duty before each direction's sweep |
     | max_duty | float | 1.0 | - | largest duty magnitude |
     | min_speed | float | 0.3 | rad/s | a step counts only if the wheel turned at least this fast |
-    | ticks_per_rev | float | 3744 | ticks | encoder ticks per wheel revolution |
+    | ticks_per_rev | float | RobotInfo's (3744) | ticks | encoder ticks per wheel revolution |
     | encoder_polarity | (int, int) | (1, 1) | - | raw tick sign per wheel-frame turn |
 Failure modes
     A branch with fewer than 2 usable steps (a wheel that never turned that way, or turned the
@@ -38,7 +38,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from botlab.hal.messages import Encoders
+from botlab.hal.messages import Encoders, RobotInfo
 
 LEFT, RIGHT = 0, 1
 WHEELS = ("left", "right")
@@ -203,7 +203,7 @@ class CalibrationProcedure:
 
     def __init__(self, steps: int = 21, hold_time: float = 0.5, settle_time: float = 0.25,
                  rest_time: float = 0.5, max_duty: float = 1.0, min_speed: float = 0.3,
-                 ticks_per_rev: float = 3744.0, encoder_polarity: tuple[int, int] = (1, 1)):
+                 ticks_per_rev: float = RobotInfo.ticks_per_rev, encoder_polarity: tuple[int, int] = (1, 1)):
         if int(steps) < 3:
             raise ValueError(f"steps must be >= 3, got {steps}")
         if not hold_time > 0:

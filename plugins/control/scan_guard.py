@@ -33,16 +33,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from botlab.hal.messages import Pose2D, scan_to_world
+from botlab.hal.messages import Pose2D, RobotInfo, scan_to_world
 
 
 @dataclass(frozen=True)
 class ScanGuardParams:
-    """body_radius [m]; margin [m] kept between body and returns; decel [m/s^2] the stop may
-    use; latency [s] between a command and the motion; min_range [m]: the lidar's, below which
-    a return drops out of the scan (those are kept, moved with the robot, until seen again)."""
+    """body_radius [m] (default the MBot Classic's, `RobotInfo`'s; nodes give the robot's);
+    margin [m] kept between body and returns; decel [m/s^2] the stop may use; latency [s]
+    between a command and the motion; min_range [m]: the lidar's, below which a return drops
+    out of the scan (those are kept, moved with the robot, until seen again)."""
 
-    body_radius: float = 0.10
+    body_radius: float = RobotInfo.body_radius
     margin: float = 0.02
     decel: float = 0.5
     latency: float = 0.1

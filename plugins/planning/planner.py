@@ -42,7 +42,7 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from botlab.hal.messages import Pose2D
+from botlab.hal.messages import Pose2D, RobotInfo
 from botlab.plugins.mapping.distance import bounding_box
 
 from .astar import MAX_EXTRA, collinear_indices, path_rows_cols, shortcut_indices, workspace
@@ -126,7 +126,8 @@ class _MapProducts:
 class Planner:
     """A* planner with the course's clearance and cost parameters (see the module docstring).
 
-    Parameters: `robot_radius` [m] (minimum clearance; 0.1 in the course's astar_test),
+    Parameters: `robot_radius` [m] (minimum clearance; default the body radius of `RobotInfo`, the
+    MBot Classic's 0.1 m, as in the course's astar_test),
     `max_distance_with_cost` [m] (default 10 x robot_radius), `cost_exponent`, `cost_form`
     ("course" | "inverse" | "none"), `cost_weight` (multiplies c(d); [1/m**exponent] for the
     course form, [m] for the inverse form), `unknown_is_obstacle` and `occupied_threshold`
@@ -139,7 +140,7 @@ class Planner:
     cells are compared with the cached copy.
     """
 
-    def __init__(self, robot_radius: float = 0.1, max_distance_with_cost: float | None = None,
+    def __init__(self, robot_radius: float = RobotInfo.body_radius, max_distance_with_cost: float | None = None,
                  cost_exponent: float = 1.0, cost_form: str = "course", cost_weight: float = 1.0,
                  unknown_is_obstacle: bool = True, occupied_threshold: int = 0,
                  simplify: bool = True, shortcut: bool = False,
@@ -346,7 +347,7 @@ def _free_window(obstacle: np.ndarray) -> tuple[int, int, int, int]:
     return window
 
 
-def plan(cells, origin, resolution: float, start, goal, robot_radius: float = 0.1,
+def plan(cells, origin, resolution: float, start, goal, robot_radius: float = RobotInfo.body_radius,
          max_distance_with_cost: float | None = None, cost_exponent: float = 1.0,
          cost_form: str = "course", **kwargs) -> PlanResult:
     """One-shot `Planner(robot_radius, ...).plan(cells, origin, resolution, start, goal)`;
@@ -356,7 +357,8 @@ def plan(cells, origin, resolution: float, start, goal, robot_radius: float = 0.
         cells, origin, resolution, start, goal)
 
 
-def path_is_valid(poses, cells, origin, resolution: float, robot_radius: float = 0.1) -> bool:
+def path_is_valid(poses, cells, origin, resolution: float,
+                  robot_radius: float = RobotInfo.body_radius) -> bool:
     """The course astar_test validity rule: at least 2 poses, and for every pose, no cell within
     the robot's circle around the pose's cell has log-odds > 0. The circle holds the offsets
     (dx, dy), |dx|, |dy| <= ceil(robot_radius / resolution), with sqrt(dx^2 + dy^2) * resolution
