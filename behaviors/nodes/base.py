@@ -153,9 +153,9 @@ class DrivingLeaf(Leaf):
         if guard is None:
             from botlab.plugins.control import ScanGuard, ScanGuardParams
             guard = self._scan_guard = ScanGuard(ScanGuardParams(
-                body_radius=info.body_radius, margin=self.params.get("guard_margin", 0.02),
-                decel=self.params.get("max_accel", 0.5),
-                latency=info.response_lag if info.response_lag is not None else 0.1))
+                body_radius=info.body_radius, margin=self.params.get("guard_margin", ScanGuardParams.margin),
+                decel=self.params.get("max_accel", ScanGuardParams.decel),
+                latency=info.response_lag if info.response_lag is not None else ScanGuardParams.latency))
         twist = self.robot.velocity()
         self._guard_motion = None if twist is None else (twist.vx, twist.wz)
         speed = twist.vx if twist is not None else getattr(self.robot, "last_command", (0.0, 0.0))[0]

@@ -6,9 +6,18 @@ import math
 
 from py_trees.common import Status
 
+from ..specs import REQUIRED, Param, node
 from .base import Leaf
+from .params import POSE_IN
+
+#: check_blackboard's comparisons, by the name a mission gives in `op:`.
+CHECK_OPS = {"==": lambda a, b: a == b, "!=": lambda a, b: a != b, "<": lambda a, b: a < b,
+             "<=": lambda a, b: a <= b, ">": lambda a, b: a > b, ">=": lambda a, b: a >= b,
+             "exists": lambda a, b: a is not None}
 
 
+@node("wait", params=(Param("duration", "float", REQUIRED, "s", "robot time to wait", minimum=0.0),),
+      doc="RUNNING for `duration` seconds of robot time, then SUCCESS.")
 class Wait(Leaf):
     """RUNNING for `duration` seconds of robot time, then SUCCESS."""
 
@@ -21,6 +30,8 @@ class Wait(Leaf):
         return Status.SUCCESS if elapsed >= self.params["duration"] else Status.RUNNING
 
 
+@node("stop", params=(Param("wait_still", "bool", True, "", "wait until the robot is still"),),
+      doc="Command zero velocity (and wait until the wheels are still).")
 class Stop(Leaf):
     """Command zero velocity; SUCCESS once the measured speed is below `settle` (or at once)."""
 
@@ -33,6 +44,8 @@ class Stop(Leaf):
         return Status.SUCCESS if still else Status.RUNNING
 
 
+@node("log", params=(Param("message", "str", REQUIRED, "", "text for the run's log"),),
+      doc="Record a message in the run's log.")
 class Log(Leaf):
     """Record a message (with robot time) in the run's log, then SUCCESS."""
 
@@ -42,6 +55,9 @@ class Log(Leaf):
         return Status.SUCCESS
 
 
+@node("set_blackboard", params=(
+    Param("key", "key", REQUIRED, "", "blackboard key"), Param("value", "any", REQUIRED, "", "value to write")),
+    doc="Write a value to the blackboard.")
 class SetBlackboard(Leaf):
     """Write `value` to the blackboard key `key`, then SUCCESS."""
 
@@ -50,12 +66,15 @@ class SetBlackboard(Leaf):
         return Status.SUCCESS
 
 
+@node("check_blackboard", params=(
+    Param("key", "key", REQUIRED, "", "blackboard key"),
+    Param("op", "str", "==", "", "comparison", choices=tuple(CHECK_OPS)),
+    Param("value", "any", None, "", "value to compare with")),
+    doc="Condition on a blackboard value: SUCCESS when `key op value` holds.")
 class CheckBlackboard(Leaf):
     """SUCCESS if the value at `key` compares true against `value` with `op`, else FAILURE."""
 
-    OPS = {"==": lambda a, b: a == b, "!=": lambda a, b: a != b, "<": lambda a, b: a < b,
-           "<=": lambda a, b: a <= b, ">": lambda a, b: a > b, ">=": lambda a, b: a >= b,
-           "exists": lambda a, b: a is not None}
+    OPS = CHECK_OPS
 
     def update(self) -> Status:
         value = self.ctx.blackboard.get(self.params["key"])
@@ -68,6 +87,9 @@ class CheckBlackboard(Leaf):
         return Status.SUCCESS if ok else Status.FAILURE
 
 
+@node("result", params=(
+    Param("status", "str", REQUIRED, "", "the status to return", choices=("success", "failure", "running")),),
+    doc="Always return `status` (tests, placeholders).")
 class Result(Leaf):
     """Always the configured status (success, failure or running): for tests and stubs of plans."""
 
@@ -77,6 +99,11 @@ class Result(Leaf):
         return self.STATUSES[self.params["status"]]
 
 
+@node("at_pose", params=(
+    Param("goal", "pose", REQUIRED, "m, rad", "the pose to be at"),
+    Param("tolerance", "float", 0.05, "m", "distance tolerance", minimum=0.0),
+    Param("angle_tolerance", "float", 0.1, "rad", "heading tolerance (when the goal has a heading)", minimum=0.0)),
+    reads=POSE_IN, doc="Condition: SUCCESS when the pose estimate is within tolerance of `goal`.")
 class AtPose(Leaf):
     """Condition: SUCCESS if the pose on the blackboard is within `tolerance` [m] of `goal`
     (and within `angle_tolerance` [rad] of its heading when the goal has one), else FAILURE."""

@@ -6,19 +6,32 @@ from __future__ import annotations
 import py_trees
 from py_trees.common import ParallelPolicy, Status
 
+from ..specs import REQUIRED, Param, node
 from .base import NodeBuild
 
 PARALLEL_POLICIES = ("success_on_all", "success_on_one", "success_on_selected")
 
+MEMORY = Param("memory", "bool", REQUIRED, "",
+               "true: resume at the running child; false: start from the first child every tick")
 
+
+@node("sequence", "composite", (MEMORY,),
+      doc="Tick children in order; fail at the first failure, succeed when all succeed.")
 def sequence(b: NodeBuild):
     return py_trees.composites.Sequence(b.name, memory=b.params["memory"], children=b.children)
 
 
+@node("selector", "composite", (MEMORY,),
+      doc="Tick children in order; succeed at the first success, fail when all fail.")
 def selector(b: NodeBuild):
     return py_trees.composites.Selector(b.name, memory=b.params["memory"], children=b.children)
 
 
+@node("parallel", "composite", (
+    Param("policy", "str", REQUIRED, "", "when the parallel succeeds", choices=PARALLEL_POLICIES),
+    Param("synchronise", "bool", False, "", "do not re-tick children that already succeeded"),
+    Param("selected", "list", [], "", "names of the children that must succeed (success_on_selected)"),
+), doc="Tick every child each tick; any failure fails it; success by its policy.")
 def parallel(b: NodeBuild):
     policy = b.params["policy"]
     synchronise = b.params["synchronise"]
@@ -33,37 +46,56 @@ def parallel(b: NodeBuild):
     return py_trees.composites.Parallel(b.name, policy=p, children=b.children)
 
 
+@node("retry", "decorator", (
+    Param("attempts", "int", REQUIRED, "", "failures allowed before failing", minimum=1),),
+    doc="Re-run the child after a failure, up to `attempts` failures.")
 def retry(b: NodeBuild):
     return py_trees.decorators.Retry(b.name, b.children[0], num_failures=b.params["attempts"])
 
 
+@node("repeat", "decorator", (
+    Param("times", "int", REQUIRED, "", "successes needed; -1 repeats for ever", minimum=-1),),
+    doc="Re-run the child after each success until it has succeeded `times` times.")
 def repeat(b: NodeBuild):
     return py_trees.decorators.Repeat(b.name, b.children[0], num_success=b.params["times"])
 
 
+@node("inverter", "decorator", doc="Swap SUCCESS and FAILURE.")
 def inverter(b: NodeBuild):
     return py_trees.decorators.Inverter(b.name, b.children[0])
 
 
+@node("force_success", "decorator", doc="SUCCESS whatever the child ends with.")
 def force_success(b: NodeBuild):
     return _ForceStatus(b.name, b.children[0], Status.SUCCESS)
 
 
+@node("force_failure", "decorator", doc="FAILURE whatever the child ends with.")
 def force_failure(b: NodeBuild):
     return _ForceStatus(b.name, b.children[0], Status.FAILURE)
 
 
+@node("one_shot", "decorator", (
+    Param("on", "str", "success", "", "latch after the child's first success, or first completion",
+          choices=("success", "completion")),),
+    doc="Run the child to completion once, then return that result for ever.")
 def one_shot(b: NodeBuild):
     policy = (py_trees.common.OneShotPolicy.ON_COMPLETION if b.params["on"] == "completion"
               else py_trees.common.OneShotPolicy.ON_SUCCESSFUL_COMPLETION)
     return py_trees.decorators.OneShot(b.name, b.children[0], policy=policy)
 
 
+@node("wait_for", "decorator", (
+    Param("status", "str", "success", "", "the child result to wait for", choices=("success", "failure")),),
+    doc="RUNNING until the child returns `status` (a condition that blocks).")
 def wait_for(b: NodeBuild):
     status = {"success": Status.SUCCESS, "failure": Status.FAILURE}[b.params["status"]]
     return py_trees.decorators.Condition(b.name, b.children[0], status=status)
 
 
+@node("guard", "composite", child_count=(2, 2),
+      doc="Eternal guard: children [condition, task]; the condition is checked every tick and the "
+          "task is stopped (FAILURE) as soon as it fails.")
 def guard(b: NodeBuild):
     """Eternal guard: the first child is the condition, checked every tick; the second the task."""
     return Guard(b.name, b.children)
@@ -81,8 +113,7 @@ class Guard(py_trees.composites.Composite):
         if self.status != Status.RUNNING:
             self.initialise()
         condition, task = self.children
-        for node in condition.tick():
-            yield node
+        yield from condition.tick()
         if condition.status != Status.SUCCESS:
             if task.status == Status.RUNNING:
                 task.stop(Status.INVALID)
@@ -92,18 +123,23 @@ class Guard(py_trees.composites.Composite):
                 self.stop(self.status)
             yield self
             return
-        for node in task.tick():
-            yield node
+        yield from task.tick()
         self.status = task.status
         if self.status != Status.RUNNING:
             self.stop(self.status)
         yield self
 
 
+@node("timeout", "decorator", (
+    Param("duration", "float", REQUIRED, "s", "robot time the child may run", minimum=0.0),),
+    doc="FAILURE when the child runs longer than `duration` seconds of robot time (sim time in sim).")
 def timeout(b: NodeBuild):
     return ClockTimeout(b.name, b.children[0], b.params["duration"])
 
 
+@node("rate_limit", "decorator", (
+    Param("period", "float", REQUIRED, "s", "least robot time between two ticks of the child", minimum=0.0),),
+    doc="Tick a running child at most once per `period` seconds of robot time.")
 def rate_limit(b: NodeBuild):
     return RateLimit(b.name, b.children[0], b.params["period"])
 

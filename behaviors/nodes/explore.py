@@ -24,13 +24,20 @@ from botlab.plugins.control import GoToPoseParams, GoToPoseSequence, MotionContr
 from botlab.plugins.exploration import find_frontiers, hidden_area, reachable_goals
 from botlab.plugins.planning import Planner
 
+from ..specs import ROBOT_CLEARANCE, Param, node
 from .base import DrivingLeaf, Leaf
+from .params import MOTION_LIMITS, PURSUIT_PARAMS, controller_param, scan_guard_params
 from .motion import limits_from, make_pursuit, resolve_pose
 
 BLACKLIST_KEY = "/frontier_blacklist"
 MISSES_KEY = "/frontier_misses"
 VIEWS_KEY = "/frontier_views"          # per view point tried: the cells of its frontier in view from it
 TARGET_KEY = "/frontier_target"        # the current goal's: the cells of its frontier in view from it
+
+#: How plan_path / follow_plan treat map cells the lidar has not seen.
+UNKNOWN_PARAM = Param("unknown", "str", "obstacle", "", "unknown map cells: an obstacle, or free (plan through "
+                                                        "them; the path is re-planned as they are mapped)",
+                      choices=("obstacle", "free"))
 
 
 def _map_of(leaf: Leaf):
@@ -40,6 +47,21 @@ def _map_of(leaf: Leaf):
     return grid
 
 
+@node("find_frontier", params=(
+    Param("min_length", "float", 0.35, "m", "shortest frontier worth visiting (course 0.35)", minimum=0.0),
+    Param("clearance", "float", ROBOT_CLEARANCE, "m", "least obstacle distance of a frontier's goal point "
+          "(keep it the planner's robot_radius)", minimum=0.0),
+    Param("max_goal_distance", "float", 1.5, "m", "farthest a goal may be from its frontier", minimum=0.0),
+    Param("size_weight", "float", 0.25, "m/m", "metres of travel one metre of frontier is worth", minimum=0.0),
+    Param("blacklist_radius", "float", 0.25, "m", "a goal this close to a place already tried is skipped",
+          minimum=0.0),
+    Param("views", "int", 2, "", "a frontier is given up once at least half of its cells were in view from "
+          "this many places the robot stood at", minimum=1),
+    Param("pocket_area", "float", 0.25, "m^2", "no second view of a frontier in front of an enclosed unknown "
+          "pocket smaller than this", minimum=0.0)),
+    reads={"map": "/map", "pose": "/pose"}, writes={"goal": "/frontier_goal"},
+    doc="Pick the best reachable frontier (distance and size) and write its goal point; FAILURE when "
+        "no reachable frontier is left.")
 class FindFrontier(Leaf):
     """Pick the best frontier of the map and write where to go to see it: the reachable place
     nearest to it with a cell of it in view (plugins.exploration.reachable_goals) that is not a
@@ -108,6 +130,11 @@ def _cell_set(cells) -> frozenset:
     return frozenset(map(tuple, cells.tolist()))
 
 
+@node("blacklist_frontier", params=(
+    Param("reached_radius", "float", 0.12, "m", "the goal counts as reached this close", minimum=0.0),
+    Param("attempts", "int", 3, "", "tries at a goal not reached before it is given up", minimum=1)),
+    reads={"goal": "/frontier_goal", "pose": "/pose"},
+    doc="Mark the current frontier goal as tried (reached, or given up after some tries); SUCCESS.")
 class BlacklistFrontier(Leaf):
     """Mark the current frontier goal as tried; SUCCESS (exploring goes on). A goal the robot
     reached (within `reached_radius`) is not chosen again; one it did not reach (the plan failed,
@@ -206,6 +233,12 @@ def _escape_point(grid, xy, radius: float):
     return (grid.origin[0] + (cc[i] + 0.5) * r, grid.origin[1] + (rr[i] + 0.5) * r)
 
 
+@node("plan_path", params=(
+    Param("goal", "pose", None, "m", "a place or [x, y]; without it the pose on role goal"),
+    Param("robot_radius", "float", ROBOT_CLEARANCE, "m", "clearance the path keeps from obstacles", minimum=0.0),
+    UNKNOWN_PARAM),
+    reads={"map": "/map", "pose": "/pose"}, optional_reads={"goal": "/frontier_goal"}, writes={"path": "/path"},
+    doc="A* on the current map from the pose to a goal; writes the path, or FAILURE with the reason.")
 class PlanPath(Leaf):
     """A* from the pose to `goal` (a place or [x, y]) or, without it, to the pose on role
     `goal` (default /frontier_goal); writes the path (role `path`)."""
@@ -241,6 +274,16 @@ GUARD_BACKOFF_SPEED = 0.08
 GUARD_MAX_BACKOFFS = 3
 
 
+@node("follow_plan", params=(
+    Param("replan_period", "float", 2.0, "s", "re-plan to the path's end this often (the map grows)", minimum=0.1),
+    Param("robot_radius", "float", ROBOT_CLEARANCE, "m", "clearance of the re-planned path", minimum=0.0),
+    UNKNOWN_PARAM,
+    controller_param(),
+    *[p if p.name != "tolerance" else Param("tolerance", "float", 0.05, "m", "waypoint reached within",
+                                            minimum=0.001) for p in MOTION_LIMITS], *PURSUIT_PARAMS,
+    *scan_guard_params(True)),
+    reads={"map": "/map", "pose": "/pose", "path": "/path"}, writes={"path": "/path"},
+    doc="Drive the planned path, re-planning as the map grows; FAILURE when no way is left.")
 class FollowPlan(DrivingLeaf):
     """Drive the path on role `path`, re-planning to its end every `replan_period` seconds of
     robot time on the current map; SUCCESS at the end, FAILURE when no way is left."""

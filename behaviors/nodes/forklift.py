@@ -16,9 +16,23 @@ from py_trees.common import Status
 
 from botlab import hal
 
+from ..specs import REQUIRED, Param, node
 from .base import DrivingLeaf, Leaf
+from .params import POSE_IN
+
+#: How the fork nodes wait for the fork.
+FORK_PARAMS = (Param("tolerance", "float", 0.005, "m", "the fork counts as there within this", minimum=0.0),
+               Param("timeout", "float", 10.0, "s", "fail when the fork is not there by then", minimum=0.0))
+#: insert_fork's and back_off's straight drive.
+STRAIGHT_PARAMS = (Param("distance", "float", REQUIRED, "m", "how far", minimum=0.0, maximum=2.0),
+                   Param("speed", "float", 0.08, "m/s", "driving speed", minimum=0.01, maximum=0.3),
+                   Param("tolerance", "float", 0.005, "m", "done within", minimum=0.0),
+                   Param("timeout", "float", 15.0, "s", "fail when not done by then (blocked)", minimum=0.0))
 
 
+@node("set_fork", params=(
+    Param("height", "any", REQUIRED, "m", "a height [m] or a name: down, carry, up, stack_K"), *FORK_PARAMS),
+    doc="Move the fork to a height and wait until it is there.")
 class SetFork(Leaf):
     """Move the fork to `height` (m or a name) and wait until it is within `tolerance` [m]."""
 
@@ -51,10 +65,14 @@ class SetFork(Leaf):
         return Status.RUNNING
 
 
+@node("raise_fork", params=(Param("height", "any", "carry", "m", "a height [m] or a name"), *FORK_PARAMS),
+      doc="Raise the fork (default: the carry height) and wait until it is there.")
 class RaiseFork(SetFork):
     default_height = "carry"
 
 
+@node("lower_fork", params=(Param("height", "any", "down", "m", "a height [m] or a name"), *FORK_PARAMS),
+      doc="Lower the fork (default: all the way down) and wait until it is there.")
 class LowerFork(SetFork):
     default_height = "down"
 
@@ -91,6 +109,8 @@ class _Straight(DrivingLeaf):
         return Status.RUNNING
 
 
+@node("insert_fork", params=STRAIGHT_PARAMS, reads=POSE_IN,
+      doc="Drive straight forward slowly (the fork slides into the pallet).")
 class InsertFork(_Straight):
     sign = 1.0
 
@@ -119,6 +139,7 @@ def free_behind(scan, body_radius: float) -> float:
     return float(max(gap.min(), 0.0))
 
 
+@node("back_off", params=STRAIGHT_PARAMS, reads=POSE_IN, doc="Drive straight backwards by a distance.")
 class BackOff(_Straight):
     """Drive straight backwards by `distance` [m], watching the rear with the lidar: when a
     return behind the robot comes within REAR_MARGIN of its body, it stops there (SUCCESS, saying
@@ -170,6 +191,9 @@ def carried_offset(carried) -> tuple[float, float, float]:
     return tuple(carried["offset"]) if carried else DEFAULT_CARRIED_OFFSET
 
 
+@node("lift_crate", params=(Param("height", "any", "carry", "m", "a height [m] or a name"), *FORK_PARAMS),
+      reads={"crates": "/crates", "pose": "/pose", "target": "/target_crate"}, writes={"carried": "/carried"},
+      doc="Raise the fork and check it bears the target crate; FAILURE 'lift missed' when it comes up empty.")
 class LiftCrate(SetFork):
     """Raise the fork to `height` and check that it bears the target crate; SUCCESS writes role
     `carried` ({id, offset: the crate's pose relative to the robot, from the crate estimate at
@@ -243,6 +267,14 @@ def stacked_ids(leaf: Leaf, place, stack_role: str = "stack") -> list[int]:
     return found + [k for k in stack if k != carried]
 
 
+@node("stack_complete", params=(
+    Param("count", "int", None, "", "crates the arena holds, when known (null: until the search is over)",
+          minimum=1),
+    Param("place", "pose", "stack", "m, rad", "the stack's place: crates standing there are in the stack")),
+    reads={"crates": "/crates"}, optional_reads={"stack": "/stack", "carried": "/carried",
+                                                 "exhausted": "/search_exhausted"},
+    doc="Condition: SUCCESS when every crate known is in the stack and all `count` of them are (or the "
+        "search for more is over).")
 class StackComplete(Leaf):
     """Condition: SUCCESS when every crate known (role `crates`) is in the stack (see
     `stacked_ids`), the stack holds one at least, and either `count` crates are in it or, with
@@ -312,6 +344,17 @@ def place_pose(target, offset, back: float = 0.0):
     return (tx - (c * ox - s * oy), ty - (s * ox + c * oy), phi)
 
 
+@node("place_on", params=(
+    Param("place", "pose", "stack", "m, rad", "where the stack starts when it is empty (a place or [x, y])"),
+    Param("standoff", "float", 0.15, "m", "straight final approach length", minimum=0.0, maximum=1.0),
+    Param("tolerance", "float", 0.008, "m", "position tolerance over the stack", minimum=0.001),
+    Param("angle_tolerance", "float", 0.03, "rad", "heading tolerance", minimum=0.001),
+    Param("max_speed", "float", 0.12, "m/s", "approach speed", minimum=0.01, maximum=0.5),
+    Param("timeout", "float", 40.0, "s", "fail when not placed by then", minimum=0.0)),
+    reads={"crates": "/crates", "pose": "/pose", "carried": "/carried", "stack": "/stack"},
+    writes={"stack": "/stack", "carried": "/carried"},
+    doc="Carry the crate over the stack (or the floor place) and lower it until it rests; appends it "
+        "to the stack.")
 class PlaceOn(DrivingLeaf):
     """Set the carried crate down on the stack (role `stack`: tag ids bottom first) or, when the
     stack is empty, on the floor at `place`: raise the fork clear of the stack, drive to a pose

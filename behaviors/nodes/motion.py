@@ -26,7 +26,9 @@ from botlab.plugins.control import (
     ObstacleMap, PursuitController, PursuitParams,
 )
 
+from ..specs import REQUIRED, Param, node
 from .base import DrivingLeaf, Leaf
+from .params import MOTION_LIMITS, POSE_IN, PURSUIT_CLEARANCE, PURSUIT_PARAMS, controller_param, scan_guard_params
 
 
 class MissionSetupError(Exception):
@@ -48,6 +50,10 @@ def limits_from(params) -> MotionLimits:
                         max_ax=params["max_accel"], max_aw=params["max_turn_accel"])
 
 
+@node("odometry", reads={"encoders": "/encoders", "imu": "/imu", "odometry": "/odometry"},
+      writes={"pose": "/pose"}, plugin_kind="odometry",
+      doc="Service: integrate the encoders (and gyro) with an odometry plugin, publish the pose. "
+          "RUNNING for ever; run it in a parallel beside the task.")
 class Odometry(Leaf):
     """Service: every tick, feed the encoders (and the gyro) to an odometry plugin and publish
     its pose on role `pose` (default /pose). Starts from the robot's odometry at its first tick.
@@ -145,6 +151,10 @@ class _Driver(DrivingLeaf):
         return self.send(vx, wz, self.controller)
 
 
+@node("drive_to", params=(
+    Param("goal", "pose", REQUIRED, "m, rad", "[x, y] or [x, y, theta], or a place name"),
+    controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE, *scan_guard_params(False)),
+    reads=POSE_IN, optional_reads={"map": "/map"}, doc="Drive to a pose on the pose estimate.")
 class DriveTo(_Driver):
     """Drive to `goal` (x, y[, theta] or a place). controller: `turn_drive` (turn, drive
     straight, final turn), `smooth` (the polar go-to-pose law) or `pursuit`."""
@@ -163,6 +173,12 @@ class DriveTo(_Driver):
         return super().make_controller(waypoints, pose)
 
 
+@node("follow_path", params=(
+    Param("waypoints", "poses", REQUIRED, "m, rad", "points in order: [x, y], [x, y, theta] or place names"),
+    controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE, *scan_guard_params(False)),
+    reads=POSE_IN, optional_reads={"map": "/map"},
+    doc="Drive through waypoints in order (controller turn_drive: turn, drive, final turn at each; pursuit: "
+        "through them without stopping).")
 class FollowPath(_Driver):
     """Drive through `waypoints` in order (each x, y[, theta] or a place)."""
 
@@ -174,6 +190,10 @@ class FollowPath(_Driver):
         return self.points
 
 
+@node("turn", params=(
+    Param("angle", "float", REQUIRED, "rad", "turn by this much, counter-clockwise positive",
+          minimum=-4 * math.pi, maximum=4 * math.pi),
+    *MOTION_LIMITS), reads=POSE_IN, doc="Turn on the spot by an angle.")
 class Turn(_Driver):
     """Turn on the spot by `angle` [rad] (counter-clockwise positive) from the heading at start."""
 
@@ -182,6 +202,12 @@ class Turn(_Driver):
         return [(x, y, math.remainder(th + self.params["angle"], 2 * math.pi))]
 
 
+@node("drive_square", params=(
+    Param("side", "float", 1.0, "m", "side of the square", minimum=0.05, maximum=20.0),
+    Param("loops", "int", 1, "", "times round", minimum=1, maximum=1000),
+    Param("direction", "str", "ccw", "", "turn left (ccw) or right (cw) at the corners", choices=("ccw", "cw")),
+    controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE), reads=POSE_IN,
+    optional_reads={"map": "/map"}, doc="Drive a square from the current pose (report Fig. 4-5).")
 class DriveSquare(_Driver):
     """Drive a square of `side` [m], `loops` times, starting at the current pose and heading,
     turning left (`direction: ccw`) or right (`cw`) at each corner."""
@@ -221,7 +247,7 @@ def make_pursuit(leaf, waypoints, pose, checkpoints: bool = True) -> PursuitCont
     info = leaf.robot.info if leaf.robot is not None else None
     lag = getattr(info, "response_lag", None)
     params = PursuitParams(
-        tolerance=leaf.params["tolerance"], lateral_accel=leaf.params.get("lateral_accel", 1.5),
+        tolerance=leaf.params["tolerance"], lateral_accel=leaf.params.get("lateral_accel", PursuitParams.lateral_accel),
         latency=PursuitParams.latency if lag is None else lag,
         clearance=leaf.params.get("clearance", leaf.params.get("robot_radius", 0.0)) or 0.0,
         base_radius=info.base_radius if info is not None else PursuitParams.base_radius,

@@ -9,9 +9,11 @@ import numpy as np
 from py_trees.common import Status
 
 from botlab.plugins.mapping import OccupancyGrid
-from botlab.plugins.slam import Slam, scan_end
+from botlab.plugins.slam import Slam, SlamParams, scan_end
 
+from ..specs import REQUIRED, Param, node
 from .base import Leaf
+from .params import SLAM_IN, SLAM_OUT, SLAM_PARAMS, mapper_params
 
 
 class _SlamService(Leaf):
@@ -78,6 +80,9 @@ class _SlamService(Leaf):
 SCAN_WAIT_S = 0.1
 
 
+@node("slam", reads={**SLAM_IN, "given_pose": "/true_pose"}, writes=SLAM_OUT, plugin_kind="slam",
+      doc="Service: SLAM with a mission plugin (full, localization or mapping mode); publishes the "
+          "pose, the map and the particles. RUNNING for ever.")
 class SlamNode(_SlamService):
     """Service: the mission's `slam` plugin (mode full, localization or mapping)."""
 
@@ -85,6 +90,11 @@ class SlamNode(_SlamService):
         return self.ctx.plugins[self.params["plugin"]]
 
 
+@node("localize", params=(
+    Param("map", "path", REQUIRED, "", "the .map file to localize in"), *SLAM_PARAMS,
+    Param("global_start", "bool", SlamParams.global_start, "", "unknown start: particles over all free space")),
+    reads=SLAM_IN, writes=SLAM_OUT,
+    doc="Service: Monte Carlo localization on a fixed map; publishes the pose. RUNNING for ever.")
 class Localize(_SlamService):
     """Service: MCL on a fixed map (`map`: a .map file), publishing the pose."""
 
@@ -95,6 +105,9 @@ class Localize(_SlamService):
                     global_start=self.params["global_start"])
 
 
+@node("map", params=mapper_params(),
+    reads={**SLAM_IN, "given_pose": "/true_pose"}, writes={"map": "/map"},
+    doc="Service: occupancy-grid mapping from given poses (the sim's truth by default).")
 class Map(_SlamService):
     """Service: occupancy-grid mapping from given poses (role `given_pose`, default the sim's
     /true_pose), publishing the map."""
@@ -104,6 +117,9 @@ class Map(_SlamService):
                     miss_odds=self.params["miss_odds"], map_range=self.params["max_range"])
 
 
+@node("freeze_map", plugin_kind="slam",
+      doc="Stop a SLAM plugin's mapping: from now on its slam service localizes on the map built so "
+          "far. SUCCESS at once.")
 class FreezeMap(Leaf):
     """Stop a SLAM plugin's mapping (`Slam.freeze`): from the next scan on, the `slam` service
     running it localizes on the map built so far, which no longer changes. SUCCESS at once;

@@ -17,9 +17,21 @@ from py_trees.common import Status
 from botlab.plugins.vision import CameraExtrinsics, TagDetector, TagPoseEstimator, TagSizes
 from botlab.plugins.vision.tracking import CrateTracker
 
+from ..specs import ROBOT_CLEARANCE, Param, node
 from .base import DrivingLeaf, Leaf
 
 
+@node("track_crates", params=(
+    Param("family", "str", "tag36h11", "", "AprilTag family", choices=("tag36h11", "tag25h9", "tag16h5")),
+    Param("backend", "str", "apriltag", "", "detector", choices=("apriltag", "opencv")),
+    Param("tag_size", "float", 0.08, "m", "side of the tags' black square", minimum=0.005),
+    Param("crate_size", "float", 0.15, "m", "side of the crates", minimum=0.01),
+    Param("camera_x", "float", CameraExtrinsics.x, "m", "camera ahead of the robot centre"),
+    Param("camera_z", "float", CameraExtrinsics.z, "m", "camera height"),
+    Param("camera_pitch", "float", CameraExtrinsics.pitch, "rad", "camera tilt, positive down")),
+    reads={"camera": "/camera", "pose": "/pose"}, writes={"crates": "/crates"},
+    doc="Service: AprilTags in the camera frames -> crate estimates (map pose, covariance, last seen) "
+        "on /crates. RUNNING for ever.")
 class TrackCrates(Leaf):
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
@@ -64,6 +76,15 @@ def _standoff(crate, distance: float, crate_size: float):
     return (crate.x + r * math.cos(th), crate.y + r * math.sin(th), math.remainder(th + math.pi, 2 * math.pi))
 
 
+@node("find_crate", params=(
+    Param("tag_id", "int", -1, "", "the crate's tag id; -1: the nearest crate seen", minimum=-1),
+    Param("turn_rate", "float", 0.5, "rad/s", "search turn rate", minimum=0.05, maximum=3.0),
+    Param("place", "pose", "stack", "m, rad", "the stack's place: crates standing there are in the stack")),
+    reads={"crates": "/crates", "pose": "/pose"}, optional_reads={"skip": "/stack", "face": "/face"},
+    writes={"target": "/target_crate"},
+    doc="Turn on the spot until a crate (not on the stack) is known; write its id. FAILURE after a "
+        "full turn without. With role `face` remapped to a pose (a lookout's), the turn goes the short "
+        "way to that pose's heading first.")
 class FindCrate(DrivingLeaf):
     """Turn on the spot until a crate (`tag_id`, or any when -1) is on role `crates` and not in
     the stack (role `skip`, default /stack, and the crates standing at the stack `place`);
@@ -121,6 +142,15 @@ class FindCrate(DrivingLeaf):
         return Status.RUNNING
 
 
+@node("align_to_tag", params=(
+    Param("standoff", "float", 0.20, "m", "distance in front of the pallet face", minimum=0.05, maximum=1.0),
+    Param("crate_size", "float", 0.15, "m", "side of the crates", minimum=0.01),
+    Param("tolerance", "float", 0.01, "m", "position tolerance", minimum=0.001),
+    Param("angle_tolerance", "float", 0.03, "rad", "heading tolerance", minimum=0.001),
+    Param("max_speed", "float", 0.15, "m/s", "approach speed", minimum=0.01, maximum=0.5),
+    Param("timeout", "float", 30.0, "s", "fail when not aligned by then", minimum=0.0)),
+    reads={"crates": "/crates", "pose": "/pose", "target": "/target_crate"},
+    doc="Drive to the standoff pose in front of the target crate's pallet, facing it.")
 class AlignToTag(DrivingLeaf):
     """Drive to the standoff pose `standoff` [m] in front of the target crate's pallet face
     (role `target` holds its id, estimates on role `crates`), re-aiming as the estimate improves;
@@ -162,6 +192,22 @@ from .forklift import _LazyPlace  # noqa: E402  (shared with place_on)
 APPROACH_SHIFTS = (0.05, 0.10, 0.15, 0.20, 0.25, 0.30, -0.05, -0.10)
 
 
+@node("crate_approach", params=(
+    Param("of", "str", "target", "", "the target crate's pallet, or the stack with the carried crate",
+          choices=("target", "stack")),
+    Param("distance", "float", 0.40, "m", "how far in front of the pallet face / short of the place pose",
+          minimum=0.0, maximum=2.0),
+    Param("place", "pose", "stack", "m, rad", "where the stack starts (a place or [x, y])"),
+    Param("crate_size", "float", 0.15, "m", "side of the crates", minimum=0.01),
+    Param("robot_radius", "float", ROBOT_CLEARANCE, "m", "clearance the pose must keep from obstacles on the "
+                                                         "map (the path planner's)", minimum=0.0),
+    Param("min_distance", "float", 0.25, "m", "nearest the pose may move towards the crate or stack",
+          minimum=0.0)),
+    reads={"crates": "/crates", "pose": "/pose", "target": "/target_crate", "stack": "/stack",
+           "carried": "/carried"},
+    optional_reads={"map": "/map"},
+    writes={"goal": "/approach"},
+    doc="Write the pose in front of the target crate (or the stack) to plan a path to.")
 class CrateApproach(Leaf):
     """Write on role `goal` the pose to plan a path to before the final approach: `distance` [m]
     in front of the target crate's pallet face (`of: target`), or of the stack's top crate —
@@ -239,6 +285,15 @@ class CrateApproach(Leaf):
 SAME_OBSTACLE_M = 0.15
 
 
+@node("crate_lookout", params=(
+    Param("distance", "float", 0.55, "m", "how far from the obstacle to look from", minimum=0.2, maximum=2.0),
+    Param("max_extent", "float", 0.35, "m", "largest obstacle that may be a crate", minimum=0.05),
+    Param("explained_radius", "float", 0.25, "m", "an obstacle this close to a known crate is that crate",
+          minimum=0.0)),
+    reads={"map": "/map", "pose": "/pose", "crates": "/crates"},
+    writes={"goal": "/lookout", "exhausted": "/search_exhausted"},
+    doc="Pick a lidar-mapped obstacle no crate estimate explains and a side of it not looked at yet; "
+        "write the pose to look from. FAILURE when nothing is left to look at.")
 class CrateLookout(Leaf):
     """Where to look next for a crate not seen yet: a small free-standing obstacle on the lidar
     map (plugins.exploration.small_obstacles) that no crate estimate explains, and around it the
