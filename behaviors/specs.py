@@ -10,8 +10,9 @@ A node module says, on each class:
         ...
 
 and `Registry.add_nodes_from(module_or_package)` collects every spec declared so
-(behaviors/registry.py). This module imports nothing of the registry, so node modules, the
-registry and the built-ins' entry point (behaviors/builtin.py) depend on it and not on each other.
+(behaviors/registry.py). This module imports neither the registry nor the built-ins: node
+modules import it (never the registry), the registry imports it (and reaches botlab's own
+nodes only through their entry point, behaviors/builtin.py), so nothing imports in a circle.
 """
 
 from __future__ import annotations

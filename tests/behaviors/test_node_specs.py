@@ -265,3 +265,25 @@ def test_a_node_type_is_one_class_in_one_file_registered_by_its_module(tmp_path,
     summary = run_mission(mission, tmp_path / "run", registry=registry)
     assert summary["status"] == "SUCCESS"
     assert [entry["honk"] for entry in summary["log"] if "honk" in entry] == [2]
+
+
+def test_a_module_registers_only_the_node_types_it_defines():
+    import types
+    first = types.ModuleType("first_nodes")
+    exec("from botlab.behaviors.nodes.base import Leaf\nfrom botlab.behaviors.specs import node\n"
+         "@node('ping', doc='Ping.')\nclass Ping(Leaf):\n    pass\n", first.__dict__)
+    second = types.ModuleType("second_nodes")
+    second.Ping = first.Ping                                    # imported, not its own
+    registry = Registry()
+    assert [s.name for s in registry.add_nodes_from(first)] == ["ping"]
+    assert registry.add_nodes_from(second) == []
+    assert registry.sources["node:ping"] == "first_nodes"
+
+
+def test_without_botlabs_own_nodes_the_default_registry_says_how_to_install(monkeypatch):
+    from botlab.behaviors import registry as registry_module
+    from botlab.behaviors.registry import RegistryError
+    monkeypatch.setattr(Registry, "_default", None)
+    monkeypatch.setattr(registry_module.metadata, "entry_points", lambda group: [])
+    with pytest.raises(RegistryError, match="not registered.*pip install -e"):
+        Registry.default()
