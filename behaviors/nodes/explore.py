@@ -21,7 +21,7 @@ from py_trees.common import Status
 
 from botlab.hal.messages import Pose2D
 from botlab.plugins.control import GoToPoseParams, GoToPoseSequence, MotionController, MotionParams
-from botlab.plugins.exploration import find_frontiers, hidden_area, reachable_goals
+from botlab.plugins.exploration import MIN_FRONTIER_LENGTH, find_frontiers, hidden_area, reachable_goals
 from botlab.plugins.planning import Planner
 
 from ..specs import ROBOT_CLEARANCE, Param, node
@@ -48,7 +48,8 @@ def _map_of(leaf: Leaf):
 
 
 @node("find_frontier", params=(
-    Param("min_length", "float", 0.35, "m", "shortest frontier worth visiting (course 0.35)", minimum=0.0),
+    Param("min_length", "float", MIN_FRONTIER_LENGTH, "m", "shortest frontier worth visiting (course 0.35)",
+          minimum=0.0),
     Param("clearance", "float", ROBOT_CLEARANCE, "m", "least obstacle distance of a frontier's goal point "
           "(keep it the planner's robot_radius)", minimum=0.0),
     Param("max_goal_distance", "float", 1.5, "m", "farthest a goal may be from its frontier", minimum=0.0),
