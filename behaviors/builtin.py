@@ -9,7 +9,6 @@ specs are below.
 from __future__ import annotations
 
 from botlab.plugins.control import Gyrodometry, GyrodometryParams, WheelOdometry, WheelOdometryParams
-
 from botlab.plugins.mapping import OccupancyGrid
 from botlab.plugins.slam import MODES, Slam, SlamParams
 
