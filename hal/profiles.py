@@ -40,7 +40,7 @@ from dataclasses import dataclass
 from typing import Iterable
 
 from .messages import Footprint, RobotInfo
-from .robot import HalError
+from .errors import HalError
 
 #: The clearance a path of the MBot Classic keeps beyond its 0.10 m chassis circle by default
 #: [m]: what lies between a plan on the SLAM map and the robot's true body, on the 0.025 m

@@ -17,11 +17,8 @@ from __future__ import annotations
 import abc
 import time
 
+from .errors import HalError
 from .messages import CameraFrame, Encoders, Footprint, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D
-
-
-class HalError(Exception):
-    """Base of the errors hal raises on purpose."""
 
 
 class UnknownOptionError(HalError):

@@ -74,10 +74,9 @@ def test_the_code_passes_pyflakes_rules():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-#: Import cycles among botlab.behaviors' modules that are known and accepted: the registry builds
-#: its default from the installed entry points and, in a tree that is not installed, imports
-#: `builtin` (which declares its specs with the registry's classes) as a fallback.
-KNOWN_CYCLES = [{"botlab.behaviors.builtin", "botlab.behaviors.registry"}]
+#: Import cycles among botlab's modules that are known and accepted (none: the registry <->
+#: builtin one went when the node specs moved beside their classes).
+KNOWN_CYCLES: list[set[str]] = []
 
 _CYCLES = r'''
 import json, sys
@@ -85,7 +84,7 @@ sys.path.insert(0, ".")
 import grimp
 
 graph = grimp.build_graph("botlab")
-mods = sorted(m for m in graph.modules if m.startswith("botlab.behaviors"))
+mods = sorted(m for m in graph.modules if m.startswith("botlab."))
 edges = {m: sorted(d for d in graph.find_modules_directly_imported_by(m) if d in mods and d != m) for m in mods}
 # Tarjan's strongly connected components: each one of more than one module is a cycle.
 index, low, stack, on, cycles = {}, {}, [], set(), []
@@ -120,10 +119,10 @@ print(json.dumps(cycles))
 '''
 
 
-def test_no_import_cycle_in_behaviors(tmp_path):
-    """No circle of imports among botlab.behaviors' modules (imports inside functions count: grimp
-    reads them all), above all none through the command line: behaviors.cli imports the core,
-    the core never imports behaviors.cli."""
+def test_no_import_cycle_in_the_packages(tmp_path):
+    """No circle of imports among botlab's modules (imports inside functions count: grimp reads
+    them all), above all none through the command line: behaviors.cli imports the core, the core
+    never imports behaviors.cli."""
     import json
     tree = namespace_tree(tmp_path)
     result = subprocess.run([sys.executable, "-c", _CYCLES], cwd=tree, capture_output=True, text=True,
