@@ -450,15 +450,15 @@ def diagnose(backend: str = "mbot", port: str | None = None, lidar_port: str | N
         robot_options.update(given.get("robot") or {})
     checks: list[Check] = []
     if backend == "sim":
-        from botlab import sim2d
+        from botlab.hal.backends import sim as sim_backend
         world = robot_options.get("world", "drive_maze")
         try:
-            w = sim2d.load_world(world)
-        except sim2d.Sim2dError as e:
+            w = sim_backend.describe_world(world)
+        except sim_backend.WorldError as e:
             raise UsageError(f"world {world}: {e}") from None
         available = {d: True for d in DEVICES}
-        available["places"] = set(w.places) | {"home", "start"}
-        checks.append(Check("sim", "ok", f"world {w.name}: every device, ground truth, places "
+        available["places"] = set(w["places"]) | {"home", "start"}
+        checks.append(Check("sim", "ok", f"world {w['name']}: every device, ground truth, places "
                                          f"{', '.join(sorted(available['places']))}"))
     elif backend == "mbot":
         port_check, path = check_pico_port(port)

@@ -401,10 +401,10 @@ def _map_outputs(summary: dict, grid, robot, out: Path) -> None:
 
 
 def _tallest_stack(crates: list[dict], place) -> dict:
-    """The tallest stack of crates (grouped by sim2d.scoring.stacks_of): ids bottom first,
+    """The tallest stack of crates (grouped by compete.scoring.stacks_of): ids bottom first,
     height (crates), where its base stands and how far that is from the `stack` place [m] (None
     without one); ties go to the one nearest the place."""
-    from botlab.sim2d.scoring import stacks_of
+    from .compete.scoring import stacks_of
     by_id = {c["id"]: c for c in crates}
     stacks = []
     for base, ids in stacks_of(crates).items():

@@ -9,7 +9,7 @@ description: >
   emulated robot, whose lidar and telemetry reach the host with real delays, turns on the spot at
   pi rad/s while mapping twisted the map by up to 0.8 rad. The SLAM sensor model is sharp
   (sigma_hit one grid cell, 0.025 m, instead of the course's 0.075 m): checkpoint errors went
-  from 2-5 cm to about 2 cm. The event (sim2d/events/speed_run.yaml) judges it, so it has no
+  from 2-5 cm to about 2 cm. The event (behaviors/compete/events/speed_run.yaml) judges it, so it has no
   expect: block (it is not a pytest case).
 robot: {backend: sim, world: drive_maze, seed: 1}
 parameters:

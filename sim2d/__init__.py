@@ -8,6 +8,8 @@ environment. Entry points:
   `maze:seed=7,rows=5,cols=5,cell=0.6,loops=0.2` (`sim2d.mazegen`), or a crate arena such as
   `crates:seed=3,crates=3` (`sim2d.crategen`);
 * `Simulator(world, SimConfig(...), seed=...)`: the robot in that world;
+* `sim2d.arena.arena(world, seed, randomize)`: a world with its start pose and crates drawn from
+  a seed (one competition episode's);
 * `sim2d.render`: top-down pictures and videos of a world and a run.
 """
 

@@ -139,7 +139,9 @@ def rescored(folder: Path, results: list[dict]) -> list[dict]:
     (a batch run under older rules, e.g. the matrix before the fixes, is then compared on the
     same terms). A summary without the fork's stack capacity gets the default fork's."""
     from botlab.hal.forklift import ForkliftConfig
-    from botlab.sim2d.scoring import arena, load_event, score_run
+    from botlab.behaviors.compete.rules import load_event
+    from botlab.behaviors.compete.scoring import score_run
+    from botlab.sim2d.arena import arena
     batch = json.loads((folder / "batch.json").read_text())
     event = load_event(batch["event"])
     out = []

@@ -1,6 +1,8 @@
-"""Competitions at scale: the course's events (`sim2d/events/*.yaml`) run over many worlds,
-seeds and sweep points, locally or on a Ray cluster, into a resumable results table.
+"""Competitions at scale: the course's events (`events/*.yaml`) run over many worlds, seeds and
+sweep points, locally or on a Ray cluster, into a resumable results table.
 
+* `rules`: the events as data (`load_event`): their rules, success criteria and score terms.
+* `scoring`: one run's metrics and score from its summary (`score_run`).
 * `batch`: plan (check everything first) and run a batch; `outcome()` of a result.
 * `episode`: one episode, as a worker runs it (`run_episode`), and its identity (`Episode`).
 * `engines`: the local process pool and the Ray engine.

@@ -50,7 +50,7 @@ class PlanError(Exception):
 class Plan:
     """A checked batch, ready to run."""
 
-    event: object                # sim2d.scoring.Event
+    event: object                # compete.rules.Event
     event_arg: str               # as given on the command line (for replay commands)
     mission: Path                # absolute
     mission_shown: str           # as given
@@ -134,10 +134,10 @@ def parse_sweep(items) -> list[tuple[str, list]]:
 def plan_batch(event: str, mission: str | None, worlds=None, seeds: str = "1-10", sweep=None, sets=None,
                traces: str = "failed", time_limit_s: float | None = None) -> Plan:
     """Check everything and list the episodes; raise `PlanError` naming every problem."""
-    from botlab.sim2d.errors import WorldError
-    from botlab.sim2d.scoring import EventError, arena, load_event
+    from botlab.hal.backends.sim import WorldError, episode_world
 
     from ..mission import MissionError, load_mission
+    from .rules import EventError, load_event
     problems: list[str] = []
     try:
         ev = load_event(event)
@@ -213,7 +213,7 @@ def plan_batch(event: str, mission: str | None, worlds=None, seeds: str = "1-10"
             w = str(Path(w).resolve())              # workers may run elsewhere (another cwd, a Ray node)
         resolved.append(w)
         try:
-            arena(w, seed_list[0] if seed_list else 1, randomizes[0] if randomizes else None)
+            episode_world(w, seed_list[0] if seed_list else 1, randomizes[0] if randomizes else None)
         except WorldError as e:
             problems.extend(f"--worlds {w}: {p}" if not p.startswith(w) else p for p in e.problems)
         except Exception as e:                      # a world that fails to build in any other way

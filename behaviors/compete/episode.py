@@ -143,15 +143,17 @@ def run_episode(ep: Episode) -> dict:
               "worker": f"{socket.gethostname()}:{os.getpid()}"}
     files: dict = {}
     try:
-        from botlab.sim2d.scoring import arena, load_event, score_run
+        from botlab.hal.backends.sim import episode_world
 
         from ..mission import MissionError, load_mission
         from ..runner import run_mission
+        from .rules import load_event
+        from .scoring import score_run
         limit_threads()
         event = load_event(ep.event)
         result["event"] = event.name
         arena_changes, mission_overrides = split_overrides(ep.overrides)
-        world = arena(ep.world, ep.seed, event.randomize.replace(**arena_changes))
+        world = episode_world(ep.world, ep.seed, event.randomize.replace(**arena_changes))
         result["world_name"] = world.name
         result["start_pose"] = [round(v, 5) for v in world.start.as_tuple()]
         if file_sha256(ep.mission) != ep.mission_sha256:

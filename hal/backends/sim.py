@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from botlab import sim2d
+from botlab.sim2d.arena import Randomize
 from botlab.sim2d.crates import ForkliftParams
 from botlab.sim2d.lidar import LidarParams
 from botlab.sim2d.mbot import MBotParams
@@ -454,13 +455,30 @@ class SimRobot(Robot):
 
 
 class WorldError(HalError):
-    """A sim world that does not load (an unknown name, a bad spec or file); the message says why."""
+    """A sim world that does not load (an unknown name, a bad spec or file); the message says why,
+    `problems` one line per problem."""
+
+    def __init__(self, message: str, problems: list[str] | None = None):
+        self.problems = problems or [message]
+        super().__init__(message)
 
 
 def builtin_worlds() -> list[str]:
     """The names of the worlds the sim backend ships (what `world:` may name besides a file or a
     generated `maze:`/`crates:` spec)."""
     return sim2d.builtin_worlds()
+
+
+def episode_world(world: str, seed: int, randomize: Randomize | None = None) -> sim2d.World:
+    """The world of one competition episode (sim2d.arena.arena): `world` (a built-in name, a
+    file, a `maze:`/`crates:` spec, which takes `seed` when it names none) with its start pose,
+    `home` and crates drawn from `seed` within `randomize`'s amounts; what `connect("sim",
+    world=...)` takes. Same arguments, same world. Raises WorldError when the world does not load."""
+    from botlab.sim2d.arena import arena
+    try:
+        return arena(world, seed, randomize)
+    except sim2d.WorldError as e:
+        raise WorldError(str(e), e.problems) from None
 
 
 def describe_world(world: str) -> dict:

@@ -87,7 +87,8 @@ def test_the_run_headline_names_the_first_collision(into_the_wall, tmp_path):
 
 
 def test_the_events_collision_criteria_still_judge_the_count(into_the_wall):
-    from botlab.sim2d.scoring import load_event, score_run
+    from botlab.behaviors.compete.rules import load_event
+    from botlab.behaviors.compete.scoring import score_run
     _, _, summary = into_the_wall
     for name in ("maze", "speed_run"):
         scored = score_run(load_event(name), summary)

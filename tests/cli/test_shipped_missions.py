@@ -11,7 +11,7 @@ from pathlib import Path
 
 from botlab.behaviors import shipped
 from botlab.behaviors.compete.batch import plan_batch
-from botlab.sim2d.scoring import event_names, load_event
+from botlab.behaviors.compete.rules import event_names, load_event
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = sorted(p.stem for p in (ROOT / "missions").glob("*.yaml"))

@@ -11,7 +11,9 @@ import pytest
 
 from botlab.behaviors.mission import load_mission
 from botlab.behaviors.runner import RunObserver, run_mission
-from botlab.sim2d.scoring import arena, load_event, score_run
+from botlab.behaviors.compete.rules import load_event
+from botlab.behaviors.compete.scoring import score_run
+from botlab.hal.backends.sim import episode_world
 
 ROOT = Path(__file__).resolve().parents[2]
 MISSION = ROOT / "missions" / "compete_speed_run.yaml"
@@ -35,7 +37,7 @@ class Commands(RunObserver):
 @pytest.fixture(scope="module")
 def speed_run(tmp_path_factory):
     event = load_event("speed_run")
-    world = arena("drive_maze", 3, event.randomize)
+    world = episode_world("drive_maze", 3, event.randomize)
     mission = load_mission(MISSION)
     observer = Commands()
     summary = run_mission(mission, tmp_path_factory.mktemp("speed_run"), backend="sim",
