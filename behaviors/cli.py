@@ -217,7 +217,7 @@ def cmd_run(args) -> int:
     lines.append(f"  wrote {out / 'summary.json'}" + (f" and {summary['picture']}" if summary.get("picture") else ""))
     if summary.get("previous_run"):
         lines.append(f"  (the previous run in {out} is now {summary['previous_run']}; --overwrite deletes it instead)")
-    emit(args, summary, "\n".join(lines))
+    emit(args, summary.to_dict(), "\n".join(lines))
     if viewer is not None and args.view_keep:
         from .viewer.commands import keep_serving
         keep_serving(viewer, out)

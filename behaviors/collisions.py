@@ -14,6 +14,8 @@ StuckRule: its wheels turning, the robot not moving).
 
 from __future__ import annotations
 
+from .summary import RunSummary
+
 #: How many collisions a message spells out before "and N more".
 SHOWN = 3
 
@@ -29,14 +31,15 @@ def describe_collision(event: dict) -> str:
     return text
 
 
-def describe_collisions(summary: dict, shown: int = SHOWN) -> str | None:
+def describe_collisions(summary: RunSummary | dict, shown: int = SHOWN) -> str | None:
     """The summary's collisions in words (None without any): `2 collisions: t=... ; t=...`; the
     first `shown` of them, those alike at the same instant (the edges of a corner) as one "(xN)"."""
-    n = summary.get("collisions") or 0
+    summary = RunSummary.of(summary)
+    n = summary.collisions or 0
     if not n:
         return None
     groups: list[list] = []          # [description, how many]: a corner counts one per edge, at once
-    for e in summary.get("collision_events") or []:
+    for e in summary.collision_events or []:
         d = describe_collision(e)
         if groups and groups[-1][0] == d:
             groups[-1][1] += 1
@@ -50,12 +53,13 @@ def describe_collisions(summary: dict, shown: int = SHOWN) -> str | None:
     return text
 
 
-def first_collision(summary: dict) -> str | None:
+def first_collision(summary: RunSummary | dict) -> str | None:
     """`N collisions, the first t=... at (x, y): hit ... during LEAF` (None without any)."""
-    n = summary.get("collisions") or 0
+    summary = RunSummary.of(summary)
+    n = summary.collisions or 0
     if not n:
         return None
-    events = summary.get("collision_events") or []
+    events = summary.collision_events or []
     text = f"{n} collision{'s' if n != 1 else ''}"
     if events:
         text += (", the first " if n > 1 else ": ") + describe_collision(events[0])

@@ -33,6 +33,7 @@ import math
 
 from .checklang import MAX_CHARS, CheckError, compile_check, evaluate_check, parse
 from .collisions import describe_collisions, first_collision
+from .summary import RunSummary
 
 #: Backends whose runs know where the robot truly is (and what it hit): the simulator.
 BACKENDS_WITH_GROUND_TRUTH = frozenset({"sim"})
@@ -136,11 +137,11 @@ def _show(value) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
-def _judge_check(check, summary: dict) -> str | None:
-    """None if `check` holds on `summary`, else the sentence saying why not: its operands'
-    values, or why it cannot be evaluated."""
+def _judge_check(check, summary: RunSummary, data: dict) -> str | None:
+    """None if `check` holds on `summary` (`data`: its fields as summary.json holds them), else
+    the sentence saying why not: its operands' values, or why it cannot be evaluated."""
     try:
-        ok, operands = evaluate_check(compile_check(check), summary)
+        ok, operands = evaluate_check(compile_check(check), data)
     except CheckError as e:
         return f"check {check!r}: cannot evaluate: {e.message}"
     except (ArithmeticError, ValueError) as e:
@@ -152,7 +153,7 @@ def _judge_check(check, summary: dict) -> str | None:
     return f"check {check!r} is false" + (f": {shown}" if shown else "") + (f" ({collided})" if collided else "")
 
 
-def judge(expect: dict | None, summary: dict, has_truth: bool) -> dict:
+def judge(expect: dict | None, summary: RunSummary | dict, has_truth: bool) -> dict:
     """The expect block judged against a run's summary: {"failures": [sentences], and without
     ground truth "not_judged": the keys and checks of `ground_truth:` left unjudged, and why}.
     Expectations needing ground truth outside `ground_truth:` fail on a backend without it
@@ -163,7 +164,7 @@ def judge(expect: dict | None, summary: dict, has_truth: bool) -> dict:
         merged = {**expect, **{k: v for k, v in scoped.items() if k != "checks"}}
         merged["checks"] = list(expect.get("checks") or ()) + list(scoped.get("checks") or ())
         return {"failures": evaluate(merged, summary)}
-    backend = (summary.get("robot") or {}).get("backend", "this")
+    backend = (RunSummary.of(summary).robot or {}).get("backend", "this")
     failures = [f"{need}: needs ground truth, which the {backend} backend does not have (move it under "
                 "expect.ground_truth)" for need in truth_needs(expect)]
     kept = {k: v for k, v in expect.items() if k not in TRUTH_KEYS}
@@ -177,28 +178,31 @@ def judge(expect: dict | None, summary: dict, has_truth: bool) -> dict:
     return out
 
 
-def evaluate(expect: dict | None, summary: dict) -> list[str]:
+def evaluate(expect: dict | None, summary: RunSummary | dict) -> list[str]:
     """Every broken expectation, as a sentence naming the expected and the actual value (the
     keys of `expect` at its top level; see `judge` for `ground_truth:`). A check that cannot be
-    evaluated is broken, with the reason."""
+    evaluated is broken, with the reason. `summary`: a RunSummary, or a dict of its fields."""
     if not expect:
         return []
+    data = summary if isinstance(summary, dict) else summary.to_dict()     # what the checks read
+    summary = RunSummary.of(summary)
     failures = []
-    if "status" in expect and summary.get("status") != expect["status"]:
-        failures.append(f"status: expected {expect['status']}, got {summary.get('status')}"
-                        + (f" ({summary.get('reason')})" if summary.get("reason") else ""))
-    if "within" in expect and summary.get("sim_time_s", math.inf) > expect["within"]:
-        failures.append(f"within: expected at most {expect['within']:g} s, took {summary.get('sim_time_s'):.2f} s")
+    if "status" in expect and summary.status != expect["status"]:
+        failures.append(f"status: expected {expect['status']}, got {summary.status}"
+                        + (f" ({summary.reason})" if summary.reason else ""))
+    sim_time = math.inf if summary.sim_time_s is None else summary.sim_time_s
+    if "within" in expect and sim_time > expect["within"]:
+        failures.append(f"within: expected at most {expect['within']:g} s, took {summary.sim_time_s:.2f} s")
     if "final_pose_error" in expect:
-        err = summary.get("pose_error_m")
+        err = summary.pose_error_m
         if err is None:
             failures.append("final_pose_error: no pose error (no ground truth or no pose estimate)")
         elif err > expect["final_pose_error"]:
             failures.append(f"final_pose_error: expected at most {expect['final_pose_error']:g} m, got {err:.4f} m")
-    if "max_collisions" in expect and (summary.get("collisions") or 0) > expect["max_collisions"]:
+    if "max_collisions" in expect and (summary.collisions or 0) > expect["max_collisions"]:
         failures.append(f"max_collisions: expected at most {expect['max_collisions']}, got {describe_collisions(summary)}")
     for check in expect.get("checks", []):
-        failure = _judge_check(check, summary)
+        failure = _judge_check(check, summary, data)
         if failure:
             failures.append(failure)
     return failures

@@ -1,7 +1,7 @@
 """The pictures of a run: topdown.png, run.avi (`--video`) and trajectory.png, all of the
 mission's own estimate (its pose key, the one the summary judges), never the firmware's.
 
-`RunPictures` is a run observer (behaviors.runner.RunObserver) that the runner attaches to
+`RunPictures` is a run observer (behaviors.observers.RunObserver) that the runner attaches to
 every run. It draws, through the backend's picture extras (sim: `render_topdown`,
 `start_video` / `video_frame`; a robot without them gets trajectory.png only):
 
@@ -28,6 +28,8 @@ import numpy as np
 
 from botlab.hal.messages import scan_to_world
 
+from .observers import RunObserver
+
 #: Node types whose `path_started` waypoints are not places to visit (a turn's is where it stands).
 NOT_WAYPOINTS = {"turn"}
 
@@ -47,13 +49,14 @@ def mission_waypoints(events: list[dict], by_path: dict | None = None) -> list[t
     return out
 
 
-class RunPictures:
+class RunPictures(RunObserver):
     """The run's pictures (module docstring). `video`: also write run.avi at `fps` frames per
     second of robot time (when the backend can)."""
 
-    def __init__(self, video: bool = False, fps: float = 10.0):
+    def __init__(self, video: bool = False, fps: float = 10.0, trajectory=None):
         self.video = bool(video)
         self.fps = float(fps)
+        self.trajectory = trajectory            # a TrajectoryLog (behaviors.observers): trajectory.png
         self.run = None
         self._xy = np.zeros((1024, 2))
         self._n = 0
@@ -81,8 +84,12 @@ class RunPictures:
         if self.video:
             self.run.robot.video_frame(self.layers)
 
-    def finish(self, summary: dict) -> None:
-        pass
+    def report(self, summary) -> None:
+        """topdown.png, run.avi and trajectory.png (`write`), titled with the run's end; the
+        summary's `picture`, `video`, `trajectory_picture`."""
+        rows = self.trajectory.rows if self.trajectory is not None else None
+        for key, path in self.write(f"{summary.mission}: {summary.status}", rows).items():
+            setattr(summary, key, path)
 
     # --- what is drawn ---------------------------------------------------------------------
     def layers(self) -> dict:

@@ -58,16 +58,16 @@ class MissionItem(pytest.Item):
             summary = run_mission(mission, out, view=False)
         except RunError as e:
             raise MissionFailed([f"the mission could not start: {e}"]) from None
-        failures = summary["expectations"]["failures"]
+        failures = summary.expectations["failures"]
         if failures:
             lines = [f"mission {mission.name} ({self.path}): {len(failures)} expectation(s) broken:"]
             lines += [f"  - {f}" for f in failures]
-            lines.append(f"status {summary['status']}" + (f" ({summary['reason']})" if summary.get("reason") else "")
-                         + f" after {summary['sim_time_s']:.2f} s sim, {summary['ticks']} ticks")
+            lines.append(f"status {summary.status}" + (f" ({summary.reason})" if summary.reason else "")
+                         + f" after {summary.sim_time_s:.2f} s sim, {summary.ticks} ticks")
             lines.append("last ticks of the trace:")
-            lines += ["  " + _tick_line(t) for t in _last_lines(Path(summary["trace"]), 3)]
-            if summary.get("picture"):
-                lines.append(f"picture: {summary['picture']}")
+            lines += ["  " + _tick_line(t) for t in _last_lines(Path(summary.trace), 3)]
+            if summary.picture:
+                lines.append(f"picture: {summary.picture}")
             lines.append(f"summary: {out / 'summary.json'}")
             raise MissionFailed(lines)
 

@@ -167,8 +167,8 @@ def run_episode(ep: Episode) -> dict:
                                   timeout=ep.time_limit_s or event.time_limit_s, view=False)
             places = {name: p.as_tuple() for name, p in world.places.items()}
             scored = score_run(event, summary, places=places, checkpoints=len(world.checkpoints))
-            result.update({"status": summary["status"], "reason": summary.get("reason", ""),
-                           "sim_time_s": summary["sim_time_s"], "ticks": summary["ticks"], **scored})
+            result.update({"status": summary.status, "reason": summary.reason,
+                           "sim_time_s": summary.sim_time_s, "ticks": summary.ticks, **scored})
             keep_trace = ep.traces == "all" or (ep.traces == "failed" and not scored["success"])
             files = _collect(Path(tmp), keep_trace)
     except Exception as e:              # a crashed episode is a result, never a crashed batch

@@ -1,7 +1,7 @@
 """Scoring of one run of a competition event (`behaviors.compete.rules`) from its summary.
 
-`score_run(event, summary, places)` scores one run from its summary dict (the `summary.json`
-that botlab's runner writes; any dict with the same fields will do) and returns a plain dict:
+`score_run(event, summary, places)` scores one run from its summary (a `RunSummary`, as botlab's
+runner returns it and writes it to summary.json; or any dict with the same fields) and returns a plain dict:
 `success`, `score` (the weighted sum of `score.terms`), every metric of the kind, and the
 broken `success` criteria as `failures` with a short `failure` group for reports.
 
@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 
+from ..summary import RunSummary
 from .rules import Event
 
 __all__ = ["rank_key", "score_run", "stacks_of"]
@@ -43,7 +44,8 @@ __all__ = ["rank_key", "score_run", "stacks_of"]
 
 # --------------------------------------------------------------------------- scoring
 
-def score_run(event: Event, summary: dict | None, places: dict | None = None, checkpoints: int | None = None) -> dict:
+def score_run(event: Event, summary: RunSummary | dict | None, places: dict | None = None,
+              checkpoints: int | None = None) -> dict:
     """Score one run. `summary`: the run's summary dict (None when the run could not run at
     all); `places`: the world's named places {name: (x, y[, theta])} (the stack target);
     `checkpoints`: how many checkpoints the world's route has (a speed run whose timed lap
@@ -55,6 +57,7 @@ def score_run(event: Event, summary: dict | None, places: dict | None = None, ch
     if summary is None:
         return {"success": False, "score": None, "metrics": {}, "failures": ["the run did not start"],
                 "failure": "did not run"}
+    summary = RunSummary.of(summary)
     metrics = _common(summary)
     metrics.update(_KIND_METRICS[event.kind](event, summary, places or {}, checkpoints))
     failures = [why for why in (c.check(metrics) for c in event.success) if why]
@@ -74,13 +77,13 @@ def rank_key(event: Event, result: dict) -> tuple:
     return (0 if result.get("success") else 1, 0, score if event.better == "lower" else -score)
 
 
-def _group(first: str, summary: dict) -> str:
+def _group(first: str, summary: RunSummary) -> str:
     """A short, stable group name for a failure: the broken check without its measured value;
     for a mission that failed, the node that failed."""
     metric = first.split(" ", 1)[0]
     if metric == "status":
-        status = summary.get("status", "?")
-        reason = str(summary.get("reason") or "")
+        status = "?" if summary.status is None else summary.status
+        reason = str(summary.reason or "")
         node = reason.split(":", 1)[0].strip() if ":" in reason else ""
         return f"status {status}" + (f" at {node}" if node and status == "FAILURE" else "")
     if "not reported" in first:
@@ -92,11 +95,11 @@ def _num(value):
     return None if value is None else float(value)
 
 
-def _common(summary: dict) -> dict:
-    t = summary.get("sim_time_s")
-    return {"status": summary.get("status"), "sim_time_s": _num(t), "time_s": _num(t),
-            "collisions": summary.get("collisions"), "distance_m": _num(summary.get("distance_m")),
-            "pose_error_m": _num(summary.get("pose_error_m"))}
+def _common(summary: RunSummary) -> dict:
+    t = summary.sim_time_s
+    return {"status": summary.status, "sim_time_s": _num(t), "time_s": _num(t),
+            "collisions": summary.collisions, "distance_m": _num(summary.distance_m),
+            "pose_error_m": _num(summary.pose_error_m)}
 
 
 def _lap_nodes(events: list) -> list[str]:
@@ -119,8 +122,8 @@ def _pick_lap(nodes: list[str], rule, default_index: int | None) -> str | None:
     return None
 
 
-def _speed_run(event: Event, summary: dict, places: dict, checkpoints: int | None) -> dict:
-    events = summary.get("events") or []
+def _speed_run(event: Event, summary: RunSummary, places: dict, checkpoints: int | None) -> dict:
+    events = summary.events or []
     nodes = _lap_nodes(events)
     timed = _pick_lap(nodes, event.rules.get("timed_lap"), -1)
     mapping_rule = event.rules.get("mapping_lap")
@@ -128,7 +131,7 @@ def _speed_run(event: Event, summary: dict, places: dict, checkpoints: int | Non
         mapping = nodes[nodes.index(timed) - 1] if timed in nodes and nodes.index(timed) > 0 else None
     else:
         mapping = _pick_lap(nodes, mapping_rule, None)
-    end = float(summary.get("sim_time_s") or 0.0)
+    end = float(summary.sim_time_s or 0.0)
     out = {"laps": len(nodes), "mapping_lap_s": None, "timed_lap_s": None, "checkpoints_total": None,
            "checkpoints_reached": 0, "checkpoints_missed": None, "checkpoint_errors_m": [],
            "checkpoint_error_max_m": None, "checkpoint_error_mean_m": None, "estimate_error_max_m": None}
@@ -189,8 +192,8 @@ def stacks_of(crates: list[dict]) -> dict:
     return {k: [c["id"] for c in sorted(v, key=lambda c: int(c.get("level", 0)))] for k, v in members.items()}
 
 
-def _stack(event: Event, summary: dict, places: dict, checkpoints: int | None) -> dict:
-    crates = [c for c in (summary.get("crates") or []) if isinstance(c, dict) and "id" in c]
+def _stack(event: Event, summary: RunSummary, places: dict, checkpoints: int | None) -> dict:
+    crates = [c for c in (summary.crates or []) if isinstance(c, dict) and "id" in c]
     by_id = {c["id"]: c for c in crates}
     target = places.get(str(event.rules.get("target")))
     tolerance = float(event.rules.get("tolerance_m", 0.1))
@@ -200,7 +203,7 @@ def _stack(event: Event, summary: dict, places: dict, checkpoints: int | None) -
         d = math.dist(by_id[base_id]["pose"][:2], target[:2]) if target is not None else 0.0
         if d <= tolerance and (height > best or (height == best and (offset is None or d < offset))):
             best, offset = height, d
-    capacity = (summary.get("stack") or {}).get("capacity")
+    capacity = (summary.stack or {}).get("capacity")
     possible = len(crates) if capacity is None else min(len(crates), int(capacity))
     return {"stack_height": best, "crates_stacked": max(best - 1, 0), "crates_total": len(crates),
             "crates_carried": sum(1 for c in crates if c.get("carried")),
@@ -208,13 +211,13 @@ def _stack(event: Event, summary: dict, places: dict, checkpoints: int | None) -
             "stack_capacity": capacity, "stack_complete": int(best > 0 and best >= possible)}
 
 
-def _maze(event: Event, summary: dict, places: dict, checkpoints: int | None) -> dict:
-    coverage = (summary.get("coverage") or {}).get("fraction")
+def _maze(event: Event, summary: RunSummary, places: dict, checkpoints: int | None) -> dict:
+    coverage = (summary.coverage or {}).get("fraction")
     coverage = 0.0 if coverage is None else float(coverage)
     return {"coverage": coverage, "uncovered": round(1.0 - coverage, 6),
-            "home_error_m": _num(summary.get("home_error_m")),
-            "ate_rms_m": _num((summary.get("ate") or {}).get("rms")),
-            "map_precision": _num((summary.get("map_accuracy") or {}).get("precision"))}
+            "home_error_m": _num(summary.home_error_m),
+            "ate_rms_m": _num((summary.ate or {}).get("rms")),
+            "map_precision": _num((summary.map_accuracy or {}).get("precision"))}
 
 
 _KIND_METRICS = {"speed_run": _speed_run, "stack": _stack, "maze": _maze}

@@ -26,6 +26,7 @@ from __future__ import annotations
 import threading
 import time
 
+from ..observers import RunObserver
 from . import snapshot
 from .server import ViewerServer
 
@@ -106,7 +107,7 @@ class LiveSource:
         return {**self._info, **self.control.state()}
 
 
-class LiveViewer:
+class LiveViewer(RunObserver):
     """The web viewer of a live run (module docstring): a web server plus a run observer.
 
         with LiveViewer(port=0) as viewer:        # binds now (ViewerError if it cannot)
@@ -165,9 +166,9 @@ class LiveViewer:
             return
         self._send(status="RUNNING", force=self.control.paused)
 
-    def finish(self, summary: dict) -> None:
+    def finish(self, summary) -> None:
         self.summary = summary
-        self._send(status=summary.get("status", "?"), reason=summary.get("reason", ""), force=True, ended=True)
+        self._send(status=summary.status or "?", reason=summary.reason or "", force=True, ended=True)
 
     def _send(self, status: str, force: bool = False, reason: str = "", ended: bool = False) -> None:
         now = time.monotonic()

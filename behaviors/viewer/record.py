@@ -1,6 +1,6 @@
 """The replay recorder: what `botlab view RUN_DIR` needs beyond the statuses, added to the trace.
 
-A run observer (see `behaviors.runner.RunObserver`) that the runner attaches to every run. Every
+A run observer (see `behaviors.observers.RunObserver`) that the runner attaches to every run. Every
 `POSE_EVERY` ticks it adds a `"view"` object to that tick's trace line, with only what changed:
 
     true, vel             true pose [x, y, theta], velocity [vx, wz]   every POSE_EVERY ticks
@@ -30,6 +30,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from ..observers import RunObserver
 from . import snapshot
 
 #: Poses every this many ticks (0.2 s at the sim's 50 Hz).
@@ -47,7 +48,7 @@ VIEW_DIR = "view"
 _NOTHING = object()
 
 
-class ReplayRecorder:
+class ReplayRecorder(RunObserver):
     """Adds the `"view"` records to the trace (module docstring). One per run."""
 
     def start(self, run) -> None:
@@ -145,6 +146,3 @@ class ReplayRecorder:
         if value != previous and not (previous is _NOTHING and not value):
             view[name] = value
         self.last[name] = value
-
-    def finish(self, summary: dict) -> None:
-        pass

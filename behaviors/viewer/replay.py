@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..summary import RunSummary
 from . import snapshot
 from .errors import ViewerError
 
@@ -75,7 +76,8 @@ class RunReplay:
         if not self.dir.is_dir():
             raise ViewerError(f"{self.dir}: no such folder")
         trace = _trace_file(self.dir)
-        self.summary = self._json(self.dir / "summary.json") or {}
+        data = self._json(self.dir / "summary.json")
+        self.summary = RunSummary.from_dict(data if isinstance(data, dict) else {})
         self.world = self._json(self.dir / "view" / "world.json") or {}
         self.ticks: list[int] = []
         self.times: list[float] = []
@@ -151,10 +153,10 @@ class RunReplay:
     # --- what the page asks -----------------------------------------------------------------
     def info(self) -> dict:
         events = [{"t": e.get("t"), "tick": self.tick_of_time(e.get("t", 0.0)), "kind": e.get("kind"),
-                   "node": e.get("node")} for e in self.summary.get("events", []) if isinstance(e, dict)]
+                   "node": e.get("node")} for e in self.summary.events or [] if isinstance(e, dict)]
         failures = [{"tick": tk, "node": p, "why": msg} for p, s in self.why.items() for tk, msg in zip(s.ticks, s.values)]
-        return {"mode": "replay", "run_dir": str(self.dir), "mission": self.summary.get("mission") or self.world.get("mission"),
-                "status": self.summary.get("status"), "reason": self.summary.get("reason", ""),
+        return {"mode": "replay", "run_dir": str(self.dir), "mission": self.summary.mission or self.world.get("mission"),
+                "status": self.summary.status, "reason": "" if self.summary.reason is None else self.summary.reason,
                 "world": self.world.get("world") or {"edges": [], "bounds": None, "places": {}},
                 "tree": self.tree, "pose_key": self.pose_key, "has_truth": bool(self.world.get("has_truth", self._truth is not None)),
                 "first_tick": self.ticks[0], "last_tick": self.ticks[-1], "t_end": self.times[-1],
@@ -210,7 +212,7 @@ class RunReplay:
             "path": v.get("path") or [], "marks": v.get("marks") or {}, "blacklist": v.get("blacklist") or [],
             "crates": v.get("crates") or [], "true_crates": v.get("true_crates") or [],
             "nodes": nodes, "bb": bb, "map": self._map_at(tick), "trail": self._trail(tick),
-            "run": {"status": "RUNNING" if tick < self.ticks[-1] else self.summary.get("status", "?"),
+            "run": {"status": "RUNNING" if tick < self.ticks[-1] else (self.summary.status or "?"),
                     "paused": False, "estop": False},
         }
 

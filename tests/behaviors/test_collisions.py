@@ -3,6 +3,7 @@ running; expectations and the headline that name them; the events' `collisions =
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -94,7 +95,7 @@ def test_the_events_collision_criteria_still_judge_the_count(into_the_wall):
         scored = score_run(load_event(name), summary)
         assert "collisions 1, needs == 0" in scored["failures"]
         assert scored["metrics"]["collisions"] == 1
-    clean = {**summary, "collisions": 0, "collision_events": []}
+    clean = dataclasses.replace(summary, collisions=0, collision_events=[])
     assert "collisions 0, needs == 0" not in score_run(load_event("maze"), clean)["failures"]
 
 
