@@ -75,9 +75,9 @@ def compare_with_sim(result: dict, robot) -> dict:
     "max_rel_error": the largest |fitted - true| / |true|}. Raises hal.NotSupportedError on any
     other backend.
     """
-    if not hasattr(getattr(robot, "inner", robot), "true_motor_calibration"):
+    if robot.sim_extras is None:
         raise hal.NotSupportedError(f"compare_with_sim needs the sim backend, not '{robot.backend}'")
-    truth = robot.true_motor_calibration()
+    truth = robot.sim_extras.true_motor_calibration()
     rows = []
     for wheel in ("left", "right"):
         for name in PARAMS:

@@ -75,23 +75,24 @@ def cmd_sim(args) -> int:
     wall0 = time.monotonic()
     video = None
     with hal.connect("sim", world=args.world, **options) as robot:
-        route = robot.route()
+        sim = robot.sim_extras                   # the simulator's route, pictures, video, figures
+        route = sim.route()
         goals = route * args.laps                # the checkpoints in the order driven, numbered so
 
         def layers():                            # the drive steers on the firmware's odometry
-            return {**robot.odometry_layers(), "waypoints": goals}
+            return {**sim.odometry_layers(), "waypoints": goals}
 
         if args.video:
-            video = robot.start_video(out / "run.avi", fps=10.0)
+            video = sim.start_video(out / "run.avi", fps=10.0)
         result = scripted_drive(robot, route, timeout=args.timeout, laps=args.laps,
-                                on_step=(lambda r: r.video_frame(layers)) if video else None,
+                                on_step=(lambda r: sim.video_frame(layers)) if video else None,
                                 max_collisions=args.max_collisions)
-        summary = robot.summary()
+        summary = sim.summary()
         summary["collision_events"] = with_leaves(summary["collision_events"], result.collision_leaves)
-        picture = robot.render_topdown(out / "topdown.png", title=f"{summary['world']} seed {summary['seed']}",
+        picture = sim.render_topdown(out / "topdown.png", title=f"{summary['world']} seed {summary['seed']}",
                                        **layers())
         if video:
-            robot.stop_video()
+            sim.stop_video()
     wall = time.monotonic() - wall0
     truth, odo = summary["true_pose"], summary["odometry_pose"]
     summary.update({

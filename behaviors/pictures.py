@@ -2,7 +2,7 @@
 mission's own estimate (its pose key, the one the summary judges), never the firmware's.
 
 `RunPictures` is a run observer (behaviors.observers.RunObserver) that the runner attaches to
-every run. It draws, through the backend's picture extras (sim: `render_topdown`,
+every run. It draws, through the simulator's extras (`robot.sim_extras`: `render_topdown`,
 `start_video` / `video_frame`; a robot without them gets trajectory.png only):
 
 * the estimate's path, labelled with its key (`estimate (/pose)`);
@@ -65,10 +65,10 @@ class RunPictures(RunObserver):
     # --- the run observer ------------------------------------------------------------------
     def start(self, run) -> None:
         self.run = run
-        self.inner = getattr(run.robot, "inner", run.robot)
-        self.video = self.video and hasattr(self.inner, "start_video")
+        self.extras = run.robot.sim_extras          # the backend's pictures and video (sim)
+        self.video = self.video and self.extras is not None
         if self.video:
-            run.robot.start_video(Path(run.out) / "run.avi", fps=self.fps)
+            self.extras.start_video(Path(run.out) / "run.avi", fps=self.fps)
 
     def before_tick(self):
         return None
@@ -82,7 +82,7 @@ class RunPictures(RunObserver):
             self._n += 1
         self._seen = len(estimates)
         if self.video:
-            self.run.robot.video_frame(self.layers)
+            self.extras.video_frame(self.layers)
 
     def report(self, summary) -> None:
         """topdown.png, run.avi and trajectory.png (`write`), titled with the run's end; the
@@ -100,8 +100,7 @@ class RunPictures(RunObserver):
                "waypoints": mission_waypoints(run.context.events, run.by_path)}
         scan = run.blackboard.get("/scan")
         if scan is not None and run.estimates:
-            info = getattr(run.robot, "info", None)
-            out["scan_points"] = scan_to_world(scan, run.estimates, getattr(info, "lidar_offset", (0.0, 0.0)))
+            out["scan_points"] = scan_to_world(scan, run.estimates, run.robot.info.lidar_offset)
             out["scan_label"] = "scan (from estimate)"
         return out
 
@@ -112,10 +111,10 @@ class RunPictures(RunObserver):
         picture, video, trajectory_picture."""
         run, out = self.run, Path(self.run.out)
         written = {}
-        if hasattr(self.inner, "render_topdown"):
-            written["picture"] = str(run.robot.render_topdown(out / "topdown.png", title=title, **self.layers()))
+        if self.extras is not None:
+            written["picture"] = str(self.extras.render_topdown(out / "topdown.png", title=title, **self.layers()))
         if self.video:
-            run.robot.stop_video()
+            self.extras.stop_video()
             written["video"] = str(out / "run.avi")
         if trajectory is not None and len(trajectory) >= 2:
             from .plots import trajectory_plot

@@ -73,9 +73,10 @@ def replay(log: str | Path, out: str | Path, slam: str = "full", map_path: str |
     wall0 = time.monotonic()
     cpu0 = time.process_time()
     with hal.connect("replay", **options) as bot:
-        log_summary = bot.summary()
+        replay = bot.inner                   # the replay backend's own: summary, duration, finished, channels
+        log_summary = replay.summary()
         roles = log_summary["roles"]
-        problems = _problems(slam, roles, bot)
+        problems = _problems(slam, roles, replay)
         mode = slam if slam != "none" and not problems else None
         grid = OccupancyGrid.load(map_path) if map_path and mode is not None else None
         engine = Slam(mode, grid=grid, particles=particles, rng=np.random.default_rng(seed), k1=k1, k2=k2) \
@@ -84,14 +85,14 @@ def replay(log: str | Path, out: str | Path, slam: str = "full", map_path: str |
         origin = None                       # (map-frame start pose, odometry at the start)
         scans = 0
         last_show = 0.0
-        total = max(bot.duration, 1e-9)
-        while not problems and not bot.finished:
+        total = max(replay.duration, 1e-9)
+        while not problems and not replay.finished:
             bot.step()
             odom = bot.odometry()
             if odom is None:
                 continue
-            truth = bot.ground_truth() if bot.truth_channel is not None else None
-            if origin is None and bot.truth_channel is not None and truth is None:
+            truth = bot.ground_truth() if replay.truth_channel is not None else None
+            if origin is None and replay.truth_channel is not None and truth is None:
                 continue                    # start in the reference's frame, at its first pose
             if origin is None:
                 start = (truth.x, truth.y, truth.theta) if truth is not None else (odom.x, odom.y, odom.theta)
@@ -119,7 +120,7 @@ def replay(log: str | Path, out: str | Path, slam: str = "full", map_path: str |
                       f"({100 * min(t / total, 1):3.0f} %), {scans} scans", end="", file=sys.stderr)
         if show and not problems:
             print("", file=sys.stderr)
-        log_summary = bot.summary()
+        log_summary = replay.summary()
     summary = {"log": str(log), "slam": mode or "none", "generation": log_summary["generation"],
                "profile": log_summary["profile"], "roles": roles, "log_summary": log_summary,
                "clock_warnings": log_summary["clock_warnings"], "wall_time_s": round(time.monotonic() - wall0, 3),

@@ -191,7 +191,7 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
         raise RunError(str(e)) from None
     with robot, TraceFile(out / "trace.jsonl") as trace:
         bb = Blackboard()
-        places = robot.places() if hasattr(robot.inner, "places") else {}
+        places = robot.places()
         ctx = RunContext(robot=robot, clock=robot.clock, blackboard=bb, places=places,
                          parameters=mission.parameters, seed=options.get("seed", 0))
         ctx.plugins = instantiate_plugins(mission, ctx)
@@ -230,8 +230,7 @@ def run_mission(mission: Mission, out_dir: str | Path, backend: str | None = Non
                                        describe_stuck(periods[0], summary.sim_time_s) +
                                        (f" (and {len(periods) - 1} more time{'s' if len(periods) > 2 else ''})"
                                         if len(periods) > 1 else ""))
-        if hasattr(robot.inner, "link_report"):
-            summary.link = robot.link_report()
+        summary.link = robot.link_report()
         _map_outputs(summary, bb.get("/map"), robot, out)
         for w in watchers:
             w.report(summary)
@@ -256,7 +255,7 @@ def _tick_loop(run: RunState, tree: py_trees.trees.BehaviourTree, watchers: list
     status, reason, ticks = "RUNNING", "", 0
     stamped = 0
     halting = None                     # (reason, robot time limit) once an observer ended the run
-    collision_events = getattr(robot, "collision_events", None)     # sim-only extra
+    extras = robot.sim_extras
     collision_leaves: list = []        # the leaf running at each collision (tree path)
     try:
         while True:
@@ -271,7 +270,7 @@ def _tick_loop(run: RunState, tree: py_trees.trees.BehaviourTree, watchers: list
                 status, reason = "ERROR", str(e)
                 break
             t = robot.clock.now()
-            new = collision_events(len(collision_leaves)) if collision_events is not None else ()
+            new = extras.collision_events(len(collision_leaves)) if extras is not None else ()
             if new:
                 # The step ran on the commands of the last tick: the tip of the tree then was
                 # the leaf running (py_trees' tip; in a parallel, its last running child's).
@@ -336,9 +335,9 @@ def _map_outputs(summary: RunSummary, grid, robot: SafetyWrapper, out: Path) -> 
     cv2.imwrite(str(out / "map.png"), cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST))
     summary.map = {"file": str(out / "map.map"), "picture": str(out / "map.png"),
                       "shape": list(grid.cells.shape), "resolution": grid.resolution, "origin": list(grid.origin)}
-    if hasattr(robot.inner, "true_occupancy"):
+    if robot.sim_extras is not None:
         from botlab.plugins.evaluation import map_accuracy
-        truth = robot.true_occupancy(grid.cells.shape, grid.origin, grid.resolution)
+        truth = robot.sim_extras.true_occupancy(grid.cells.shape, grid.origin, grid.resolution)
         summary.map_accuracy = map_accuracy(grid.cells, truth, tolerance_cells=1)
         summary.coverage = _coverage(grid, truth, robot.places().get("start"))
 
@@ -530,8 +529,8 @@ def _summary(mission: Mission, robot: SafetyWrapper, bb: Blackboard, status: str
     home = ctx.places.get("home")
     if home is not None and truth is not None:
         summary.home_error_m = round(math.hypot(truth.x - home[0], truth.y - home[1]), 5)
-    if hasattr(robot.inner, "summary"):
-        sim = robot.summary()
+    if robot.sim_extras is not None:
+        sim = robot.sim_extras.summary()
         summary.world, summary.seed, summary.distance_m = sim["world"], sim["seed"], sim["distance_m"]
         summary.collisions = sim["collisions"]
         summary.collision_events = with_leaves(sim.get("collision_events", []), list(collision_leaves))
@@ -540,9 +539,7 @@ def _summary(mission: Mission, robot: SafetyWrapper, bb: Blackboard, status: str
             summary.crates = sim["crates"]
             summary.dockings = sim.get("dockings", 0)
             summary.stack = _tallest_stack(sim["crates"], ctx.places.get("stack"))
-            cfg = getattr(robot, "forklift_config", None)
-            if cfg is not None:
-                summary.stack["capacity"] = cfg.stack_capacity    # the tallest stack this fork can build
+            summary.stack["capacity"] = robot.forklift_config.stack_capacity    # the tallest stack this fork can build
     tracked = bb.get("/crates")
     if isinstance(tracked, dict) and tracked:
         summary.tracked_crates = [{"id": int(k), "pose": [round(float(v), 4) for v in c.pose],

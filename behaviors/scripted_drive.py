@@ -60,8 +60,9 @@ def scripted_drive(robot, route: list[tuple[float, float]], timeout: float = 120
         return result
     controller = WaypointController(params)
     show = sys.stderr.isatty() if progress is None else progress
-    collision_events = getattr(robot, "collision_events", None)      # sim-only extras
-    stuck_periods = getattr(robot, "stuck_periods", None)
+    extras = robot.sim_extras                                         # None but on the simulator
+    collision_events = extras.collision_events if extras is not None else None
+    stuck_periods = extras.stuck_periods if extras is not None else None
     seen = first = len(collision_events()) if collision_events else 0
     stuck_seen = len(stuck_periods()) if stuck_periods else 0
     t0 = robot.clock.now()

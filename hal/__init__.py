@@ -18,7 +18,7 @@ import difflib
 import importlib
 
 from .messages import Footprint, Limits
-from .robot import Clock, HalError, NotConnectedError, NotSupportedError, Robot, UnknownOptionError, WallClock
+from .robot import Clock, HalError, NotConnectedError, NotSupportedError, Robot, SimExtras, UnknownOptionError, WallClock
 from .safety import SafetyWrapper
 
 #: Backend name -> "module:Class", imported on first use.
@@ -66,5 +66,5 @@ def check_backend(robot: Robot, close: bool = True, raise_on_failure: bool = Tru
     return _check(robot, close=close, raise_on_failure=raise_on_failure)
 
 
-__all__ = ["BACKENDS", "Clock", "Footprint", "HalError", "Limits", "NotConnectedError", "NotSupportedError", "Robot",
+__all__ = ["BACKENDS", "Clock", "Footprint", "HalError", "Limits", "NotConnectedError", "NotSupportedError", "Robot", "SimExtras",
            "SafetyWrapper", "UnknownOptionError", "WallClock", "backend_names", "check_backend", "connect", "footprint", "make"]

@@ -16,6 +16,11 @@ from __future__ import annotations
 
 import abc
 import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Protocol
+
+if TYPE_CHECKING:
+    import numpy as np
 
 from .messages import CameraFrame, Encoders, Footprint, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D
 
@@ -182,3 +187,74 @@ class Robot(abc.ABC):
     def ground_truth(self) -> Pose2D:
         """The true pose; only a simulator knows it."""
         raise NotSupportedError(f"the {self.backend or type(self).__name__} backend has no ground truth")
+
+    # --- what some backends have (explicit, never reached through a wrapper) ----------------
+    def places(self) -> dict[str, tuple[float, float, float]]:
+        """The named places of the robot's world (x [m], y [m], theta [rad]): the sim world's
+        (`home` is the start by default), a real arena's from the backend's options (mbot);
+        none by default."""
+        return {}
+
+    def link_report(self) -> dict | None:
+        """How the link to a real robot went (ports, rates, counts, failures: the summary's
+        `link`); None for a backend without one (the default)."""
+        return None
+
+    @property
+    def sim_extras(self) -> "SimExtras | None":
+        """What only a simulator has beside this contract (`SimExtras`: its figures, collisions,
+        the true map, pictures and video, teleport); None on every other backend (the default)."""
+        return None
+
+
+class SimExtras(Protocol):
+    """The simulator's capabilities beside the Robot contract, as `Robot.sim_extras` gives them
+    (hal.backends.sim.SimRobot). Code that needs them asks for `robot.sim_extras` and does
+    without when it is None (a real robot, a replayed log)."""
+
+    def summary(self) -> dict:
+        """Figures of the run so far: world, seed, sim time [s], distance [m], collisions (the
+        count and `collision_events`), stuck periods, dockings, crates."""
+
+    def collision_events(self, since: int = 0) -> list[dict]:
+        """The collisions from the `since`-th on: {"t" [s], "x", "y" [m], "hit", "until" [s]}."""
+
+    def stuck_periods(self, since: int = 0) -> list[dict]:
+        """The periods the robot was stuck from the `since`-th on."""
+
+    def true_occupancy(self, shape: tuple[int, int], origin: tuple[float, float],
+                       resolution: float) -> "np.ndarray":
+        """The world's obstacles as a boolean grid (rows = y) of the given geometry."""
+
+    def true_motor_calibration(self) -> dict:
+        """The simulated motors' true duty/speed lines, by wheel."""
+
+    def teleport(self, x: float, y: float, theta: float) -> None:
+        """Move the robot at once (odometry is not told)."""
+
+    def route(self) -> list[tuple[float, float]]:
+        """The world's checkpoints in order, (x, y) [m]."""
+
+    def world_name(self) -> str:
+        """The world's name."""
+
+    def world_geometry(self) -> dict:
+        """The world's walls: {"name", "edges": (N, 4) x1 y1 x2 y2 [m], "bounds": (x0, y0, x1, y1) [m]}."""
+
+    def true_crates(self) -> list[dict]:
+        """The crates as they are: {"id", "x", "y" [m], "theta" [rad], "size" [m], "level", "carried"}."""
+
+    def render_topdown(self, path: str | Path, title: str = "", **layers: Any) -> Path:
+        """A top-down picture of the world and the run (PNG); returns its path."""
+
+    def odometry_layers(self) -> dict:
+        """The picture layers of the firmware's odometry (its path, the last scan from it)."""
+
+    def start_video(self, path: str | Path, fps: float = 10.0) -> Any:
+        """Start a top-down video of the run (one frame per 1/fps s of sim time)."""
+
+    def video_frame(self, layers: Callable[[], dict] | None = None) -> None:
+        """Add a frame if one is due (call after each step)."""
+
+    def stop_video(self) -> None:
+        """Close the video (harmless without one)."""

@@ -15,6 +15,8 @@
   stalled program leaves the robot driving.
 * Interrupts: leaving the `with` block for any reason (Ctrl-C included) stops, then closes.
 * Any command or reading before `connect()` or after `close()` raises `NotConnectedError`.
+* Nothing passes through on its own: the wrapper is the Robot contract (with its `places()`,
+  `link_report()` and `sim_extras`); what else one backend has is `inner`'s, by that name.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import threading
 import time
 
 from .messages import Limits
-from .robot import HalError, NotConnectedError, Robot
+from .robot import HalError, NotConnectedError, Robot, SimExtras
 
 
 class SafetyWrapper(Robot):
@@ -232,8 +234,15 @@ class SafetyWrapper(Robot):
         self._require("ground_truth")
         return self.inner.ground_truth()
 
-    def __getattr__(self, name: str):
-        # Backend-specific extras (the simulator's picture, crates, ...) pass straight through.
-        if name == "inner":
-            raise AttributeError(name)
-        return getattr(self.inner, name)
+    # --- what some backends have: explicit, as the contract names it ----------------------
+    def places(self) -> dict[str, tuple[float, float, float]]:
+        return self.inner.places()
+
+    def link_report(self) -> dict | None:
+        return self.inner.link_report()
+
+    @property
+    def sim_extras(self) -> SimExtras | None:
+        """The simulator's extras (hal.robot.SimExtras), None on other backends. Anything else
+        of one backend's own is `inner`'s (the wrapped backend), reached by that name."""
+        return self.inner.sim_extras

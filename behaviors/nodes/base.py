@@ -22,6 +22,9 @@ from typing import Any
 import py_trees
 from py_trees.common import Status
 
+from botlab.hal.robot import Clock
+from botlab.hal.safety import SafetyWrapper
+
 
 class Blackboard:
     """The per-run blackboard: a plain mapping of key -> value, created for each run and
@@ -55,10 +58,12 @@ class RunContext:
     when only building), clock, blackboard, plugin instances by name, the world's named places
     (sim) and the mission's parameters."""
 
-    robot: Any = None
-    clock: Any = None
+    robot: SafetyWrapper | None = None
+    clock: Clock | None = None
     blackboard: Blackboard = field(default_factory=Blackboard)
-    plugins: dict = field(default_factory=dict)
+    #: The mission's plugin instances by name (what each `PluginSpec.factory` built: a planner,
+    #: a SLAM, a controller, ... of no common base class).
+    plugins: dict[str, object] = field(default_factory=dict)
     places: dict = field(default_factory=dict)
     parameters: dict = field(default_factory=dict)
     log: list = field(default_factory=list)
@@ -110,7 +115,7 @@ class Leaf(py_trees.behaviour.Behaviour):
 
     def setup(self, **kwargs) -> None:
         self.ctx = kwargs.get("context")
-        robot = getattr(self.ctx, "robot", None)
+        robot = self.ctx.robot if self.ctx is not None else None
         if robot is not None:
             # Parameters left at the robot's default take the connected robot's figures (the
             # loader resolved them from the robot the mission names; --backend may differ).
@@ -130,7 +135,7 @@ class Leaf(py_trees.behaviour.Behaviour):
         self.ctx.blackboard.set(self.keys[role], value)
 
     @property
-    def robot(self):
+    def robot(self) -> SafetyWrapper | None:
         return self.ctx.robot
 
     def fail(self, message: str) -> Status:
@@ -158,8 +163,8 @@ class DrivingLeaf(Leaf):
                 latency=info.response_lag if info.response_lag is not None else 0.1))
         twist = self.robot.velocity()
         self._guard_motion = None if twist is None else (twist.vx, twist.wz)
-        speed = twist.vx if twist is not None else getattr(self.robot, "last_command", (0.0, 0.0))[0]
-        guard.observe_scan(self.robot.scan(), self.ctx.now(), getattr(info, "lidar_offset", (0.0, 0.0)), speed)
+        speed = twist.vx if twist is not None else self.robot.last_command[0]
+        guard.observe_scan(self.robot.scan(), self.ctx.now(), info.lidar_offset, speed)
         return guard
 
     def guarded(self, vx: float, wz: float) -> tuple[float, float]:

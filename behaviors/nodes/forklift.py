@@ -263,8 +263,8 @@ class StackComplete(Leaf):
         count = self.params["count"]
         if not stack:
             return self.fail("no crate in the stack yet")
-        cfg = getattr(self.robot, "forklift_config", None) if self.ctx.robot is not None else None
-        capacity = getattr(cfg, "stack_capacity", None)
+        cfg = self.ctx.robot.forklift_config if self.ctx.robot is not None else None
+        capacity = cfg.stack_capacity if cfg is not None else None
         if capacity is not None and len(stack) >= capacity:
             self.feedback_message = (f"the stack is as tall as the fork can build: {len(stack)} crates "
                                      f"(level {len(stack)} would need the fork at "

@@ -170,11 +170,11 @@ def tracked_crates(crates, t: float) -> list:
 
 def true_crates(robot) -> list:
     """The simulator's crates (sim only; [] elsewhere)."""
-    sim = getattr(robot, "sim", None) if robot is not None else None
-    if sim is None or not hasattr(sim, "crates"):
+    extras = robot.sim_extras if robot is not None else None
+    if extras is None:
         return []
-    return [{"id": int(c.tag_id), "x": r3(c.x), "y": r3(c.y), "th": r3(c.theta), "size": r3(c.size),
-             "level": int(c.level), "carried": bool(c.carried)} for c in sim.crates()]
+    return [{"id": int(c["id"]), "x": r3(c["x"]), "y": r3(c["y"]), "th": r3(c["theta"]), "size": r3(c["size"]),
+             "level": int(c["level"]), "carried": bool(c["carried"])} for c in extras.true_crates()]
 
 
 def describe(value) -> str:
@@ -230,15 +230,15 @@ def frame(run, tick: int, t: float, behaviours: list, paths: list[str]) -> dict:
 # --- the world (static) -----------------------------------------------------------------------
 def world_info(robot, places: dict) -> dict:
     """The world's walls, bounds and places (walls and bounds: sim only)."""
-    sim = getattr(robot, "sim", None) if robot is not None else None
-    world = getattr(sim, "world", None)
+    extras = robot.sim_extras if robot is not None else None
     info = {"name": None, "edges": [], "bounds": None,
             "places": {k: [r3(v) for v in p[:3]] for k, p in (places or {}).items()}}
-    if world is not None:
-        info["name"] = world.name
-        info["edges"] = np.round(np.asarray(world.edges, dtype=np.float64), 3).tolist()
-        info["bounds"] = [r3(v) for v in world.bounds]
-        info["robot_radius"] = r3(getattr(robot.info, "body_radius", 0.1))
+    if extras is not None:
+        world = extras.world_geometry()
+        info["name"] = world["name"]
+        info["edges"] = np.round(np.asarray(world["edges"], dtype=np.float64), 3).tolist()
+        info["bounds"] = [r3(v) for v in world["bounds"]]
+        info["robot_radius"] = r3(robot.info.body_radius)
     return info
 
 

@@ -15,8 +15,9 @@ Options:
                ForkliftParams, StuckRule (for example robot={"slip": 0.1, "speed_noise": 0.0},
                stuck={"min_duration": 2.0})
 
-Sim-only extras beside the Robot contract: `summary()`, `collision_events()`, `stuck_periods()`,
-`render_topdown()`, video, `route()`, `places()`, `teleport()`, `true_occupancy()`, ...
+Beside the Robot contract, `places()` (the world's) and the sim-only extras, `sim_extras`
+(hal.robot.SimExtras: the robot itself): `summary()`, `collision_events()`, `stuck_periods()`,
+`render_topdown()`, video, `route()`, `teleport()`, `true_occupancy()`, ...
 """
 
 from __future__ import annotations
@@ -310,7 +311,12 @@ class SimRobot(Robot):
         x, y, th = sim.true_pose()
         return Pose2D(sim.utime, x, y, wrap_angle(th))
 
-    # --- sim-only extras ------------------------------------------------------------------
+    # --- sim-only extras (hal.robot.SimExtras) --------------------------------------------
+    @property
+    def sim_extras(self) -> "SimRobot":
+        """The simulator's extras: this robot (it implements hal.robot.SimExtras)."""
+        return self
+
     def collision_events(self, since: int = 0) -> list[dict]:
         """The collisions counted so far (`summary()["collisions"]` of them), from the `since`-th
         on, oldest first: {"t" [s], "x", "y" [m] (the robot's true position), "hit" ("wall" or
@@ -397,6 +403,24 @@ class SimRobot(Robot):
 
     def world_name(self) -> str:
         return self._sim().world.name
+
+    def _built(self) -> sim2d.Simulator:
+        """The simulator once connected, closed or not (what it ended with stays readable)."""
+        if self.sim is None:
+            raise NotConnectedError("sim robot is not connected")
+        return self.sim
+
+    def world_geometry(self) -> dict:
+        """The world's walls: {"name", "edges": (N, 4) x1 y1 x2 y2 [m], "bounds": (x0, y0, x1, y1) [m]}
+        (after close too)."""
+        world = self._built().world
+        return {"name": world.name, "edges": world.edges, "bounds": world.bounds}
+
+    def true_crates(self) -> list[dict]:
+        """The crates as they are: {"id", "x", "y" [m], "theta" [rad], "size" [m], "level", "carried"}
+        (after close too: where they ended)."""
+        return [{"id": c.tag_id, "x": c.x, "y": c.y, "theta": c.theta, "size": c.size, "level": c.level,
+                 "carried": c.carried} for c in self._built().crates()]
 
     def start_video(self, path: str | Path, fps: float = 10.0):
         """Start a top-down video of the run (one frame per 1/fps s of sim time)."""

@@ -55,7 +55,7 @@ def test_the_body_stops_short_of_a_wall_ahead_on_a_real_scan(tmp_path):
         guard = drive_guarded(robot, 0.25, 6.0)
         x = robot.ground_truth().x
         gap = (0.6 - 0.01) - (x + robot.info.body_radius)      # wall face - body front [m]
-        assert not robot.collision_events()
+        assert not robot.sim_extras.collision_events()
         assert 0.0 < gap < 0.05, gap
         assert guard.blocked
 
@@ -64,12 +64,12 @@ def test_a_wall_end_in_the_sweep_stops_it_one_beside_it_does_not(tmp_path):
     # a wall's end 0.07 m left of the track: the body (0.1 m) would clip it
     with hal.connect("sim", world=world(tmp_path, [[0.7, 0.07], [0.7, 1.2]]), seed=1) as robot:
         drive_guarded(robot, 0.25, 6.0)
-        assert not robot.collision_events()
+        assert not robot.sim_extras.collision_events()
         assert robot.ground_truth().x < 0.7
     # a wall along the track 0.12 m left of the centre (2 cm from the body): never slowed
     with hal.connect("sim", world=world(tmp_path, [[-1.0, 0.13], [1.9, 0.13]]), seed=1) as robot:
         guard = drive_guarded(robot, 0.25, 3.0)
-        assert not robot.collision_events()
+        assert not robot.sim_extras.collision_events()
         assert guard.cuts == 0 and robot.ground_truth().x > 0.6
 
 
@@ -78,7 +78,7 @@ def test_without_the_guard_the_body_hits_the_wall(tmp_path):
         for _ in range(int(4.0 / robot.info.period)):
             robot.drive(0.25, 0.0)
             robot.step()
-        assert robot.collision_events()
+        assert robot.sim_extras.collision_events()
 
 
 def test_the_switch_per_node():

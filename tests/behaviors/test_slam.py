@@ -81,7 +81,7 @@ def test_kidnapped_robot_localization_recovers_within_10_s():
     """Localization on the true map; mid-run the robot is carried 1.2 m away and turned."""
     with hal.connect("sim", world="drive_maze", seed=3) as robot:
         grid = OccupancyGrid()
-        truth = robot.true_occupancy(grid.cells.shape, grid.origin, grid.resolution)
+        truth = robot.sim_extras.true_occupancy(grid.cells.shape, grid.origin, grid.resolution)
         rows, cols = np.nonzero(truth)                     # free inside the arena, unknown outside
         grid.cells[rows.min():rows.max() + 1, cols.min():cols.max() + 1] = -60
         grid.cells[truth] = 100
@@ -99,7 +99,7 @@ def test_kidnapped_robot_localization_recovers_within_10_s():
                 slam.update(scan)
             t = robot.clock.now()
             if kidnapped_at is None and t >= 10.0:
-                robot.teleport(1.2, -1.0, 2.0)
+                robot.sim_extras.teleport(1.2, -1.0, 2.0)
                 kidnapped_at = t
             if kidnapped_at is not None and t > kidnapped_at + 0.5:
                 est, gt = slam.pose_at(odom), robot.ground_truth()

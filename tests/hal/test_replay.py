@@ -38,7 +38,7 @@ def test_steps_advance_the_clock_by_dt_and_messages_arrive_at_their_utime(record
     t0 = odo[0].utime                                       # the first message of the log
     with connect_replay(log=path) as robot:
         assert robot.clock.now() == 0.0 and robot.odometry() is None and robot.scan() is None
-        assert not robot.finished
+        assert not robot.inner.finished
         delivered = []
         for k in range(1, 150):
             robot.step()
@@ -53,7 +53,7 @@ def test_steps_advance_the_clock_by_dt_and_messages_arrive_at_their_utime(record
             delivered.extend(new)
             if new:
                 assert robot.scan() is new[-1]
-        assert robot.finished
+        assert robot.inner.finished
         assert [s.utime for s in delivered] == [s.utime for s in seen["scans"]]
         assert np.array_equal(delivered[3].ranges, seen["scans"][3].ranges)
         robot.step()                                        # past the end: the clock goes on, nothing new
@@ -133,7 +133,7 @@ def test_odometry_from_encoders_reproduces_the_firmwares(tmp_path, recorded):
     record_sim_run(path, steps=150, readings=["encoders", "imu"])
     with connect_replay(log=path) as robot:
         computed = []
-        while not robot.finished:
+        while not robot.inner.finished:
             robot.step()
             computed.append(robot.odometry())
         v = robot.velocity()
@@ -177,7 +177,7 @@ def test_a_maebot_log_picks_the_maebot_profile_and_dead_reckons_with_it(tmp_path
         for _ in range(61):
             robot.step()
         turned = robot.odometry()
-        assert robot.finished and robot.ground_truth().theta == 0.0
+        assert robot.inner.finished and robot.ground_truth().theta == 0.0
     assert straight.x == pytest.approx(0.100528, rel=1e-9) and abs(straight.y) < 1e-12
     assert enc.delta_ticks == (24, 24, 0) and enc.delta_time == 20_000
     assert turned.theta == pytest.approx(600 * 0.100528 / 1200 / 0.08, rel=1e-9)
@@ -212,7 +212,7 @@ def test_the_replay_window_and_real_time_pacing(recorded):
         assert robot.odometry().utime == seen["odometry"][0].utime + 980_000   # seeded from before start
         assert robot.scans() == []
         steps = 0
-        while not robot.finished:
+        while not robot.inner.finished:
             robot.step()
             steps += 1
         assert steps == 25 and robot.clock.now() == pytest.approx(1.5)
@@ -244,7 +244,7 @@ def test_real_time_pacing_waits_for_the_wall_clock_at_the_rate_asked(recorded, m
         fake.sleep(1.0)                           # a user who waits before the first step
         fake.slept = 0.0
         began = fake.now
-        while not robot.finished:
+        while not robot.inner.finished:
             robot.step()
             assert robot.clock.now() / 4.0 <= fake.now - began + 1e-9     # never ahead of the wall
     assert fake.slept == pytest.approx(0.4 / 4.0)                          # 0.4 s of log at 4x
@@ -265,14 +265,14 @@ def test_a_real_odometry_log_replays_end_to_end():
     path = shared_file("lcm/mbot_square_odometry.log")
     with connect_replay(log=path, dt=0.05) as robot:
         poses = []
-        while not robot.finished:
+        while not robot.inner.finished:
             robot.step()
             poses.append(robot.odometry())
         assert robot.clock.now() == pytest.approx(76.3, abs=0.06)
         assert robot.scan() is None and robot.velocity() is None and robot.encoders() is None
         with pytest.raises(hal.NotSupportedError):
             robot.ground_truth()
-        summary = robot.summary()
+        summary = robot.inner.summary()         # the replay backend's own
     assert summary["replayed"] == summary["total"] == 1854 and summary["warning_count"] == 0
     assert 1742504101230994 <= poses[0].utime <= 1742504101230994 + 50_000   # first step: 50 ms of log
     assert poses[-1].utime == 1742504177499889
@@ -283,7 +283,7 @@ def test_a_real_velocity_log_replays_its_velocities():
     path = shared_file("lcm/drive_square_vel.log")
     with connect_replay(log=path, dt=0.1) as robot:
         top = 0.0
-        while not robot.finished:
+        while not robot.inner.finished:
             robot.step()
             top = max(top, abs(robot.velocity().vx))
         assert robot.odometry() is None

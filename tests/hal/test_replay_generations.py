@@ -101,7 +101,7 @@ def test_an_odometry_clock_behind_the_lidars_is_aligned_on_it(tmp_path):
         assert plan.channels["ODOMETRY"].action == "shifted"
         # to within the two channels' delivery delays (here 5 and 20 ms)
         assert plan.channels["ODOMETRY"].shift_us == pytest.approx(0.3 * S, abs=0.02 * S)
-        while not robot.finished:
+        while not robot.inner.finished:
             robot.step()
             odo = robot.odometry()
             if odo is not None:
@@ -149,7 +149,7 @@ def test_a_maebot_log_with_a_frozen_imu_and_a_foreign_truth_clock_replays_in_log
         plan = inner.clock_plan.channels
         assert plan["MAEBOT_IMU"].action == "from_timestamps" and plan["TRUE_POSE"].action == "shifted"
         steps = 0
-        while not robot.finished:
+        while not robot.inner.finished:
             robot.step()
             steps += 1
         assert steps < 4.5 / 0.02                                  # log seconds, not the 342 days between
@@ -163,7 +163,7 @@ def test_a_silent_stretch_of_the_log_is_jumped_over(tmp_path):
     write_maebot2015(path, foreign_truth_days=0.0, gap_s=3 * 86400)      # three days without a message
     with hal.connect("replay", log=path) as robot:
         steps = 0
-        while not robot.finished:
+        while not robot.inner.finished:
             robot.step()
             steps += 1
         assert steps < 300 and len(robot.inner.gaps_skipped) == 1
@@ -207,7 +207,7 @@ def test_an_eecs467_log_dead_reckons_its_wheel_ticks_and_takes_its_staff_pose_as
         inner = robot.inner
         assert inner.profile.name == "maebot_eecs467" and inner.channel["truth"] == "MAEBOT_POSE"
         assert inner.clock_plan.channels["MAEBOT_POSE"].retimed == 1
-        while not robot.finished:
+        while not robot.inner.finished:
             robot.step()
         odo = robot.odometry()
     assert odo.x == pytest.approx(99 * 20 * per_tick, rel=1e-6) and odo.theta == pytest.approx(0.0, abs=1e-9)

@@ -25,7 +25,7 @@ def turning_run(lidar: dict, seconds: float = 3.0, wz: float = 2.0):
             robot.step()
             trail.append(robot.ground_truth())
             scans.extend(robot.scans())
-        return trail, scans[1:], robot.sim.world.edges, robot.info
+        return trail, scans[1:], robot.sim_extras.world_geometry()["edges"], robot.info
 
 
 def test_a_scan_taken_while_turning_lands_on_the_walls_from_the_pose_at_each_rays_time():

@@ -204,7 +204,7 @@ def test_camera_frames_arrive_at_the_configured_rate_and_carry_intrinsics():
         frame = robot.camera()
         assert frame.image.shape == (480, 640, 3) and frame.image.dtype == np.uint8
         assert frame.K.shape == (3, 3)
-        assert abs(robot.summary()["camera_frames"] - 50) <= 1
+        assert abs(robot.sim_extras.summary()["camera_frames"] - 50) <= 1
 
 
 def test_realtime_pacing_goes_on_at_real_speed_after_a_pause():
@@ -259,4 +259,4 @@ def test_limits_that_would_switch_clamping_or_the_watchdog_off_are_refused(field
 def test_teleport_refuses_a_pose_that_is_not_finite():
     with hal.connect("sim", world="empty", seed=1) as robot:
         with pytest.raises(hal.HalError, match="finite"):
-            robot.teleport(float("nan"), 0.0, 0.0)
+            robot.sim_extras.teleport(float("nan"), 0.0, 0.0)

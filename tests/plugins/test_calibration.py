@@ -110,5 +110,6 @@ def test_run_calibration_on_the_sim_recovers_the_true_lines_within_5_percent():
 def test_compare_with_sim_refuses_other_backends():
     class FakeRobot:
         backend = "mbot"
+        sim_extras = None                 # as hal.Robot has it on every backend but the simulator
     with pytest.raises(hal.NotSupportedError):
         compare_with_sim({}, FakeRobot())

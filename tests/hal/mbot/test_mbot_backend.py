@@ -198,13 +198,13 @@ def test_commands_are_packets_the_firmware_obeys_and_close_stops_first(emulated,
     # ... which the replay backend reads back
     with hal.connect("replay", log=str(log)) as replay:
         odometry, scans = [], 0
-        while not replay.finished:
+        while not replay.inner.finished:
             replay.step()
             scans += len(replay.scans())
             if replay.odometry() is not None:
                 odometry.append(replay.odometry())
     assert scans >= 1 and odometry[-1].x > 0.01
-    assert replay.log_summary["warning_count"] == 0
+    assert replay.inner.log_summary["warning_count"] == 0
 
 
 def test_camera_frames_come_with_their_intrinsics(emulated, tmp_path):
