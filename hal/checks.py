@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .messages import Encoders, ForkliftState, Imu, LidarScan, Pose2D, RobotInfo, Twist2D
-from .robot import HalError, NotConnectedError, NotSupportedError, Robot
+from .robot import HalError, NotConnectedError, NotSupportedError, Robot, SimExtras
 
 
 class BackendCheckError(AssertionError):
@@ -167,8 +167,27 @@ def check_ground_truth(robot: Robot) -> None:
     assert -math.pi < truth.theta <= math.pi, "ground truth theta is wrapped to (-pi, pi]"
 
 
+def check_extras(robot: Robot) -> None:
+    """What only some backends have, as the contract names it: places() a mapping of name ->
+    (x, y, theta), link_report() None or a mapping, sim_extras None or every SimExtras method."""
+    places = robot.places()
+    assert isinstance(places, dict), f"places() gave {type(places).__name__}, expected a dict"
+    for name, pose in places.items():
+        assert isinstance(name, str) and len(pose) == 3 and all(math.isfinite(float(v)) for v in pose), \
+            f"places()[{name!r}] = {pose!r}: expected (x [m], y [m], theta [rad])"
+    link = robot.link_report()
+    assert link is None or isinstance(link, dict), f"link_report() gave {type(link).__name__}, expected None or a dict"
+    extras = robot.sim_extras
+    if extras is not None:
+        missing = [n for n in SIM_EXTRAS if not callable(getattr(extras, n, None))]
+        assert not missing, f"sim_extras lacks {', '.join(missing)} (hal.SimExtras)"
+
+
+#: The methods of hal.SimExtras, which a backend's sim_extras must have when it is not None.
+SIM_EXTRAS = tuple(n for n in vars(SimExtras) if not n.startswith("_"))
+
 CHECKS = [check_connected, check_clock_advances, check_readings_types, check_scan, check_drive_and_stop,
-          check_turn_sign, check_limits_clamp, check_forklift_moves, check_ground_truth]
+          check_turn_sign, check_limits_clamp, check_forklift_moves, check_ground_truth, check_extras]
 
 
 def check_close(robot: Robot) -> None:

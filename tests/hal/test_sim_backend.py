@@ -98,7 +98,7 @@ def test_slip_makes_the_wheels_turn_more_than_the_robot_moves():
 def test_the_conformance_check_passes_on_sim():
     robot = hal.connect("sim", world="empty", seed=5)
     report = hal.check_backend(robot)
-    assert report.ok and len(report.passed) == 10, str(report)
+    assert report.ok and len(report.passed) == 11, str(report)
     assert not robot.connected
 
 

@@ -160,7 +160,7 @@ def test_check_backend_passes_against_the_emulator(emulated, tmp_path):
     robot = e.connect(servos=bus)
     report = hal.check_backend(robot, raise_on_failure=False)
     assert report.ok, str(report)
-    assert len(report.passed) == 10
+    assert len(report.passed) == 11
 
 
 def test_commands_are_packets_the_firmware_obeys_and_close_stops_first(emulated, tmp_path):
