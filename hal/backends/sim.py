@@ -15,8 +15,9 @@ Options:
                ForkliftParams, StuckRule (for example robot={"slip": 0.1, "speed_noise": 0.0},
                stuck={"min_duration": 2.0})
 
-Sim-only extras beside the Robot contract: `summary()`, `collision_events()`, `stuck_periods()`,
-`render_topdown()`, video, `route()`, `places()`, `teleport()`, `true_occupancy()`, ...
+Beside the Robot contract, `places()` (the world's) and the sim-only extras, `sim_extras`
+(hal.robot.SimExtras: the robot itself): `summary()`, `collision_events()`, `stuck_periods()`,
+`render_topdown()`, video, `route()`, `teleport()`, `true_occupancy()`, ...
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from botlab import sim2d
+from botlab.sim2d.arena import Randomize
 from botlab.sim2d.crates import ForkliftParams
 from botlab.sim2d.lidar import LidarParams
 from botlab.sim2d.mbot import MBotParams
@@ -309,7 +311,12 @@ class SimRobot(Robot):
         x, y, th = sim.true_pose()
         return Pose2D(sim.utime, x, y, wrap_angle(th))
 
-    # --- sim-only extras ------------------------------------------------------------------
+    # --- sim-only extras (hal.robot.SimExtras) --------------------------------------------
+    @property
+    def sim_extras(self) -> "SimRobot":
+        """The simulator's extras: this robot (it implements hal.robot.SimExtras)."""
+        return self
+
     def collision_events(self, since: int = 0) -> list[dict]:
         """The collisions counted so far (`summary()["collisions"]` of them), from the `since`-th
         on, oldest first: {"t" [s], "x", "y" [m] (the robot's true position), "hit" ("wall" or
@@ -397,6 +404,24 @@ class SimRobot(Robot):
     def world_name(self) -> str:
         return self._sim().world.name
 
+    def _built(self) -> sim2d.Simulator:
+        """The simulator once connected, closed or not (what it ended with stays readable)."""
+        if self.sim is None:
+            raise NotConnectedError("sim robot is not connected")
+        return self.sim
+
+    def world_geometry(self) -> dict:
+        """The world's walls: {"name", "edges": (N, 4) x1 y1 x2 y2 [m], "bounds": (x0, y0, x1, y1) [m]}
+        (after close too)."""
+        world = self._built().world
+        return {"name": world.name, "edges": world.edges, "bounds": world.bounds}
+
+    def true_crates(self) -> list[dict]:
+        """The crates as they are: {"id", "x", "y" [m], "theta" [rad], "size" [m], "level", "carried"}
+        (after close too: where they ended)."""
+        return [{"id": c.tag_id, "x": c.x, "y": c.y, "theta": c.theta, "size": c.size, "level": c.level,
+                 "carried": c.carried} for c in self._built().crates()]
+
     def start_video(self, path: str | Path, fps: float = 10.0):
         """Start a top-down video of the run (one frame per 1/fps s of sim time)."""
         from botlab.sim2d.render import RunVideo
@@ -454,13 +479,30 @@ class SimRobot(Robot):
 
 
 class WorldError(HalError):
-    """A sim world that does not load (an unknown name, a bad spec or file); the message says why."""
+    """A sim world that does not load (an unknown name, a bad spec or file); the message says why,
+    `problems` one line per problem."""
+
+    def __init__(self, message: str, problems: list[str] | None = None):
+        self.problems = problems or [message]
+        super().__init__(message)
 
 
 def builtin_worlds() -> list[str]:
     """The names of the worlds the sim backend ships (what `world:` may name besides a file or a
     generated `maze:`/`crates:` spec)."""
     return sim2d.builtin_worlds()
+
+
+def episode_world(world: str, seed: int, randomize: Randomize | None = None) -> sim2d.World:
+    """The world of one competition episode (sim2d.arena.arena): `world` (a built-in name, a
+    file, a `maze:`/`crates:` spec, which takes `seed` when it names none) with its start pose,
+    `home` and crates drawn from `seed` within `randomize`'s amounts; what `connect("sim",
+    world=...)` takes. Same arguments, same world. Raises WorldError when the world does not load."""
+    from botlab.sim2d.arena import arena
+    try:
+        return arena(world, seed, randomize)
+    except sim2d.WorldError as e:
+        raise WorldError(str(e), e.problems) from None
 
 
 def describe_world(world: str) -> dict:

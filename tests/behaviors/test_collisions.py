@@ -3,6 +3,7 @@ running; expectations and the headline that name them; the events' `collisions =
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -87,13 +88,14 @@ def test_the_run_headline_names_the_first_collision(into_the_wall, tmp_path):
 
 
 def test_the_events_collision_criteria_still_judge_the_count(into_the_wall):
-    from botlab.sim2d.scoring import load_event, score_run
+    from botlab.behaviors.compete.rules import load_event
+    from botlab.behaviors.compete.scoring import score_run
     _, _, summary = into_the_wall
     for name in ("maze", "speed_run"):
         scored = score_run(load_event(name), summary)
         assert "collisions 1, needs == 0" in scored["failures"]
         assert scored["metrics"]["collisions"] == 1
-    clean = {**summary, "collisions": 0, "collision_events": []}
+    clean = dataclasses.replace(summary, collisions=0, collision_events=[])
     assert "collisions 0, needs == 0" not in score_run(load_event("maze"), clean)["failures"]
 
 
