@@ -110,7 +110,9 @@ class Leaf(py_trees.behaviour.Behaviour):
         self.keys = build.keys
         self.path = build.path
         self.robot_defaults = build.robot_defaults
-        self.ctx: RunContext | None = None
+        # None until setup(context=...); update() and the helpers below run only after it, so
+        # they take it as set (mypy cannot follow py_trees' setup-before-tick lifecycle).
+        self.ctx: RunContext = None  # type: ignore[assignment]  # set in setup(), before any tick
         self.time_spent = 0.0       # wall seconds spent in update() [s]
 
     def setup(self, **kwargs) -> None:
@@ -135,8 +137,10 @@ class Leaf(py_trees.behaviour.Behaviour):
         self.ctx.blackboard.set(self.keys[role], value)
 
     @property
-    def robot(self) -> SafetyWrapper | None:
-        return self.ctx.robot
+    def robot(self) -> SafetyWrapper:
+        # None only in a tree built with no robot, which is rendered and validated, not ticked
+        # (a node that may run without one checks `self.robot is None`).
+        return self.ctx.robot  # type: ignore[return-value]  # see above
 
     def fail(self, message: str) -> Status:
         self.feedback_message = message

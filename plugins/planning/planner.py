@@ -106,6 +106,21 @@ class _MapProducts:
     # (with unknown counted as one, a map is mostly that), at distance 0, not traversable.
     __slots__ = ("key", "cells_ref", "cells_copy", "shape", "origin", "resolution", "window", "distance_m",
                  "obstacle", "traversable", "trav_flat", "extra", "labels", "prepare_us", "full")
+    key: tuple
+    cells_ref: object
+    cells_copy: np.ndarray | None  # None when the map has a version (then only cells_ref is compared)
+    shape: tuple[int, ...]
+    origin: tuple[float, float]
+    resolution: float
+    window: tuple[int, int, int, int]
+    distance_m: np.ndarray
+    obstacle: np.ndarray
+    traversable: np.ndarray
+    trav_flat: np.ndarray
+    extra: np.ndarray
+    labels: np.ndarray
+    prepare_us: float
+    full: dict[str, np.ndarray]
 
     def inside(self, cell) -> tuple | None:
         """A map cell (row, col) in window coordinates, or None outside the window."""
@@ -201,7 +216,7 @@ class Planner:
         if p is not None and p.key == key:
             if version is not None and p.cells_ref is cells:
                 return False
-            if version is None and np.array_equal(p.cells_copy, arr):
+            if version is None and np.array_equal(p.cells_copy, arr):  # type: ignore[arg-type]  # an array: version None is in the key
                 return False
         t0 = self._clock()
         p = _MapProducts()
@@ -259,7 +274,7 @@ class Planner:
         `utime` [us] stamps the poses. Returns a `PlanResult` (failures included)."""
         t0 = self._clock()
         built = self._prepare(cells, origin, resolution, version)
-        p = self._products
+        p: _MapProducts = self._products  # type: ignore[assignment]  # _prepare() set it
         built_us = p.prepare_us if built else 0.0
         sx, sy, sth = _point(start, "start")
         gx, gy, gth = _point(goal, "goal")
@@ -327,7 +342,7 @@ class Planner:
                          version=getattr(grid, "version", None), utime=utime)
 
     def _cell(self, x: float, y: float):
-        p = self._products
+        p: _MapProducts = self._products  # type: ignore[assignment]  # called after _prepare()
         if not (math.isfinite(x) and math.isfinite(y)):
             return None
         col = math.floor((x - p.origin[0]) / p.resolution)
