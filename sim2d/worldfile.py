@@ -79,7 +79,7 @@ class _Checker:
         if not isinstance(node, yaml.MappingNode):
             self.fail(node, where, f"expected a mapping with keys {', '.join(allowed)}, got {_kind(node)}")
             return None
-        out = {}
+        out: dict = {}
         for key_node, value_node in node.value:
             key = key_node.value if isinstance(key_node, yaml.ScalarNode) else None
             if key not in allowed:
@@ -147,7 +147,7 @@ class _Checker:
             self.fail(node, where, f"expected {what}, got {len(node.value)} numbers")
             return None
         values = [self.number(v, where) for v in node.value]
-        return None if any(v is None for v in values) else values
+        return None if any(v is None for v in values) else values  # type: ignore[return-value]  # no None left
 
     def points(self, node, where, at_least: int, exactly: int | None = None) -> np.ndarray | None:
         if not isinstance(node, yaml.SequenceNode):
@@ -289,11 +289,12 @@ def _build(root, ck: _Checker) -> World:
 
     all_edges = np.vstack(edges) if edges else np.zeros((0, 4))
     if bounds is None:
-        pts = [p for p in polygons] + [np.array([[start.x, start.y]])]
+        pts = [p for p in polygons] + [np.array([[start.x, start.y]])]  # type: ignore[union-attr]  # no problems: set
         bounds = bounds_of(np.vstack(pts), margin=0.2)
-    return World(name=name, edges=all_edges, polygons=tuple(polygons), crates=tuple(crates),
-                 start=start, places=places, checkpoints=tuple(checkpoints), bounds=bounds,
-                 wall_height=wall_height, description=description, source=source)
+    # No problems were recorded, so every required field was read (none is None).
+    return World(name=name, edges=all_edges, polygons=tuple(polygons), crates=tuple(crates),  # type: ignore[arg-type]
+                 start=start, places=places, checkpoints=tuple(checkpoints), bounds=bounds,  # type: ignore[arg-type]
+                 wall_height=wall_height, description=description, source=source)  # type: ignore[arg-type]
 
 
 def _pose(ck: _Checker, node, where: str, theta_optional: bool = False) -> Pose | None:
@@ -314,7 +315,7 @@ def _wall(ck: _Checker, node, where: str, default_thickness: float, polygons: li
     kinds = [k for k in keys if k in WALL_KINDS]
     if len(kinds) != 1:
         if not kinds:
-            guess = [difflib.get_close_matches(str(k), WALL_KINDS, n=1) for k in keys]
+            guess: list = [difflib.get_close_matches(str(k), WALL_KINDS, n=1) for k in keys]
             guess = [g[0] for g in guess if g]
             hint = f" (did you mean '{guess[0]}'?)" if guess else ""
             ck.fail(node, where, f"a wall is exactly one of {', '.join(WALL_KINDS)}{hint}")
@@ -403,8 +404,8 @@ def _crate(ck: _Checker, node, where: str) -> CrateSpec | None:
     level = ck.integer(fields["level"][1], f"{where}.level", minimum=0) if "level" in fields else 0
     if None in (tag_id, pose, size, tag_size, level):
         return None
-    if tag_size >= size:
+    if tag_size >= size:  # type: ignore[operator]  # none is None (checked above)
         ck.fail(fields["tag_size"][1] if "tag_size" in fields else node, where,
                 f"tag_size {tag_size:g} m must be smaller than the crate size {size:g} m")
         return None
-    return CrateSpec(tag_id=tag_id, pose=pose, size=size, tag_size=tag_size, level=level)
+    return CrateSpec(tag_id=tag_id, pose=pose, size=size, tag_size=tag_size, level=level)  # type: ignore[arg-type]  # as above

@@ -138,7 +138,7 @@ def render_frames(distances=DISTANCES, angles=ANGLES, blurs=BLURS, noises=NOISES
         path = Path(tmp) / "bench_vision.yaml"
         path.write_text(_WORLD.format(tag_id=tag_id, size=crate_size, tag_size=tag_size))
         with hal.connect("sim", world=str(path), seed=seed, camera_rate=0.0) as robot:
-            sim = robot.inner.sim
+            sim = robot.inner.sim  # type: ignore[attr-defined]  # the sim backend's SimRobot
             crate = sim.crates()[0]
             face = np.array([crate.x + math.cos(crate.theta) * crate.size / 2,
                              crate.y + math.sin(crate.theta) * crate.size / 2, crate.z + crate.size / 2])
@@ -175,7 +175,7 @@ def degrade(gray: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.
     h, w = gray.shape
     p: dict = {}
     A = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-    img = gray.astype(np.float32)
+    img: np.ndarray = gray.astype(np.float32)
     if rng.random() < 0.5:
         p["roll_deg"] = float(rng.uniform(-25.0, 25.0))
         A = cv2.getRotationMatrix2D(((w - 1) / 2, (h - 1) / 2), p["roll_deg"], 1.0)
@@ -273,7 +273,7 @@ def render_scenes(n_frames: int = SCENE_FRAMES, seed: int = 0, frames_per_world:
             path = Path(tmp) / "scene.yaml"
             path.write_text(text)
             with hal.connect("sim", world=str(path), seed=seed + world_index, camera_rate=0.0) as robot:
-                sim = robot.inner.sim
+                sim = robot.inner.sim  # type: ignore[attr-defined]  # the sim backend's SimRobot
                 ext, _K = _camera_setup(sim)
                 crates = sim.crates()
                 for _ in range(min(frames_per_world, n_frames - done)):
@@ -364,11 +364,11 @@ def clutter_images(n: int = CLUTTER_IMAGES, seed: int = 0, size=(480, 640)):
             cell = int(rng.integers(4, 30))
             yy, xx = np.mgrid[0:2 * h, 0:2 * w]
             board = (((yy // cell) + (xx // cell)) % 2 * 200 + 25).astype(np.float32)
-            src = np.float32([[0, 0], [2 * w, 0], [2 * w, 2 * h], [0, 2 * h]])
-            dst = np.float32([[rng.uniform(-w / 2, w / 4), rng.uniform(-h / 2, h / 4)],
-                              [rng.uniform(3 * w / 4, 1.5 * w), rng.uniform(-h / 2, h / 4)],
-                              [rng.uniform(3 * w / 4, 1.5 * w), rng.uniform(3 * h / 4, 1.5 * h)],
-                              [rng.uniform(-w / 2, w / 4), rng.uniform(3 * h / 4, 1.5 * h)]])
+            src = np.array([[0, 0], [2 * w, 0], [2 * w, 2 * h], [0, 2 * h]], dtype=np.float32)
+            dst = np.array([[rng.uniform(-w / 2, w / 4), rng.uniform(-h / 2, h / 4)],
+                            [rng.uniform(3 * w / 4, 1.5 * w), rng.uniform(-h / 2, h / 4)],
+                            [rng.uniform(3 * w / 4, 1.5 * w), rng.uniform(3 * h / 4, 1.5 * h)],
+                            [rng.uniform(-w / 2, w / 4), rng.uniform(3 * h / 4, 1.5 * h)]], dtype=np.float32)
             img = cv2.warpPerspective(board, cv2.getPerspectiveTransform(src, dst), (w, h), flags=cv2.INTER_AREA)
         elif kind == "text":
             img = np.full(size, int(rng.integers(180, 250)), np.uint8)
@@ -428,7 +428,7 @@ def _wall_frames(seed: int, n: int = 6) -> list[np.ndarray]:
         path = Path(tmp) / "walls.yaml"
         path.write_text(world)
         with hal.connect("sim", world=str(path), seed=seed, camera_rate=0.0) as robot:
-            sim = robot.inner.sim
+            sim = robot.inner.sim  # type: ignore[attr-defined]  # the sim backend's SimRobot
             for k in range(n):
                 ang = math.pi + 2 * math.pi * k / n + 0.4
                 sim.teleport(0.6 * math.cos(ang), 0.6 * math.sin(ang), ang + math.pi / 2 + 0.3 * k)
@@ -587,7 +587,7 @@ SIZE_BINS = ((10.0, 15.0), (15.0, 25.0), (25.0, 50.0), (50.0, 1e9))   # [px, bla
 
 
 def _scene_figures(detectors, n_frames, seed, progress, n0) -> dict:
-    recs = {b: {"visible": 0, "found": 0, "wrong": 0, "classes": {}, "bins": [[0, 0] for _ in SIZE_BINS]}
+    recs: dict[str, dict] = {b: {"visible": 0, "found": 0, "wrong": 0, "classes": {}, "bins": [[0, 0] for _ in SIZE_BINS]}
             for b in detectors}
     frames = list(render_scenes(n_frames, seed))
     for k, (img, tags, _p) in enumerate(frames):
@@ -620,7 +620,7 @@ def _scene_figures(detectors, n_frames, seed, progress, n0) -> dict:
 
 
 def _clutter_figures(detectors, n, seed) -> dict:
-    out = {b: {"images": 0, "false_positives": 0, "by_kind": {}} for b in detectors}
+    out: dict[str, dict] = {b: {"images": 0, "false_positives": 0, "by_kind": {}} for b in detectors}
     for kind, img in clutter_images(n, seed):
         for b, det in detectors.items():
             fp = len(det.detect(img))
@@ -687,7 +687,7 @@ def bench_vision(quick: bool = False, backends=None, seed: int = 0, targets: dic
     meets its targets when the default backend ("apriltag", else the first one asked for) does.
     `quick` runs `QUICK` (a smaller sweep and sets: a smoke test; the targets are defined on the
     full sweep). `show_progress`: a frame counter on stderr."""
-    kw = dict(QUICK) if quick else {}
+    kw: dict = dict(QUICK) if quick else {}
     backends = tuple(backends or BACKENDS)
     total = (len(kw.get("distances", DISTANCES)) * len(kw.get("angles", ANGLES)) * len(kw.get("blurs", BLURS))
              * len(kw.get("noises", NOISES))) + kw.get("scenes", SCENE_FRAMES)

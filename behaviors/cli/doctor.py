@@ -72,7 +72,7 @@ def mission_requirements(mission, registry: Registry | None = None) -> dict:
     paths]}} for the named places its pose parameters use."""
     from ..expect import truth_needs
     registry = registry or Registry.default()
-    needs = {d: [] for d in DEVICES}
+    needs: dict = {d: [] for d in DEVICES}
     places: dict[str, list[str]] = {}
     for node in mission.nodes():
         spec = registry.nodes[node.type]
@@ -244,7 +244,7 @@ def check_pico_port(port: str | None) -> tuple[Check, str | None]:
         return Check("pico_port", "fail", "no MBot found: " + "; ".join(notes)), None
     if not os.path.exists(path):
         return Check("pico_port", "fail", f"{path} does not exist: is the Pico plugged in?", {"port": path}), None
-    data = {"port": path, "found_by": how}
+    data: dict = {"port": path, "found_by": how}
     if path.startswith("/dev/pts/"):
         return Check("pico_port", "ok", f"{path} ({how}; a pseudo-terminal: an emulator)", data), path
     holders = _holders(path)
@@ -330,7 +330,7 @@ def check_lidar(port: str | None, scan_seconds: float = 1.0) -> tuple[Check, boo
     if not os.path.exists(path):
         return Check("lidar", "fail", f"{path} does not exist: is the RPLidar plugged in?", {"port": path}), False
     lidar = Rplidar(path)
-    data = {"port": path, "found_by": how}
+    data: dict = {"port": path, "found_by": how}
     try:
         lidar.connect()
         info = lidar.get_info()
@@ -373,7 +373,7 @@ def check_camera(source, intrinsics: str | None, seconds: float = 1.0) -> tuple[
         source = choice.path
     source = _camera_source(source)
     cam = Camera(source, clock=lambda: int(time.monotonic() * 1e6))
-    data = {"source": str(source)}
+    data: dict = {"source": str(source)}
     try:
         cam.connect()
         n0, t0 = cam.frames_grabbed, time.monotonic()
@@ -384,7 +384,7 @@ def check_camera(source, intrinsics: str | None, seconds: float = 1.0) -> tuple[
         return Check("camera", "fail", str(e), data), False
     finally:
         cam.close()
-    w, h = frame.width, frame.height
+    w, h = frame.width, frame.height  # type: ignore[union-attr]  # None if no frame came in `seconds`: left as is
     data.update(width=w, height=h, fps=round(fps, 2))
     detail, status = f"{source}: {w}x{h} at {fps:.1f} frames/s", "ok"
     if intrinsics:
@@ -454,7 +454,7 @@ def diagnose(backend: str = "mbot", port: str | None = None, lidar_port: str | N
             w = sim_backend.describe_world(world)
         except sim_backend.WorldError as e:
             raise UsageError(f"world {world}: {e}") from None
-        available = {d: True for d in DEVICES}
+        available: dict = {d: True for d in DEVICES}
         available["places"] = set(w["places"]) | {"home", "start"}
         checks.append(Check("sim", "ok", f"world {w['name']}: every device, ground truth, places "
                                          f"{', '.join(sorted(available['places']))}"))
@@ -482,7 +482,7 @@ def diagnose(backend: str = "mbot", port: str | None = None, lidar_port: str | N
                      "forklift": has_fork, "ground_truth": False, "places": _robot_places(robot_options)}
     else:
         raise UsageError(f"botlab doctor checks the mbot (or sim) backend, not '{backend}'")
-    if mission is not None:
+    if mission is not None and needs is not None:      # needs is set with mission
         problems = unmet(needs, available, backend)
         used = [d for d in DEVICES if needs[d]]
         data = {"mission": str(mission.path), "needs": {d: needs[d] for d in DEVICES}, "places": needs["places"]}

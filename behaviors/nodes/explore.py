@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 from py_trees.common import Status
 
@@ -183,11 +184,11 @@ def _plan(leaf: Leaf, goal_xy):
         # unknown "free": plan through cells the lidar has not seen yet (they are mapped as the
         # robot goes, and follow_plan re-plans), as for a goal the camera found beyond the map.
         unknown_blocks = leaf.params.get("unknown", "obstacle") == "obstacle"
-        leaf._planners = [Planner(robot_radius=max(r * f, min(r, body)), unknown_is_obstacle=unknown_blocks)
+        leaf._planners = [Planner(robot_radius=max(r * f, min(r, body)), unknown_is_obstacle=unknown_blocks)  # type: ignore[attr-defined]  # the leaf's own, made on first use
                           for f in RADIUS_FALLBACK]
-    result = None
+    result: Any = None                  # a PlanResult: the loop below runs at least once
     start = (pose.x, pose.y, pose.theta)
-    for planner in leaf._planners:
+    for planner in leaf._planners:  # type: ignore[attr-defined]  # as above
         result = planner.plan(grid.cells, grid.origin, grid.resolution, start, goal_xy, version=grid.version)
         if result.ok or result.reason != "start inside the clearance":
             break
@@ -196,7 +197,7 @@ def _plan(leaf: Leaf, goal_xy):
         # ESCAPE_RADIUS), and get there first.
         escape = _escape_point(grid, (pose.x, pose.y), leaf.params["robot_radius"])
         if escape is not None:
-            result = leaf._planners[0].plan(grid.cells, grid.origin, grid.resolution, (*escape, pose.theta), goal_xy,
+            result = leaf._planners[0].plan(grid.cells, grid.origin, grid.resolution, (*escape, pose.theta), goal_xy,  # type: ignore[attr-defined]  # as above
                                             version=grid.version)
             if result.ok:
                 first = Pose2D(pose.utime, pose.x, pose.y, pose.theta)
@@ -290,10 +291,10 @@ class FollowPlan(DrivingLeaf):
     robot time on the current map; SUCCESS at the end, FAILURE when no way is left."""
 
     def initialise(self) -> None:
-        self.controller = None
+        self.controller: Any = None     # the chosen controller (no common base class)
         self._last_plan = self.ctx.now()
-        self._goal = None
-        self._blocked_since = None      # robot time the scan guard stopped the robot [s]
+        self._goal: tuple[float, float] = None  # type: ignore[assignment]  # set on the first update
+        self._blocked_since: float | None = None      # robot time the scan guard stopped the robot [s]
         self._backing = 0.0             # still to back off after a stop [m]
         self._backoffs = 0              # back-offs in this run of the node
 
@@ -305,7 +306,7 @@ class FollowPlan(DrivingLeaf):
             self.controller = make_pursuit(self, points, pose, checkpoints=False)
             return
         if kind == "smooth":
-            params = GoToPoseParams(d_end_crit=self.params["tolerance"], limits=limits_from(self.params))
+            params: Any = GoToPoseParams(d_end_crit=self.params["tolerance"], limits=limits_from(self.params))
             self.controller = GoToPoseSequence(points, params)
             return
         params = MotionParams(d_end_crit=self.params["tolerance"], fwd_kp=2.0, limits=limits_from(self.params))

@@ -21,6 +21,7 @@ import logging
 import math
 import threading
 import time
+from typing import Any
 from collections import Counter, deque
 
 import serial
@@ -75,7 +76,7 @@ class PicoLink:
         self._timesync_stop = threading.Event()
         self._timesync_enabled = True
         # telemetry state (reader thread), under _cond
-        self._latest: dict[str, object] = {}
+        self._latest: dict[str, Any] = {}
         self._frames = 0
         self._bytes_in = 0
         self._encoder_messages = 0
@@ -215,7 +216,7 @@ class PicoLink:
             self._cond.notify_all()
 
     def _read_loop(self) -> None:
-        ser = self._serial
+        ser: serial.Serial = self._serial   # open: the reader starts after it
         while not self._reader_stop.is_set():
             try:
                 waiting = ser.in_waiting
@@ -253,7 +254,7 @@ class PicoLink:
                 self._discarded += 1
                 continue
             if isinstance(m, topics.Encoders):
-                latest["encoders"] = Encoders(m.utime, tuple(m.ticks), tuple(m.delta_ticks), m.delta_time)
+                latest["encoders"] = Encoders(m.utime, tuple(m.ticks), tuple(m.delta_ticks), m.delta_time)  # type: ignore[arg-type]  # 3 wheels
                 self._tick_utimes.append(m.utime)
                 self._tick_arrivals.append(arrived)
             elif isinstance(m, topics.Odometry):
@@ -261,8 +262,9 @@ class PicoLink:
                 latest["odometry"] = pose
                 latest["odometry_msg"] = (pose, arrived)
             elif isinstance(m, topics.Imu):
-                latest["imu"] = Imu(m.utime, tuple(m.gyro), tuple(m.accel), tuple(m.mag), tuple(m.angles_rpy),
-                                    tuple(m.angles_quat), m.temp)
+                # the decoder's fixed-length arrays: 3 axes, 4 quaternion components
+                latest["imu"] = Imu(m.utime, tuple(m.gyro), tuple(m.accel), tuple(m.mag), tuple(m.angles_rpy),  # type: ignore[arg-type]
+                                    tuple(m.angles_quat), m.temp)  # type: ignore[arg-type]
             elif isinstance(m, topics.BodyVelocity):
                 if math.isfinite(m.vx) and math.isfinite(m.wz):
                     latest["velocity"] = Twist2D(m.utime, m.vx, m.vy, m.wz)
@@ -270,11 +272,11 @@ class PicoLink:
                     self._nonfinite += 1
             elif isinstance(m, topics.MotorVelocity):
                 if all(math.isfinite(v) for v in m.velocity):
-                    latest["motor_velocity"] = MotorVelocity(m.utime, tuple(m.velocity))
+                    latest["motor_velocity"] = MotorVelocity(m.utime, tuple(m.velocity))  # type: ignore[arg-type]  # 3 motors
                 else:
                     self._nonfinite += 1
             elif isinstance(m, topics.MotorPwm):
-                latest["motor_pwm"] = MotorPwm(m.utime, tuple(m.pwm))
+                latest["motor_pwm"] = MotorPwm(m.utime, tuple(m.pwm))  # type: ignore[arg-type]  # 3 motors
             elif isinstance(m, topics.AnalogIn):
                 latest["analog"] = m
 
