@@ -28,7 +28,7 @@ import numpy as np
 
 from botlab.hal.messages import scan_to_world
 
-from .observers import RunObserver
+from .observers import RunObserver, RunState
 
 #: Node types whose `path_started` waypoints are not places to visit (a turn's is where it stands).
 NOT_WAYPOINTS = {"turn"}
@@ -57,7 +57,7 @@ class RunPictures(RunObserver):
         self.video = bool(video)
         self.fps = float(fps)
         self.trajectory = trajectory            # a TrajectoryLog (behaviors.observers): trajectory.png
-        self.run = None
+        self.run: RunState = None  # type: ignore[assignment]  # set in start(), before the other hooks
         self._xy = np.zeros((1024, 2))
         self._n = 0
         self._seen = 0

@@ -67,7 +67,7 @@ def check_readings_types(robot: Robot) -> None:
         assert isinstance(value, cls), f"robot.{name}() gave {type(value).__name__}, expected {cls.__name__}"
         assert isinstance(value.utime, int), f"robot.{name}().utime must be int microseconds"
     enc = robot.encoders()
-    assert len(enc.ticks) == 3 and len(enc.delta_ticks) == 3, "encoders carry three slots"
+    assert len(enc.ticks) == 3 and len(enc.delta_ticks) == 3, "encoders carry three slots"  # type: ignore[union-attr]  # None fails the check too
     frame = robot.camera()
     assert frame is None or frame.image.ndim == 3, "camera frames are (H, W, 3) images"
 
@@ -96,7 +96,7 @@ def check_drive_and_stop(robot: Robot) -> None:
     for _ in range(_steps_for(robot, 1.0)):
         robot.step()
     moved = robot.odometry()
-    assert moved.x > 0.05, f"driving 0.15 m/s for 1 s moved odometry x only {moved.x:.3f} m"
+    assert moved.x > 0.05, f"driving 0.15 m/s for 1 s moved odometry x only {moved.x:.3f} m"  # type: ignore[union-attr]  # None fails the check too
     robot.stop()
     for _ in range(_steps_for(robot, 0.5)):
         robot.step()
@@ -104,9 +104,9 @@ def check_drive_and_stop(robot: Robot) -> None:
     for _ in range(_steps_for(robot, 0.5)):
         robot.step()
     b = robot.odometry()
-    assert math.hypot(b.x - a.x, b.y - a.y) < 0.005, "the robot still moves 0.5 s after stop()"
+    assert math.hypot(b.x - a.x, b.y - a.y) < 0.005, "the robot still moves 0.5 s after stop()"  # type: ignore[union-attr]  # None fails the check too
     v = robot.velocity()
-    assert abs(v.vx) < 0.01 and abs(v.wz) < 0.05, f"measured velocity after stop is {v}"
+    assert abs(v.vx) < 0.01 and abs(v.wz) < 0.05, f"measured velocity after stop is {v}"  # type: ignore[union-attr]  # None fails the check too
 
 
 def check_turn_sign(robot: Robot) -> None:
@@ -118,9 +118,9 @@ def check_turn_sign(robot: Robot) -> None:
     for _ in range(_steps_for(robot, 0.3)):
         robot.step()
     end = robot.odometry()
-    turned = math.remainder(end.theta - start.theta, 2 * math.pi)
+    turned = math.remainder(end.theta - start.theta, 2 * math.pi)  # type: ignore[union-attr]  # None fails the check too
     assert turned > 0.1, f"wz = +1 rad/s must turn counter-clockwise (theta grew {turned:.3f} rad)"
-    gyro = robot.imu().gyro
+    gyro = robot.imu().gyro  # type: ignore[union-attr]  # None fails the check too
     assert len(gyro) == 3, "imu gyro has three axes"
 
 
@@ -136,7 +136,7 @@ def check_limits_clamp(robot: Robot) -> None:
     robot.stop()
     for _ in range(_steps_for(robot, 0.5)):
         robot.step()
-    assert v.vx <= limits.max_vx * 1.15, f"drive(100 m/s) reached {v.vx:.2f} m/s, the limit is {limits.max_vx}"
+    assert v.vx <= limits.max_vx * 1.15, f"drive(100 m/s) reached {v.vx:.2f} m/s, the limit is {limits.max_vx}"  # type: ignore[union-attr]  # None fails the check too
     for bad in (math.nan, math.inf):
         try:
             robot.drive(bad, 0.0)
@@ -147,11 +147,11 @@ def check_limits_clamp(robot: Robot) -> None:
 
 
 def check_forklift_moves(robot: Robot) -> None:
-    start = robot.forklift().height
+    start = robot.forklift().height  # type: ignore[union-attr]  # None fails the check too
     robot.set_forklift(start + 0.05)
     for _ in range(_steps_for(robot, 1.0)):
         robot.step()
-    up = robot.forklift().height
+    up = robot.forklift().height  # type: ignore[union-attr]  # None fails the check too
     assert up > start + 0.02, f"the fork did not rise: {start:.3f} -> {up:.3f} m"
     robot.set_forklift(start)
     for _ in range(_steps_for(robot, 1.0)):

@@ -181,7 +181,7 @@ class Robot(abc.ABC):
     def forklift(self) -> ForkliftState | None:
         """The forklift's state."""
 
-    def ground_truth(self) -> Pose2D:
+    def ground_truth(self) -> Pose2D | None:
         """The true pose; only a simulator knows it."""
         raise NotSupportedError(f"the {self.backend or type(self).__name__} backend has no ground truth")
 

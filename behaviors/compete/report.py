@@ -80,7 +80,7 @@ def leaderboard(results: list[dict], event) -> list[dict]:
         times = [v for v in (_metric(r, event.report["time"]) for r in rs) if v is not None]
         errors = [v for v in (_metric(r, event.report["pose_error"]) for r in rs) if v is not None]
         lo, hi = wilson(k, n)
-        row = {"point_label": label, "point": rs[0].get("point") or {}, "n": n, "successes": k,
+        row: dict = {"point_label": label, "point": rs[0].get("point") or {}, "n": n, "successes": k,
                "success_rate": k / n if n else 0.0, "ci95": [lo, hi],
                "errors": sum(1 for r in rs if r.get("status") == "ERROR"),
                "score_mean": statistics.fmean(scores) if scores else None,
@@ -118,7 +118,7 @@ def failure_groups(results: list[dict]) -> list[tuple[str, list[dict]]]:
 
 def load_batch(folder: str | Path) -> dict:
     """A batch folder's batch.json, event and results."""
-    from .compete.rules import EventError, load_event
+    from .rules import EventError, load_event
     folder = Path(folder)
     if not (folder / BATCH).exists():
         raise ReportError(f"{folder}: not a botlab compete folder (no {BATCH}); run botlab compete --out {folder} first")

@@ -63,6 +63,7 @@ import re
 import time
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -184,7 +185,7 @@ class ReplayRobot(Robot):
         self._queue = loaded
         self._utimes = [u for u, _, _, _ in self._queue]
         self.t0 = self._queue[0][0] if self._queue else 0
-        self._latest: dict[str, object] = {}
+        self._latest: dict[str, Any] = {}
         self._new_scans: list[LidarScan] = []
         self._odo = EncoderOdometry(self.profile)
         self._prev_enc: Encoders | None = None
@@ -234,7 +235,7 @@ class ReplayRobot(Robot):
     def _reads(self, channel: str) -> bool:
         return channel not in self.ignore and (self.only is None or channel in self.only)
 
-    def _choose_channels(self, counts: Counter, classes: dict[str, type]) -> dict[str, str | None]:
+    def _choose_channels(self, counts: Counter, classes: dict[str, type | None]) -> dict[str, str | None]:
         def of(cls, preferred=(), named=None):
             found = [c for c in counts if classes.get(c) is cls and not NOT_READINGS.search(c)]
             for name in preferred:
@@ -287,7 +288,7 @@ class ReplayRobot(Robot):
         """The `robot` profile's footprint; the MBot Classic's when the profile has none or is
         not given (a replayed robot does not move: its planning nodes only plan)."""
         name = options.get("robot")
-        return (get_profile(name).footprint if name else None) or MBOT_CLASSIC.footprint
+        return (get_profile(name).footprint if name else None) or MBOT_CLASSIC.footprint  # type: ignore[return-value]  # the MBot Classic's footprint is set
 
     @property
     def info(self) -> RobotInfo:
@@ -299,7 +300,7 @@ class ReplayRobot(Robot):
         body = p.footprint or MBOT_CLASSIC.footprint     # a log's robot does not move here: any footprint
         return RobotInfo(backend="replay", period=self.dt, realtime=self.rate is not None,
                          wheel_radius=p.wheel_radius, base_radius=p.base_radius, ticks_per_rev=p.ticks_per_rev,
-                         body_radius=body.body_radius, clearance_margin=body.clearance_margin,
+                         body_radius=body.body_radius, clearance_margin=body.clearance_margin,  # type: ignore[union-attr]  # the MBot Classic's footprint is set
                          extras=extras)
 
     # --- time -----------------------------------------------------------------------------
@@ -393,7 +394,7 @@ class ReplayRobot(Robot):
             o = self._odo
             self._latest["odometry"] = Pose2D(enc.utime, o.x, o.y, o.theta)
         else:
-            vx, wz = self.profile.body_velocity(delta[0], delta[1], dt_us * 1e-6)
+            vx, wz = self.profile.body_velocity(delta[0], delta[1], dt_us * 1e-6)  # type: ignore[union-attr]  # connect() set it
         if self.velocity_from_encoders and dt_us > 0:
             self._latest["velocity"] = Twist2D(enc.utime, vx, 0.0, wz)
 
@@ -468,11 +469,11 @@ class ReplayRobot(Robot):
         """The log's summary (counts per channel/type, span, warnings), the channel chosen for
         each reading, the clock plan and the replay position."""
         self._require()
-        return {**self.log_summary, "profile": self.profile.name, "generation": self.generation,
+        return {**self.log_summary, "profile": self.profile.name, "generation": self.generation,  # type: ignore[dict-item, union-attr]  # connect() set them (_require above)
                 "roles": dict(self.channel), "truth_channel": self.truth_channel,
-                "ignored": sorted(self.ignore), "clock": self.clock_plan.as_dict(),
+                "ignored": sorted(self.ignore), "clock": self.clock_plan.as_dict(),  # type: ignore[union-attr]  # connect() set them (_require above)
                 "non_finite_left_out": dict(self.non_finite),
-                "clock_warnings": self.clock_plan.warnings(), "gaps_skipped": len(self.gaps_skipped),
+                "clock_warnings": self.clock_plan.warnings(), "gaps_skipped": len(self.gaps_skipped),  # type: ignore[union-attr]  # connect() set them (_require above)
                 "clock_s": round(self._clock.t, 6), "replayed": self._index, "total": len(self._queue),
                 "finished": self.finished, "commands": len(self.commands)}
 

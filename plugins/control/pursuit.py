@@ -548,8 +548,8 @@ class _Planner:
             if not bad:
                 break
             # Shrink the longest of the turns that did not settle, then try again.
-            j = max(bad, key=lambda c: turns[c].length if turns[c] is not None else 0.0)
-            caps[j] = (turns[j].radius if turns[j] is not None and math.isfinite(turns[j].radius) else caps[j]) * 0.7
+            j = max(bad, key=lambda c: turns[c].length if turns[c] is not None else 0.0)  # type: ignore[union-attr]  # checked for None in the same expression
+            caps[j] = (turns[j].radius if turns[j] is not None and math.isfinite(turns[j].radius) else caps[j]) * 0.7  # type: ignore[union-attr]  # checked for None in the same expression
         else:                                      # still overlapping: stop and turn there instead
             for j in bad:
                 turns[j] = None
@@ -643,12 +643,12 @@ class _Planner:
             if tx is not None:
                 offset = sum(len(a) for a in xs)
                 xs.append(tx[1:])
-                ys.append(ty[1:])
-                ths.append(tth[1:])
-                ks.append(tk[1:])
+                ys.append(ty[1:])  # type: ignore[index]  # set with tx
+                ths.append(tth[1:])  # type: ignore[index]  # set with tx
+                ks.append(tk[1:])  # type: ignore[index]  # set with tx
                 pass_at.append((passes[turn_no][1], offset + mid - 1))
                 turn_no += 1
-                last = (float(tx[-1]), float(ty[-1]))
+                last = (float(tx[-1]), float(ty[-1]))  # type: ignore[index]  # set with tx
             else:
                 last = target
         x, y = np.concatenate(xs), np.concatenate(ys)
@@ -805,7 +805,7 @@ class PursuitController:
         p = self.params
         if self.state == "DONE":
             return self._limit_turn(0.0, 0.0, dt)
-        run = self.path.runs[self._run]
+        run = self.path.runs[self._run]  # type: ignore[union-attr]  # planned in start(), before any step
         # Waypoints reached before moving (at the run's start).
         while run.passes and run.passes[0][1] == 0 and self._next in run.passes[0][0]:
             for i in run.passes[0][0]:
@@ -828,8 +828,8 @@ class PursuitController:
         if self.state == "END":
             return self._end_of_run(pose, run, dt)
         if self.state == "APPROACH":
-            vx, wz = self._approach.command(pose, dt)
-            if self._approach.done:
+            vx, wz = self._approach.command(pose, dt)  # type: ignore[union-attr]  # set on entering APPROACH
+            if self._approach.done:  # type: ignore[union-attr]  # set on entering APPROACH
                 for i in self._approach_for:
                     if i == self._next:
                         self._declare(i, pose)
@@ -1001,7 +1001,7 @@ class PursuitController:
         self.state = "APPROACH"
 
     def _approach_command(self, pose: tuple, dt: float):
-        vx, wz = self._approach.command(pose, dt)
+        vx, wz = self._approach.command(pose, dt)  # type: ignore[union-attr]  # set on entering APPROACH
         return vx, wz
 
     def _end_of_run(self, pose: tuple, run: PlannedRun, dt: float):
@@ -1029,7 +1029,7 @@ class PursuitController:
                 return None
             for i in ids:
                 self._declare(i, pose)
-        if self._run + 1 < len(self.path.runs):
+        if self._run + 1 < len(self.path.runs):  # type: ignore[union-attr]  # planned in start(), before any step
             self._run += 1
             self._i = 0
             self.state = "ROTATE"

@@ -157,7 +157,7 @@ class ParticleFilter:
         self._first = True                      # next update weighs even without motion
         self._initialized = False
         self._free: np.ndarray | None = None    # flat indices of free cells
-        self._free_geom = None
+        self._free_geom: tuple = None  # type: ignore[assignment]  # (shape, origin, resolution): set_map() sets it before any use
         self.w_slow = 0.0
         self.w_fast = 0.0
         self.random_fraction = 0.0
@@ -250,7 +250,7 @@ class ParticleFilter:
     def _motion(self, odometry) -> tuple[OdometryAction, tuple]:
         x, y, t = _xyt(odometry)
         utime = int(getattr(odometry, "utime", 0))
-        u0, x0, y0, t0 = self._odom
+        u0, x0, y0, t0 = self._odom  # type: ignore[misc]  # callers return early when it is None
         action = self.action_model.action((x0, y0, t0), (x, y, t))
         # The previous odometry pose in the current robot frame (for deskewing the scan).
         c, s = math.cos(t), math.sin(t)

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from botlab.plugins.mapping import OccupancyGrid
-from botlab.plugins.planning import Planner, path_is_valid, warm_up
+from botlab.plugins.planning import Planner, PlanResult, path_is_valid, warm_up
 
 __all__ = ["COURSE_TESTS", "read_poses_file", "run_astar_test", "format_astar_test"]
 
@@ -101,15 +101,18 @@ def run_astar_test(directory: str | Path, robot_radius: float = 0.1, repeats: in
     if not names:
         raise FileNotFoundError(f"{directory}: no NAME.map with a NAME_poses.txt beside it")
     warm_up()
-    tests = []
+    tests: list[dict] = []
     for name in names:
         grid = OccupancyGrid.load(directory / f"{name}.map")
         problems = read_poses_file(directory / f"{name}_poses.txt")
         planner = Planner(robot_radius=robot_radius, **planner_options)
         set_map_us = planner.set_map(grid.cells, grid.origin, grid.resolution, version=grid.version)
-        success, failure, rows = [], [], []
+        success: list[float] = []
+        failure: list[float] = []
+        rows: list[dict] = []
         for sx, sy, gx, gy, should in problems:
-            times, result = [], None
+            times: list[float] = []
+            result: PlanResult = None  # type: ignore[assignment]  # set below: repeats >= 1
             for _ in range(int(repeats)):
                 t0 = clock()
                 result = planner.plan(grid.cells, grid.origin, grid.resolution, (sx, sy, 0.0), (gx, gy, 0.0),

@@ -161,7 +161,7 @@ def _bench_grid(name, free, pairs, clock, repeats, nx, pyastar2d, extra=None) ->
     if pyastar2d is not None:
         weights = np.where(free, np.float32(1.0), np.float32(np.inf)).astype(np.float32)
     for k, (s, g) in enumerate(pairs):
-        row = {"start": list(s), "goal": list(g)}
+        row: dict = {"start": list(s), "goal": list(g)}
         row["ours_us"], out = _timed(clock, repeats, lambda: astar_grid(free, s, g))
         row["ours_length"] = None if out is None else float(out[1])
         row["ours_cells"] = None if out is None else len(out[0])
@@ -237,7 +237,7 @@ def _course_grids(directory: Path, robot_radius: float):
             if should and res.ok:
                 pairs.append((res.start_cell, res.goal_cell))
                 points.append(((sx, sy), (gx, gy)))
-        out.append((f"course {name}", planner.traversable.copy(), pairs, planner, grid, points))
+        out.append((f"course {name}", planner.traversable.copy(), pairs, planner, grid, points))  # type: ignore[union-attr]  # set_map() above built it
     return out
 
 
@@ -258,11 +258,11 @@ def benchmark_planning(course_dir: str | Path | None = None, size: int = 512,
     nx = pyastar2d = None
     if peers:
         try:
-            import networkx as nx
+            import networkx as nx  # type: ignore[no-redef]  # None when not installed
         except ImportError:
             nx = None
         try:
-            import pyastar2d
+            import pyastar2d  # type: ignore[no-redef]  # as above
         except ImportError:
             pyastar2d = None
     notes = []
