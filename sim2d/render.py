@@ -92,16 +92,17 @@ class TopDown:
 
     def _draw_grid(self, img: np.ndarray) -> None:
         g = self.world.grid
-        cells = g.cells.astype(np.int16)
+        cells = g.cells  # type: ignore[union-attr]  # drawn only when the world has a grid.astype(np.int16)
         shade = np.full(cells.shape, 200, np.uint8)               # unknown: light grey
         shade[cells < 0] = FLOOR[0]
         shade[cells > 0] = WALL[0]
         h, w = cells.shape
         # Warp the grid image (row 0 = bottom) into picture pixels.
-        ox, oy = g.origin
-        r = g.resolution
-        src = np.float32([[0, 0], [w, 0], [0, h]])
-        dst = np.float32([self.px([[ox, oy]])[0], self.px([[ox + w * r, oy]])[0], self.px([[ox, oy + h * r]])[0]])
+        ox, oy = g.origin  # type: ignore[union-attr]  # as above
+        r = g.resolution  # type: ignore[union-attr]  # as above
+        src = np.array([[0, 0], [w, 0], [0, h]], dtype=np.float32)
+        dst = np.array([self.px([[ox, oy]])[0], self.px([[ox + w * r, oy]])[0], self.px([[ox, oy + h * r]])[0]],
+                       dtype=np.float32)
         m = cv2.getAffineTransform(src, dst)
         layer = cv2.warpAffine(shade, m, (img.shape[1], img.shape[0]), flags=cv2.INTER_NEAREST,
                                borderMode=cv2.BORDER_CONSTANT, borderValue=200)
@@ -154,7 +155,8 @@ class TopDown:
                     break
             else:
                 spots.append([x, y, [i + 1]])
-        labels, placed = [], []
+        labels: list = []
+        placed: list = []
         for x, y, visits in spots:
             u, v = (int(c) for c in self.px([[x, y]])[0])
             text = ",".join(str(n) for n in visits)
@@ -304,7 +306,7 @@ class RunVideo:
         self.view = TopDown(world, max_pixels=640)
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fourcc = cv2.VideoWriter_fourcc(*"MJPG")
+        fourcc = cv2.VideoWriter_fourcc(*"MJPG")  # type: ignore[attr-defined]  # in cv2, not in its stubs
         # MJPG frames have even sides (an odd one loses its last row): pad the picture by one.
         self.size = (self.view.width + self.view.width % 2, self.view.height + self.view.height % 2)
         self._writer = cv2.VideoWriter(str(self.path), fourcc, fps, self.size)

@@ -20,6 +20,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import yaml
 
@@ -30,6 +31,9 @@ from .engines import WORKER_DIED
 from .episode import NONDETERMINISTIC, Episode, file_sha256, split_overrides
 from .progress import Progress
 from .table import ResultsTable
+
+if TYPE_CHECKING:                       # rules is imported where an event is loaded
+    from .rules import Event
 
 #: Largest batch one command plans (a typo such as --seeds 1-1000000 fails at once).
 MAX_EPISODES = 100_000
@@ -51,7 +55,7 @@ class PlanError(BotlabError):
 class Plan:
     """A checked batch, ready to run."""
 
-    event: object                # compete.rules.Event
+    event: Event
     event_arg: str               # as given on the command line (for replay commands)
     mission: Path                # absolute
     mission_shown: str           # as given
@@ -314,7 +318,7 @@ def run_batch(plan: Plan, out: str | Path, engine, progress: bool | None = None)
                 view.close()
         dropped = table.dropped_torn
         garbled = table.skipped_bad
-    results = [ran.get(ep.id) or finished.get(ep.id) for ep in plan.episodes]
+    results: list = [ran.get(ep.id) or finished.get(ep.id) for ep in plan.episodes]
     results = [r for r in results if r is not None]
     return {"results": results, "ran": len(ran), "skipped": skipped, "planned": len(plan.episodes), "errors": sum(1 for r in results if r.get("status") == "ERROR"),
             "interrupted": interrupted, "wall_time_s": round(time.monotonic() - wall0, 3),

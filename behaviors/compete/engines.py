@@ -26,6 +26,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import os
+from typing import Any
 from concurrent.futures.process import BrokenProcessPool
 
 from ..errors import BotlabError
@@ -53,7 +54,7 @@ class LocalPool:
 
     def __init__(self, workers: int | None = None):
         self.capacity = workers or default_workers()
-        self._executor = None
+        self._executor: cf.ProcessPoolExecutor | None = None
         self._saved_env: dict = {}
 
     def start(self) -> None:
@@ -66,10 +67,10 @@ class LocalPool:
 
     def submit(self, episode: Episode):
         try:
-            return self._executor.submit(run_episode, episode)
+            return self._executor.submit(run_episode, episode)  # type: ignore[union-attr]  # started
         except BrokenProcessPool:
             self._restart()
-            return self._executor.submit(run_episode, episode)
+            return self._executor.submit(run_episode, episode)  # type: ignore[union-attr]  # started
 
     def wait(self, handles: list, timeout: float) -> list:
         if not handles:
@@ -87,7 +88,7 @@ class LocalPool:
         return out
 
     def _restart(self) -> None:
-        self._executor.shutdown(wait=False, cancel_futures=True)
+        self._executor.shutdown(wait=False, cancel_futures=True)  # type: ignore[union-attr]  # started
         self._executor = cf.ProcessPoolExecutor(max_workers=self.capacity, mp_context=multiprocessing.get_context("spawn"),
                                                 initializer=init_worker)
 
@@ -125,8 +126,8 @@ class RayEngine:
         self.address = address
         self.requested = workers
         self.capacity = workers or 1
-        self._ray = None
-        self._remote = None
+        self._ray: Any = None                 # the ray module, once started
+        self._remote: Any = None
         self._owns = False
 
     def start(self) -> None:

@@ -36,7 +36,7 @@ STRAIGHT_PARAMS = (Param("distance", "float", REQUIRED, "m", "how far", minimum=
 class SetFork(Leaf):
     """Move the fork to `height` (m or a name) and wait until it is within `tolerance` [m]."""
 
-    default_height = None
+    default_height: str | None = None
 
     def initialise(self) -> None:
         self._start = self.ctx.now()
@@ -46,7 +46,7 @@ class SetFork(Leaf):
             self.robot.set_forklift(height)
             self._target = self.robot.forklift_config.height_of(height)
         except hal.HalError as e:
-            self._error = str(e)
+            self._error: str | None = str(e)
         else:
             self._error = None
 
@@ -149,12 +149,12 @@ class BackOff(_Straight):
 
     def initialise(self) -> None:
         super().initialise()
-        self._room = None               # (room behind [m] at the last scan, distance backed then [m])
+        self._room: tuple[float, float] | None = None   # (room behind [m] at the last scan, distance backed then [m])
         self._scan = None
 
     def _backed(self) -> float:
         pose = self.read("pose")
-        x0, y0, th0 = self._start_pose
+        x0, y0, th0 = self._start_pose  # type: ignore[misc]  # set in initialise(); update() checks it first
         return abs((pose.x - x0) * math.cos(th0) + (pose.y - y0) * math.sin(th0))
 
     def update(self) -> Status:
@@ -298,9 +298,9 @@ class StackComplete(Leaf):
         cfg = self.ctx.robot.forklift_config if self.ctx.robot is not None else None
         capacity = cfg.stack_capacity if cfg is not None else None
         if capacity is not None and len(stack) >= capacity:
-            self.feedback_message = (f"the stack is as tall as the fork can build: {len(stack)} crates "
+            self.feedback_message = (f"the stack is as tall as the fork can build: {len(stack)} crates "  # type: ignore[union-attr]  # capacity is set only with cfg
                                      f"(level {len(stack)} would need the fork at "
-                                     f"{len(stack) * cfg.crate_height + cfg.stack_clearance:.2f} m, it reaches "
+                                     f"{len(stack) * cfg.crate_height + cfg.stack_clearance:.2f} m, it reaches "  # type: ignore[union-attr]  # capacity is set only with cfg
                                      f"{cfg.max_height:.2f} m)" + (f"; {len(loose)} left beside it" if loose else ""))
             return Status.SUCCESS
         if loose:

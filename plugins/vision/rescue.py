@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import itertools
 from functools import lru_cache
+from typing import Any
 
 import cv2
 import numpy as np
@@ -39,7 +40,7 @@ import numpy as np
 from .tags import FAMILIES, TagDetection, diagonal_center, opencv_rotation
 
 #: Rescue-pass defaults (tuning options of both backends).
-RESCUE_DEFAULTS = {
+RESCUE_DEFAULTS: dict[str, Any] = {
     "rescue": True,                   # run the rescue pass
     "rescue_blur": (0.0, 1.0, 2.0),   # Gaussian blur sigmas [px, in the image] to undo, tried in turn
     "rescue_max": 12,                 # at most this many candidates tried a frame (largest first)
@@ -134,7 +135,7 @@ def _border_samples(n: int) -> np.ndarray:
     return out
 
 
-def looks_like_tag(gray_f: np.ndarray, quads, n: int, min_contrast: float = RESCUE_MIN_CONTRAST) -> np.ndarray:
+def looks_like_tag(gray_f: np.ndarray, quads, n: int, min_contrast: float = RESCUE_MIN_CONTRAST) -> np.ndarray | bool:
     """For each quad of `quads` (N, 4, 2) (or one (4, 2)), black square of n modules: True when
     it has a tag's border. On each of the 4 sides the image half a module inside is darker than
     0.8 modules outside by `min_contrast` [grey levels] (median) and on at least 2/3 of the
@@ -285,7 +286,7 @@ def refine_in_patch(patch: np.ndarray, H: np.ndarray, n: int, ppm: int = RESCUE_
         p0 = base[side] + a * normal[side]                  # a point (t = 0) and the direction
         lines.append((p0, along[side] + b * normal[side]))
     top, right, bottom, left = lines
-    corners = []
+    corners: Any = []                   # the four corners, then as an array
     for (p1, d1), (p2, d2) in ((bottom, left), (bottom, right), (top, right), (top, left)):
         A = np.array([d1, -d2]).T
         if abs(np.linalg.det(A)) < 1e-3:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
+from typing import Any
 
 from ...forklift import ForkliftConfig
 from ...messages import ForkliftState
@@ -52,7 +53,7 @@ class ForkliftLoop:
     def __init__(self, bus, config: ForkliftConfig):
         self.bus, self.config = bus, config
         self.error: str | None = None              # the servo error that stopped the loop
-        self._fork = None
+        self._fork: Any = None                     # the ForkliftServos, once started
         self._target: float | None = None
         self._cmd: float | None = None
         self._height: float | None = None
@@ -92,8 +93,8 @@ class ForkliftLoop:
         """The fork's state, stamped by `utime_now()` [us]."""
         with self._lock:
             height, target, cmd = self._height, self._target, self._cmd
-        moving = abs(target - cmd) > 1e-6 or abs(height - cmd) > 0.005
-        return ForkliftState(utime_now(), float(height), float(target), moving=moving, loaded=None)
+        moving = abs(target - cmd) > 1e-6 or abs(height - cmd) > 0.005  # type: ignore[operator]  # set by start()
+        return ForkliftState(utime_now(), float(height), float(target), moving=moving, loaded=None)  # type: ignore[arg-type]  # set by start()
 
     def stop(self) -> None:
         """Stop the thread (the bus stays open)."""
