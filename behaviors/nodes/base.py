@@ -63,7 +63,7 @@ class RunContext:
     blackboard: Blackboard = field(default_factory=Blackboard)
     #: The mission's plugin instances by name (what each `PluginSpec.factory` built: a planner,
     #: a SLAM, a controller, ... of no common base class).
-    plugins: dict[str, object] = field(default_factory=dict)
+    plugins: dict[str, Any] = field(default_factory=dict)
     places: dict = field(default_factory=dict)
     parameters: dict = field(default_factory=dict)
     log: list = field(default_factory=list)

@@ -17,6 +17,7 @@ The driving nodes take a `controller:` (`make_controller`):
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from py_trees.common import Status
 
@@ -119,7 +120,7 @@ class _Driver(DrivingLeaf):
         return MotionController(waypoints, params)
 
     def initialise(self) -> None:
-        self.controller = None
+        self.controller: Any = None     # make_controller's (no common base class)
         self._reached = 0
         self._missed = 0
 

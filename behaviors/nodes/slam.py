@@ -27,7 +27,7 @@ class _SlamService(Leaf):
         self.slam = self.make()
         self._started = False
         self._last_scan = None
-        self._pending = None       # (scan, robot time it arrived) waiting for odometry to cover it
+        self._pending: tuple | None = None       # (scan, robot time it arrived) waiting for odometry to cover it
 
     def update(self) -> Status:
         odom = self.read("odometry")
@@ -68,7 +68,7 @@ class _SlamService(Leaf):
         in a turn at pi rad/s) as the scan is matched. It waits at most SCAN_WAIT_S of robot
         time, and not at all when the odometry is further behind than that (a log whose
         channels keep other clocks) or in mapping mode (the given pose is the tick's)."""
-        scan, since = self._pending
+        scan, since = self._pending  # type: ignore[misc]  # called only when a scan is pending
         lag = (scan_end(scan) - odom.utime) * 1e-6
         if lag <= 0.0 or lag > SCAN_WAIT_S or self.slam.mode == "mapping":
             return True

@@ -32,7 +32,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 from ..forklift import ForkliftConfig
 from ..robot import HalError
@@ -204,7 +204,7 @@ class GpiodDirection(DirectionLine):
 
     def __init__(self, line: int = 18, chip: str = "/dev/gpiochip0", transmit_high: bool = False):
         self.line, self.chip, self.transmit_high = line, chip, transmit_high
-        self._request = None
+        self._request: Any = None               # the gpiod line request, while open
 
     def open(self) -> None:
         try:
@@ -287,7 +287,8 @@ class DynamixelBus(ServoBus):
             raise ServoError(f"reply_timeout must be > 0 s, got {reply_timeout!r}")
         self.direction, self.max_speed, self.sync_write = direction, max_speed, bool(sync_write)
         self.reply_timeout = reply_timeout
-        self._port = self._packet = None
+        self._port: Any = None                  # dynamixel_sdk's PortHandler and PacketHandler, while open
+        self._packet: Any = None
         self._lock = threading.Lock()
 
     @property

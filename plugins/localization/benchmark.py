@@ -77,10 +77,10 @@ def log_likelihood_numpy(sensor_model: SensorModel, particles: np.ndarray, beams
     s = np.sin(particles[:, 2:3])
     ex = particles[:, 0:1] + c * beams.x[None, :] - s * beams.y[None, :]
     ey = particles[:, 1:2] + s * beams.x[None, :] + c * beams.y[None, :]
-    h, w = f.loglik.shape
-    col = np.clip(np.floor((ex - f.window_origin[0]) / f.resolution) + 1, 0, w - 1).astype(np.intp)
-    row = np.clip(np.floor((ey - f.window_origin[1]) / f.resolution) + 1, 0, h - 1).astype(np.intp)
-    return f.loglik[row, col].astype(np.float64).sum(axis=1)
+    h, w = f.loglik.shape  # type: ignore[union-attr]  # set_map() gave the sensor model its field
+    col = np.clip(np.floor((ex - f.window_origin[0]) / f.resolution) + 1, 0, w - 1).astype(np.intp)  # type: ignore[union-attr]  # set_map() gave the sensor model its field
+    row = np.clip(np.floor((ey - f.window_origin[1]) / f.resolution) + 1, 0, h - 1).astype(np.intp)  # type: ignore[union-attr]  # set_map() gave the sensor model its field
+    return f.loglik[row, col].astype(np.float64).sum(axis=1)  # type: ignore[union-attr]  # set_map() gave the sensor model its field
 
 
 def _time_updates(n: int, stride: int, cells, origin, res, pose, scan, repeats: int, seed: int, timer,

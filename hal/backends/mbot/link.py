@@ -21,8 +21,8 @@ import logging
 import math
 import threading
 import time
-from typing import Any
 from collections import Counter, deque
+from typing import Any
 
 import serial
 
