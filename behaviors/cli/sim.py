@@ -43,7 +43,7 @@ def run(args) -> int:
     wall0 = time.monotonic()
     video = None
     with hal.connect("sim", world=args.world, **options) as robot:
-        sim = robot.sim_extras                   # the simulator's route, pictures, video, figures
+        sim: hal.SimExtras = robot.sim_extras  # type: ignore[assignment]  # the simulator's route, pictures, video, figures
         route = sim.route()
         goals = route * args.laps                # the checkpoints in the order driven, numbered so
 

@@ -20,6 +20,7 @@ import fcntl
 import json
 import os
 from pathlib import Path
+from typing import IO
 
 from ..errors import BotlabError
 
@@ -77,8 +78,8 @@ class ResultsTable:
     def __init__(self, out: str | Path):
         self.out = Path(out)
         self.path = self.out / RESULTS
-        self._fd = None
-        self._lock = None
+        self._fd: int | None = None
+        self._lock: IO | None = None
         self.dropped_torn = 0
         self.skipped_bad = 0
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import difflib
 import struct
-from typing import Iterable
+from typing import Iterable, Mapping
 
 from .types import DecodeError, LcmError, StructType, parse_lcm
 
@@ -169,7 +169,7 @@ def get_type(name: "str | StructType") -> StructType:
     raise LcmError(f"unknown LCM type '{name}'" + (f" (did you mean '{hint[0]}'?)" if hint else ""))
 
 
-def detect_generation(channel_fingerprints: dict[str, "set[int] | Iterable[int]"]) -> str:
+def detect_generation(channel_fingerprints: Mapping[str, Iterable[int]]) -> str:
     """The message generation a log was written in, from its channels and the fingerprints each
     carried: the generation whose own types (fingerprints no other generation has) appear most,
     then whose own channel names (in `CHANNELS`, carried only by that generation's types) appear

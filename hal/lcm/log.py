@@ -21,7 +21,7 @@ import struct
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import BinaryIO, Iterable, Iterator
 
 from .catalogue import (
     CHANNELS, GENERATIONS, TYPES_BY_FINGERPRINT, detect_generation, get_type, resolve,
@@ -286,7 +286,7 @@ class LogReader:
         if t is None:
             if known:
                 self._warn("wrong_type", ev.offset, f"event {ev.number} on {ev.channel} carries "
-                                                    f"{' = '.join(known)}, expected {' or '.join(expected)}; "
+                                                    f"{' = '.join(known)}, expected {' or '.join(expected)}; "  # type: ignore[arg-type]  # None only for a channel resolved by its fingerprint
                                                     f"skipped", ev.channel)
             else:
                 self._warn("unknown_fingerprint", ev.offset, f"event {ev.number} on {ev.channel}: unknown "
@@ -343,7 +343,7 @@ class LogReader:
             "by_fingerprint": sorted(self.by_fingerprint),
             "first_utime": first_ut,
             "last_utime": last_ut,
-            "duration_s": round((last_ut - first_ut) / 1e6, 6) if decoded else 0.0,
+            "duration_s": round((last_ut - first_ut) / 1e6, 6) if decoded else 0.0,  # type: ignore[operator]  # set once a message is decoded
             "first_timestamp": first_ts,
             "last_timestamp": last_ts,
             "warnings": dict(sorted(self.warning_counts.items())),
@@ -371,7 +371,7 @@ class LogWriter:
         if self.path.exists() and not overwrite:
             raise LcmError(f"{self.path} exists (pass overwrite=True to replace it)")
         self.timestamp_offset = int(timestamp_offset)
-        self._fh = open(self.path, "wb")
+        self._fh: BinaryIO | None = open(self.path, "wb")
         self.events_written = 0
         self.last_timestamp = self.timestamp_offset
         self.counts: Counter = Counter()

@@ -29,7 +29,7 @@ import os
 import threading
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -97,7 +97,7 @@ class Camera:
         self.first_frame_timeout = float(first_frame_timeout)
         self.pace = (self.kind == "file") if pace is None else bool(pace)
         self._clock = clock
-        self._cap = None
+        self._cap: Any = None                   # the cv2.VideoCapture, while open
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._cond = threading.Condition()
@@ -171,7 +171,7 @@ class Camera:
         self._returned = 0    # the first frame is still news for the caller's first read()
         h, w = first.image.shape[:2]
         if self.size != (w, h):
-            log.warning("%s delivers %dx%d frames, though it reported %dx%d", self.name, w, h, *self.size)
+            log.warning("%s delivers %dx%d frames, though it reported %dx%d", self.name, w, h, *self.size)  # type: ignore[misc]  # set by connect()
             self.size = (w, h)
 
     def _configure(self, cap) -> None:
@@ -180,7 +180,7 @@ class Camera:
         width, height, fps = self.requested
         if self.kind != "file":
             if self.fourcc:
-                cap.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter_fourcc(*self.fourcc))
+                cap.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter_fourcc(*self.fourcc))  # type: ignore[attr-defined]  # in cv2, not in its stubs
             cap.set(cv2.CAP_PROP_FRAME_WIDTH, width)
             cap.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
             cap.set(cv2.CAP_PROP_FPS, fps)
@@ -225,7 +225,7 @@ class Camera:
             self._cond.wait_for(lambda: self._count > self._returned or self._ended, timeout)
             if self._count > self._returned:
                 self._returned = self._count
-                return self._latest
+                return self._latest  # type: ignore[return-value]  # a frame came (the count grew)
             if self._failure:
                 raise CameraError(f"{self.name}: {self._failure}")
             if self._ended and self.kind == "file" and self._cap is not None:

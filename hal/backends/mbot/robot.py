@@ -113,7 +113,7 @@ class MbotRobot(Robot):
     def _open_pico(self) -> None:
         choice = choose_pico_port(self.options.port)
         self.port, self.port_how = choice.path, choice.how
-        self._link.attach(open_pico_port(self.port, self.options.baudrate), self.port)
+        self._link.attach(open_pico_port(self.port, self.options.baudrate), self.port)  # type: ignore[arg-type]  # choose_pico_port raises when it finds none
         self._wire_log.open()
         self._link.start()
 
@@ -132,11 +132,11 @@ class MbotRobot(Robot):
                 return
         from ...mbot.rplidar import Rplidar, RplidarError
         self.lidar_port, self.lidar_how = choice.path, choice.how
-        if not os.path.exists(self.lidar_port):
+        if not os.path.exists(self.lidar_port):  # type: ignore[arg-type]  # a path here (none returned above)
             raise HalError(f"the lidar port {self.lidar_port} does not exist: is the RPLidar plugged in?")
         options = {"clock": self.utime_now, **self.options.lidar_options}
         try:
-            lidar = Rplidar(self.lidar_port, **options)
+            lidar = Rplidar(self.lidar_port, **options)  # type: ignore[arg-type]  # a path here (none returned above)
         except TypeError as e:
             raise HalError(f"mbot option lidar_options: {e}") from None
         self._lidar = lidar
@@ -235,7 +235,7 @@ class MbotRobot(Robot):
             extras["forklift"] = dataclasses.asdict(o.forklift_config)
         c = MBOT_CLASSIC
         return RobotInfo(backend="mbot", period=o.period, realtime=True, wheel_radius=c.wheel_radius,
-                         base_radius=c.base_radius, body_radius=c.body_radius, clearance_margin=c.clearance_margin,
+                         base_radius=c.base_radius, body_radius=c.body_radius, clearance_margin=c.clearance_margin,  # type: ignore[arg-type]  # the MBot Classic's are set
                          ticks_per_rev=c.ticks_per_rev, wheel_limits=o.wheel_limits,
                          response_lag=o.response_lag, extras=extras)
 
@@ -424,7 +424,7 @@ class MbotRobot(Robot):
             "forklift": self._fork_loop is not None,
             "telemetry_hz": None if rate is None else round(rate, 3),
             **counters,
-            "battery_v": None if self.battery_volts() is None else round(self.battery_volts(), 3),
+            "battery_v": None if self.battery_volts() is None else round(self.battery_volts(), 3),  # type: ignore[arg-type]  # checked just before
             "ticks": self._ticks, "late_ticks": self._late_ticks,
             "failure": self.failure,
             "failed_at_s": None if self.failed_at is None else round(self.failed_at, 4),
