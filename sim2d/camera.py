@@ -255,7 +255,7 @@ class _TagTextures:
             side = TAG_BLACK_MODULES * _MIP_MAX
             marker = cv2.aruco.generateImageMarker(self._dictionary, key[0], side, borderBits=1)
             marker = np.ascontiguousarray(np.rot90(marker, opencv_rotation()))
-            grey = np.where(marker > 127, TAG_WHITE, TAG_BLACK).astype(np.uint8)
+            grey: np.ndarray = np.where(marker > 127, TAG_WHITE, TAG_BLACK).astype(np.uint8)
             pad = border * _MIP_MAX
             grey = cv2.copyMakeBorder(grey, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=TAG_WHITE)
             levels = {}
@@ -423,10 +423,10 @@ class CameraRenderer:
                     self._draw_crate(img, crate_list[obj - n_walls], centre, rot)
 
         if self._noise_pos is not None:
-            dy, dx = (int(v) for v in self._rng.integers(0, _NOISE_PAD + 1, size=2))
+            dy, dx = (int(v) for v in self._rng.integers(0, _NOISE_PAD + 1, size=2))  # type: ignore[union-attr]  # set with _noise_pos
             win = (slice(dy, dy + m.height), slice(dx, dx + m.width))
             cv2.add(img, self._noise_pos[win], dst=img)
-            cv2.subtract(img, self._noise_neg[win], dst=img)
+            cv2.subtract(img, self._noise_neg[win], dst=img)  # type: ignore[index]  # set with _noise_pos
         return img
 
     def _visible_walls(self, centre, theta: float) -> np.ndarray:
@@ -594,7 +594,7 @@ class CameraRenderer:
             # by orientation (opposite faces alike): adjacent walls differ, so corners show
             ang = math.atan2(normal_xy[1], normal_xy[0])
             f = 0.88 + 0.12 * math.cos(2.0 * (ang - _SHADE_PHASE))
-        return tuple(int(min(255, round(ch * f))) for ch in color)
+        return tuple(int(min(255, round(ch * f))) for ch in color)  # type: ignore[return-value]  # three channels
 
     def _draw_wall(self, img, i, wall_cam) -> None:
         x1, y1, x2, y2 = self._edges[i]

@@ -154,9 +154,9 @@ class SimRobot(Robot):
             raise HalError("\n".join(e.problems)) from None
         except sim2d.Sim2dError as e:
             raise HalError(f"sim: {e}") from None
-        self._scan = None
+        self._scan: LidarScan | None = None
         self._new_scans: list[LidarScan] = []
-        self._frame = None
+        self._frame: CameraFrame | None = None
         self._next_frame = 0.0
         self._wall_start = time.monotonic()
         self._pace_start = self._wall_start       # realtime pacing: sim time t is due at _pace_start + t
@@ -185,7 +185,7 @@ class SimRobot(Robot):
         the options as `__init__` does, so a mission's unknown option is found at validate."""
         _check_options(options)
         body = _override(MBotParams, MBotParams(), options.get("robot"), "robot").body_radius
-        return Footprint(body, MBOT_CLASSIC.clearance_margin, "mbot_classic in sim")
+        return Footprint(body, MBOT_CLASSIC.clearance_margin, "mbot_classic in sim")  # type: ignore[arg-type]  # the MBot Classic's is set
 
     def _wheel_limits(self) -> WheelLimits:
         """What the simulated motors can give through the calibration the simulated firmware
@@ -200,7 +200,7 @@ class SimRobot(Robot):
         p = self.config.robot
         return RobotInfo(backend="sim", period=self.config.dt, realtime=self.realtime,
                          wheel_radius=p.wheel_radius, base_radius=p.base_radius,
-                         body_radius=p.body_radius, clearance_margin=MBOT_CLASSIC.clearance_margin,
+                         body_radius=p.body_radius, clearance_margin=MBOT_CLASSIC.clearance_margin,  # type: ignore[arg-type]  # the MBot Classic's is set
                          ticks_per_rev=p.ticks_per_rev, wheel_limits=self._wheel_limits(),
                          lidar_offset=(self.config.lidar.mount_x, self.config.lidar.mount_y),
                          # a command acts from the next physics step, through the motors' lag
@@ -425,7 +425,7 @@ class SimRobot(Robot):
     def start_video(self, path: str | Path, fps: float = 10.0):
         """Start a top-down video of the run (one frame per 1/fps s of sim time)."""
         from botlab.sim2d.render import RunVideo
-        self._video = RunVideo(self._sim().world, path, fps=fps)
+        self._video: RunVideo | None = RunVideo(self._sim().world, path, fps=fps)
         self._video_period = 1.0 / fps
         self._video_next = self._sim().time
         return self._video

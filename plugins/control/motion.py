@@ -316,7 +316,7 @@ class GoToPoseController:
         if goal is not None:
             self.goal = Waypoint.of(goal)
         elif not hasattr(self, "goal"):
-            self.goal = None
+            self.goal = None  # type: ignore[assignment]  # no goal: DONE, and goal is read only while driving
         self.state = "DONE" if self.goal is None else "DRIVE"
         self._limiter.reset()
         self._last = (0.0, 0.0)
@@ -398,7 +398,7 @@ class GoToPoseSequence:
     def status(self) -> str:
         if self.index >= len(self.waypoints):
             return f"DONE ({len(self.reached)} waypoints)"
-        return f"{self._ctrl.status} (waypoint {self.index + 1}/{len(self.waypoints)})"
+        return f"{self._ctrl.status} (waypoint {self.index + 1}/{len(self.waypoints)})"  # type: ignore[union-attr]  # a waypoint is left
 
     @property
     def last_command(self) -> tuple[float, float]:
@@ -414,7 +414,7 @@ class GoToPoseSequence:
             limiter.reset(*self._last)
             self._last = limiter(0.0, 0.0, dt)
             return self._last
-        ctrl = self._ctrl
+        ctrl: GoToPoseController = self._ctrl  # type: ignore[assignment]  # a waypoint is left
         out = ctrl.command((x, y, th), dt)
         if ctrl.state == "DONE":
             w = ctrl.goal

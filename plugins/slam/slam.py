@@ -151,7 +151,7 @@ class Slam:
         self.filter = None
         if mode != "mapping":
             action = ActionModel() if k1 is None and k2 is None else ActionModel(
-                **{k: v for k, v in (("k1", k1), ("k2", k2)) if v is not None})
+                **{k: v for k, v in (("k1", k1), ("k2", k2)) if v is not None})  # type: ignore[arg-type]  # k1 and k2 only
             sensor = SensorModel(beam_stride=beam_stride, sigma_hit=sigma_hit, refresh_versions=refresh_versions,
                                  min_range=min_range)
             # On a map still being built, beams ending in unexplored space look like a poor fit:
@@ -216,8 +216,8 @@ class Slam:
             end = (given_pose.x, given_pose.y, given_pose.theta)
         else:
             if self.mode == "full":
-                self.filter.set_map(self.grid.cells, self.grid.origin, self.grid.resolution, self.grid.version)
-            p = self.filter.update(odom_end, scan)
+                self.filter.set_map(self.grid.cells, self.grid.origin, self.grid.resolution, self.grid.version)  # type: ignore[union-attr]  # made in every mode but mapping
+            p = self.filter.update(odom_end, scan)  # type: ignore[union-attr]  # made in every mode but mapping
             end = (p.x, p.y, p.theta)
         pose = Pose2D(scan.utime, *end)
         if self.mapper is not None:
@@ -238,7 +238,7 @@ class Slam:
         def at(utime: int) -> Pose2D:
             if utime == pose.utime:
                 return pose
-            moved = compose(pose, relative(odom_end, self.history.at(utime)))
+            moved = compose(pose, relative(odom_end, self.history.at(utime)))  # type: ignore[arg-type]  # the scan's times are in the history
             return Pose2D(utime, *moved)
 
         first, last = int(np.min(times)), int(np.max(times))
@@ -249,7 +249,7 @@ class Slam:
         """The map-frame pose now: the last posterior moved by the odometry since."""
         if self._pose is None:
             return odometry_now
-        x, y, t = compose(self._pose, relative(self._odom_at_pose, odometry_now))
+        x, y, t = compose(self._pose, relative(self._odom_at_pose, odometry_now))  # type: ignore[arg-type]  # set with _pose
         return Pose2D(odometry_now.utime, x, y, t)
 
     @property
