@@ -129,8 +129,8 @@ class TickLines:
 
     def line(self, tick: int, t: float) -> dict:
         paths, behaviours, last = self.paths, self.behaviours, self.last_statuses
-        statuses = [STATUS_LETTER[b.status] for b in behaviours]
-        line = {"tick": tick, "t": round(t, 4)}
+        statuses: list[str | None] = [STATUS_LETTER[b.status] for b in behaviours]
+        line: dict = {"tick": tick, "t": round(t, 4)}
         if tick % FULL_SNAPSHOT_EVERY == 1:
             line["status"] = dict(zip(paths, statuses))
             line["full"] = True

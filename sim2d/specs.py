@@ -67,10 +67,10 @@ def parse_spec(text: str, name: str, defaults: dict, int_keys, example: str) -> 
         try:
             if ".." in value and key != "seed":
                 lo, hi = (v.strip() for v in value.split("..", 1))
-                lo, hi = (int(lo), int(hi)) if key in int_keys else (float(lo), float(hi))
+                lo, hi = (int(lo), int(hi)) if key in int_keys else (float(lo), float(hi))  # type: ignore[assignment]  # the numbers of the two strings
                 if not lo <= hi:
                     raise WorldError(f"{text}: {key}={value}: a range lo..hi needs lo <= hi")
-                params[key] = SpecRange(lo, hi)
+                params[key] = SpecRange(lo, hi)  # type: ignore[arg-type]  # the numbers of the two strings
             else:
                 params[key] = int(value) if key in int_keys else float(value)
         except ValueError:

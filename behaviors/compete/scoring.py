@@ -132,7 +132,7 @@ def _speed_run(event: Event, summary: RunSummary, places: dict, checkpoints: int
     else:
         mapping = _pick_lap(nodes, mapping_rule, None)
     end = float(summary.sim_time_s or 0.0)
-    out = {"laps": len(nodes), "mapping_lap_s": None, "timed_lap_s": None, "checkpoints_total": None,
+    out: dict = {"laps": len(nodes), "mapping_lap_s": None, "timed_lap_s": None, "checkpoints_total": None,
            "checkpoints_reached": 0, "checkpoints_missed": None, "checkpoint_errors_m": [],
            "checkpoint_error_max_m": None, "checkpoint_error_mean_m": None, "estimate_error_max_m": None}
 

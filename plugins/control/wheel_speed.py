@@ -113,14 +113,14 @@ class WheelSpeedController:
         for f in self._filters:
             f.reset()
         self._integral = [0.0, 0.0]     # integral of the error [rad]
-        self._prev = [None, None]       # last filtered measurement [rad/s]
+        self._prev: list[float | None] = [None, None]       # last filtered measurement [rad/s]
         self.last = {"filtered": (0.0, 0.0), "feedforward": (0.0, 0.0), "feedback": (0.0, 0.0),
                      "duty": (0.0, 0.0)}
 
     @property
     def filtered(self) -> tuple[float, float]:
         """The low-passed measured wheel speeds [rad/s] (0 before the first command)."""
-        return tuple(0.0 if f.value is None else f.value for f in self._filters)
+        return tuple(0.0 if f.value is None else f.value for f in self._filters)  # type: ignore[return-value]  # two wheels
 
     def _wheel(self, i: int, target: float, measured: float, dt: float) -> tuple[float, float, float, float]:
         y = self._filters[i](measured, dt)
@@ -131,7 +131,7 @@ class WheelSpeedController:
             return y, 0.0, 0.0, 0.0
         ff = self.calibration.duty_for(i, target)
         err = target - y
-        deriv = 0.0 if self._prev[i] is None else -(y - self._prev[i]) / dt
+        deriv = 0.0 if self._prev[i] is None else -(y - self._prev[i]) / dt  # type: ignore[operator]  # checked for None just before
         self._prev[i] = y
         # Conditional integration: try the new integral, keep it unless it deepens saturation.
         trial = self._integral[i] + err * dt
