@@ -65,7 +65,7 @@ def replay(log: str | Path, out: str | Path, slam: str = "full", map_path: str |
         raise ReplayError("--slam localization needs the map to localize in: --map FILE.map")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    options = {"log": str(log)}
+    options: dict = {"log": str(log)}
     for key, value in (("robot", robot), ("truth_channel", truth_channel), ("channels", channels),
                        ("ignore", ignore)):
         if value:
@@ -74,7 +74,7 @@ def replay(log: str | Path, out: str | Path, slam: str = "full", map_path: str |
     wall0 = time.monotonic()
     cpu0 = time.process_time()
     with hal.connect("replay", **options) as bot:
-        replay = bot.inner                   # the replay backend's own: summary, duration, finished, channels
+        replay = bot.inner                   # the replay backend's own: summary, duration, finished, channels  # type: ignore[attr-defined]  # the replay backend's ReplayRobot
         log_summary = replay.summary()
         roles = log_summary["roles"]
         problems = _problems(slam, roles, replay)

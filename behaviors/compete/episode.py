@@ -136,7 +136,7 @@ def init_worker() -> None:
 def run_episode(ep: Episode) -> dict:
     """Run one episode; return its result (see the module docstring). Never raises."""
     wall0, cpu0 = time.monotonic(), time.process_time()
-    result = {"id": ep.id, "event": None, "world": ep.world, "world_name": None, "seed": ep.seed,
+    result: dict = {"id": ep.id, "event": None, "world": ep.world, "world_name": None, "seed": ep.seed,
               "point": dict(ep.point), "point_label": ep.point_label, "overrides": dict(ep.overrides),
               "status": "ERROR", "reason": "", "success": False, "score": None, "metrics": {}, "failures": [],
               "failure": None, "sim_time_s": None, "ticks": None, "start_pose": None,

@@ -49,7 +49,7 @@ KINDS = {
     "maze": ("coverage", "uncovered", "home_error_m", "ate_rms_m", "map_precision"),
 }
 #: Rules each kind understands, with their defaults.
-KIND_RULES = {
+KIND_RULES: dict[str, dict] = {
     "speed_run": {"timed_lap": "last", "mapping_lap": "previous"},
     "stack": {"target": "stack", "tolerance_m": 0.10},
     "maze": {},
@@ -115,7 +115,7 @@ class Randomize(sim_backend.Randomize):
                 problems.append(f"randomize.{key}: must be a number >= 0, got {value!r}")
         if problems:
             raise EventError(problems[0], problems)
-        return dataclasses.replace(self, **{k: (v if k == "maze_start" else float(v)) for k, v in changes.items()})
+        return dataclasses.replace(self, **{k: (v if k == "maze_start" else float(v)) for k, v in changes.items()})  # type: ignore[arg-type]  # field names and numbers, checked by the caller
 
 @dataclass(frozen=True)
 class Event:
@@ -196,7 +196,7 @@ def _parse(doc, path: Path) -> Event:
             return False
         return True
 
-    rules = dict(KIND_RULES.get(kind, {}))
+    rules = dict(KIND_RULES.get(kind, {}))  # type: ignore[arg-type]  # None gives no rules
     given = doc.get("rules") or {}
     if not isinstance(given, dict):
         bad("rules", "expected a mapping")
@@ -279,7 +279,7 @@ def _parse(doc, path: Path) -> Event:
         limit = 600.0
     if problems:
         raise EventError(problems[0], problems)
-    return Event(name=str(doc["event"]), kind=kind, title=str(doc.get("title", doc["event"])),
+    return Event(name=str(doc["event"]), kind=kind, title=str(doc.get("title", doc["event"])),  # type: ignore[arg-type]  # no problems: a kind of KINDS
                  description=str(doc.get("description", "")).strip(), mission=doc.get("mission"),
                  arenas=arenas, time_limit_s=float(limit), randomize=randomize, rules=rules,
                  success=tuple(success), better=better, terms=terms, unit=unit, report=report, path=path)

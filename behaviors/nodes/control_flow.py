@@ -36,7 +36,7 @@ def parallel(b: NodeBuild):
     policy = b.params["policy"]
     synchronise = b.params["synchronise"]
     if policy == "success_on_all":
-        p = ParallelPolicy.SuccessOnAll(synchronise=synchronise)
+        p: ParallelPolicy.Base = ParallelPolicy.SuccessOnAll(synchronise=synchronise)
     elif policy == "success_on_one":
         p = ParallelPolicy.SuccessOnOne()
     else:
@@ -178,7 +178,7 @@ class ClockTimeout(_ClockDecorator):
     def __init__(self, name, child, duration: float):
         super().__init__(name, child)
         self.duration = duration
-        self._start = None
+        self._start: float = None  # type: ignore[assignment]  # set in initialise(), before any update()
 
     def initialise(self) -> None:
         self._start = self.now()

@@ -26,7 +26,7 @@ from __future__ import annotations
 import threading
 import time
 
-from ..observers import RunObserver
+from ..observers import RunObserver, RunState
 from . import snapshot
 from .server import ViewerServer
 
@@ -121,7 +121,7 @@ class LiveViewer(RunObserver):
         self.server = ViewerServer(host, port)
         self.server.start(LiveSource({"mode": "live", "mission": None, "tree": [], "world": {}}, self.control))
         self.period, self.map_period, self.camera_period = 1.0 / rate_hz, 1.0 / map_hz, 1.0 / camera_hz
-        self.run = None
+        self.run: RunState = None  # type: ignore[assignment]  # set in start(), before the other hooks
         self.summary = None
 
     @property
@@ -145,7 +145,8 @@ class LiveViewer(RunObserver):
         self.behaviours = list(run.by_path.values())
         self.tick, self.t = 0, 0.0
         self._next = self._next_map = self._next_camera = 0.0
-        self._map_version = self._camera_frame = None
+        self._map_version: int | None = None
+        self._camera_frame = None
         self._realtime = bool(getattr(run.robot.info, "realtime", False))
         info = {"mode": "live", "mission": run.mission.name, "pose_key": run.pose_key, "has_truth": run.has_truth,
                 "world": snapshot.world_info(run.robot, run.context.places), "tree": snapshot.tree_structure(run.root)}

@@ -43,8 +43,8 @@ _TO_HAL = {
                                                          float(v["angular_v"])),
     "mbot_lcm_msgs.lidar_t": lambda v: LidarScan(int(v["utime"]), v["ranges"], v["thetas"], v["times"],
                                                  v["intensities"]),
-    "mbot_lcm_msgs.mbot_encoders_t": lambda v: Encoders(int(v["utime"]), tuple(int(x) for x in v["ticks"]),
-                                                        tuple(int(x) for x in v["delta_ticks"]),
+    "mbot_lcm_msgs.mbot_encoders_t": lambda v: Encoders(int(v["utime"]), tuple(int(x) for x in v["ticks"]),  # type: ignore[arg-type]  # the type's fixed-length arrays
+                                                        tuple(int(x) for x in v["delta_ticks"]),  # type: ignore[arg-type]  # the type's fixed-length arrays
                                                         int(v["delta_time"])),
     # 2019 encoders carry no delta_time (0 here); the Maebot's carry totals only (deltas 0 here,
     # the replay backend fills them in from consecutive messages).
@@ -57,7 +57,7 @@ _TO_HAL = {
     # The 2017-2021 MBot (BeagleBone Blue) logs its gyro in degrees/s (its mbot_state_t says so;
     # in the 2017 logs the z rate integrates to TRUE_POSE's turns in degrees: 108 vs 117, 267
     # vs 261): converted to rad/s. tb_angles are radians.
-    "botlab2019.mbot_imu_t": lambda v: Imu(int(v["utime"]), tuple(math.radians(float(g)) for g in v["gyro"]),
+    "botlab2019.mbot_imu_t": lambda v: Imu(int(v["utime"]), tuple(math.radians(float(g)) for g in v["gyro"]),  # type: ignore[arg-type]  # the type's fixed-length arrays
                                            _t(v["accel"]), _t(v["mag"]), _t(v["tb_angles"]), temp=float(v["temp"])),
     # raw sensor units as logged
     "maebot2018.maebot_imu_t": lambda v: Imu(int(v["utime"]), _t(v["raw_angular_velocity"]),
@@ -145,7 +145,7 @@ def from_hal(message, type: "str | StructType | None" = None) -> tuple[StructTyp
             cls, type_ = klass, default
     if cls is None:
         raise EncodeError(f"no LCM type for {message.__class__.__name__}")
-    t = get_type(type or type_)
+    t = get_type(type or type_)  # type: ignore[arg-type]  # set when cls is (raised otherwise)
     if isinstance(message, LidarScan):
         v = {"utime": int(message.utime), "num_ranges": message.num_ranges,
              "ranges": np.asarray(message.ranges), "thetas": np.asarray(message.thetas),

@@ -622,7 +622,7 @@ class Rplidar:
         self._require_port()
         if self.motor_control:
             try:
-                self._serial.dtr = not on
+                self._serial.dtr = not on  # type: ignore[union-attr]  # _require_port() above
             except (OSError, serial.SerialException) as e:
                 if getattr(e, "errno", None) not in (errno.ENOTTY, errno.EINVAL):
                     raise RplidarError(f"cannot set DTR on {self.port!r}: {e}") from e
@@ -741,7 +741,7 @@ class Rplidar:
         port.reset_input_buffer()
 
     def _read_loop(self) -> None:
-        port = self._serial
+        port: serial.Serial = self._serial      # open: the reader starts after it
         try:
             while not self._stop.is_set():
                 data = port.read(1)
