@@ -114,14 +114,14 @@ def _check_size(tree: ast.AST) -> None:
 def _col(node) -> int:
     """Where `node` starts in the check (0-based); for `a.b`, where `b` does."""
     if isinstance(node, ast.Attribute) and getattr(node, "end_col_offset", None) is not None:
-        return node.end_col_offset - len(node.attr)
+        return node.end_col_offset - len(node.attr)  # type: ignore[operator]  # checked not None just before
     return getattr(node, "col_offset", 0)
 
 
 def _refuse_private_names(tree: ast.AST) -> None:
     """Refuse the first attribute or quoted key that starts with `_` (the way out of any
     sandbox: `__self__`, `__globals__`), before anything else is looked at."""
-    found = [(n.lineno, _col(n), n.attr, n) for n in ast.walk(tree)
+    found: list = [(n.lineno, _col(n), n.attr, n) for n in ast.walk(tree)
              if isinstance(n, ast.Attribute) and n.attr.startswith("_")]
     found += [(n.slice.lineno, _col(n.slice), n.slice.value, n.slice) for n in ast.walk(tree)
               if isinstance(n, ast.Subscript) and isinstance(n.slice, ast.Constant)
@@ -384,7 +384,8 @@ class _Evaluator:
     """The value of each part of a check on plain JSON data (dicts, lists, text, numbers)."""
 
     def __init__(self, summary: dict):
-        self.summary, self.operands = summary, []
+        self.summary = summary
+        self.operands: list = []
 
     def value(self, node):
         return getattr(self, "_" + type(node).__name__)(node)

@@ -53,19 +53,19 @@ class MissionItem(pytest.Item):
             mission = load_mission(self.path)
         except MissionError as e:
             raise MissionFailed(["the mission does not validate:"] + e.problems) from None
-        out = self.config._tmp_path_factory.mktemp(f"mission-{mission.name}")
+        out = self.config._tmp_path_factory.mktemp(f"mission-{mission.name}")  # type: ignore[attr-defined]  # pytest's tmp_path factory, which has no public accessor here
         try:
             summary = run_mission(mission, out, view=False)
         except RunError as e:
             raise MissionFailed([f"the mission could not start: {e}"]) from None
-        failures = summary.expectations["failures"]
+        failures = summary.expectations["failures"]  # type: ignore[index]  # judged: the mission has an expect: block
         if failures:
             lines = [f"mission {mission.name} ({self.path}): {len(failures)} expectation(s) broken:"]
             lines += [f"  - {f}" for f in failures]
             lines.append(f"status {summary.status}" + (f" ({summary.reason})" if summary.reason else "")
                          + f" after {summary.sim_time_s:.2f} s sim, {summary.ticks} ticks")
             lines.append("last ticks of the trace:")
-            lines += ["  " + _tick_line(t) for t in _last_lines(Path(summary.trace), 3)]
+            lines += ["  " + _tick_line(t) for t in _last_lines(Path(summary.trace), 3)]  # type: ignore[arg-type]  # written by every run
             if summary.picture:
                 lines.append(f"picture: {summary.picture}")
             lines.append(f"summary: {out / 'summary.json'}")

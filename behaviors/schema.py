@@ -5,7 +5,7 @@ from __future__ import annotations
 from .mission import EXPECT_KEYS
 from .registry import REQUIRED, Registry, RobotDefault
 
-_TYPES = {
+_TYPES: dict[str, dict] = {
     "float": {"type": ["number", "string"]},
     "int": {"type": ["integer", "string"]},
     "bool": {"type": ["boolean", "string"]},
@@ -59,7 +59,7 @@ def mission_schema(registry: Registry | None = None) -> dict:
                      "properties": {"subtree": {"type": "object", "required": ["ref"],
                                                 "properties": {"ref": {"type": "string"}}}}})
     plugin_variants = []
-    for name, spec in sorted(registry.plugins.items()):
+    for name, spec in sorted(registry.plugins.items()):  # type: ignore[assignment]  # a PluginSpec here (the loop above had NodeSpecs)
         props = {"use": {"const": name}}
         for p in spec.params:
             props[p.name] = dict(_TYPES[p.type], description=(p.doc + (f" [{p.unit}]" if p.unit else "")).strip())

@@ -58,7 +58,7 @@ class RobotDefault:
 def _robot_clearance() -> RobotDefault:
     from botlab.hal.profiles import MBOT_CLASSIC
     fp = MBOT_CLASSIC.footprint
-    return RobotDefault("clearance", f"the robot's radius + its clearance margin ({fp.body_radius:g} + "
+    return RobotDefault("clearance", f"the robot's radius + its clearance margin ({fp.body_radius:g} + "  # type: ignore[union-attr]  # the MBot Classic's is set
                                      f"{fp.clearance_margin:g} = {fp.clearance:g} m on the MBot Classic)")
 
 

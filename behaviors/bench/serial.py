@@ -145,7 +145,7 @@ def measure_decoding(raw: bytes, target_bytes: int = 2_000_000) -> dict:
         return {}
     repeats = max(1, target_bytes // len(raw))
     stream = bytes(raw) * repeats
-    out = {"bytes": len(stream)}
+    out: dict = {"bytes": len(stream)}
     for label, chunk in (("usb_64B", 64), ("read_4KiB", 4096)):
         decoder = StreamDecoder()
         w0, c0 = time.perf_counter(), time.thread_time()

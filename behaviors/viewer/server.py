@@ -120,7 +120,7 @@ class ViewerServer:
         self._stopped: asyncio.Event | None = None
         self._clients: set = set()
         self._lock = threading.Lock()
-        self._pending = None                  # (frame dict, map crop, camera image) not yet taken
+        self._pending: tuple | None = None    # (frame dict, map crop, camera image) not yet taken
         self._scheduled = False
         self.latest: str | None = None       # the newest frame, JSON
         self.map_png: bytes | None = None
@@ -258,7 +258,7 @@ class ViewerServer:
         for c in list(self._clients):
             c.task.cancel()
             await c.ws.close()
-        self._stopped.set()
+        self._stopped.set()  # type: ignore[union-attr]  # made when the server started
 
     def _take(self) -> None:
         """Encode the pending frame and wake every page's sender."""
@@ -475,6 +475,6 @@ class _Client:
         self.window = window          # frames it may have unacknowledged (None: no acks)
         self.inflight = 0
         self.wake = asyncio.Event()
-        self.sent = None          # the frame (JSON) last sent
+        self.sent: str | None = None          # the frame (JSON) last sent
         self.notes: list[str] = []  # messages to send before the next frame (hello, ended)
         self.task = None

@@ -231,7 +231,7 @@ def frame(run, tick: int, t: float, behaviours: list, paths: list[str]) -> dict:
 def world_info(robot, places: dict) -> dict:
     """The world's walls, bounds and places (walls and bounds: sim only)."""
     extras = robot.sim_extras if robot is not None else None
-    info = {"name": None, "edges": [], "bounds": None,
+    info: dict = {"name": None, "edges": [], "bounds": None,
             "places": {k: [r3(v) for v in p[:3]] for k, p in (places or {}).items()}}
     if extras is not None:
         world = extras.world_geometry()
@@ -297,7 +297,7 @@ def raw_map_png(cells: np.ndarray) -> bytes:
 def read_raw_map_png(data: bytes) -> np.ndarray:
     import cv2
     img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
-    return (img.astype(np.int16) - 128).astype(np.int8)
+    return (img.astype(np.int16) - 128).astype(np.int8)  # type: ignore[union-attr]  # None for bytes that are no PNG: left as is
 
 
 # --- the camera ---------------------------------------------------------------------------------

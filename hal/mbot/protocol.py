@@ -107,10 +107,10 @@ def encode_for_pico(msg: Message) -> bytes:
         value = getattr(msg, name)
         if not all(math.isfinite(v) for v in (value if isinstance(value, tuple) else (value,))):
             raise ProtocolError(f"{type(msg).__name__}.{name} = {value}: must be finite")
-    if topic == TopicId.MBOT_MOTOR_PWM_CMD and any(abs(d) > 1.0 for d in msg.pwm):
-        raise ProtocolError(f"MotorPwmCommand.pwm = {msg.pwm}: duties must be in [-1, 1] (clamp before sending)")
-    if topic == TopicId.MBOT_ENCODERS_RESET and any(not -2**31 <= t < 2**31 for t in msg.ticks):
-        raise ProtocolError(f"EncodersReset.ticks = {msg.ticks}: the counters are int32")
+    if topic == TopicId.MBOT_MOTOR_PWM_CMD and any(abs(d) > 1.0 for d in msg.pwm):  # type: ignore[attr-defined]  # the topic's message class has it
+        raise ProtocolError(f"MotorPwmCommand.pwm = {msg.pwm}: duties must be in [-1, 1] (clamp before sending)")  # type: ignore[attr-defined]  # the topic's message class has it
+    if topic == TopicId.MBOT_ENCODERS_RESET and any(not -2**31 <= t < 2**31 for t in msg.ticks):  # type: ignore[attr-defined]  # the topic's message class has it
+        raise ProtocolError(f"EncodersReset.ticks = {msg.ticks}: the counters are int32")  # type: ignore[attr-defined]  # the topic's message class has it
     return encode(msg)
 
 

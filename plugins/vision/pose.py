@@ -159,8 +159,8 @@ class TagPose:
         """The same detection with the other IPPE solution chosen."""
         if self.alt_R is None:
             return self
-        robot = (None, None) if self.extrinsics is None else self.extrinsics.to_robot(self.alt_R, self.alt_t)
-        return replace(self, R=self.alt_R, t=self.alt_t, error=self.alt_error, alt_R=self.R, alt_t=self.t,
+        robot = (None, None) if self.extrinsics is None else self.extrinsics.to_robot(self.alt_R, self.alt_t)  # type: ignore[arg-type]  # set with alt_R
+        return replace(self, R=self.alt_R, t=self.alt_t, error=self.alt_error, alt_R=self.R, alt_t=self.t,  # type: ignore[arg-type]  # set with alt_R
                        alt_error=self.error, R_robot=robot[0], t_robot=robot[1])
 
     def choose_consistent(self, previous: "TagPose | None") -> "TagPose":
@@ -180,7 +180,7 @@ class TagPose:
              "ambiguous": bool(self.ambiguous)}
         if self.t_robot is not None:
             d["t_robot"] = np.round(self.t_robot, 5).tolist()
-            d["yaw_robot"] = round(float(self.yaw_robot), 5)
+            d["yaw_robot"] = round(float(self.yaw_robot), 5)  # type: ignore[arg-type]  # set with t_robot
         return d
 
 
