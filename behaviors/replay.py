@@ -74,7 +74,7 @@ def replay(log: str | Path, out: str | Path, slam: str = "full", map_path: str |
     wall0 = time.monotonic()
     cpu0 = time.process_time()
     with hal.connect("replay", **options) as bot:
-        replay = bot.inner                   # the replay backend's own: summary, duration, finished, channels  # type: ignore[attr-defined]  # the replay backend's ReplayRobot
+        replay = bot.inner  # type: ignore[attr-defined]  # the replay backend's own: summary, duration, finished, channels
         log_summary = replay.summary()
         roles = log_summary["roles"]
         problems = _problems(slam, roles, replay)

@@ -237,7 +237,7 @@ def _reference_offset(clocked: dict[str, dict], same_clock_us: int) -> int:
         key = (len(members), sum(m["n"] for m in members))
         if best is None or key > best[0]:
             best = (key, members)
-    members = best[1]
+    members = best[1]  # type: ignore[index]  # at least one clocked channel
     # The channel with the most messages in the group speaks for it.
     return max(members, key=lambda m: m["n"])["offset"]
 

@@ -121,7 +121,7 @@ class Robot(abc.ABC):
         with `info.footprint` once connected. Default: the MBot Classic's
         (`hal.profiles.MBOT_CLASSIC`); a backend that drives another robot overrides it."""
         from .profiles import MBOT_CLASSIC
-        return MBOT_CLASSIC.footprint
+        return MBOT_CLASSIC.footprint  # type: ignore[return-value]  # the MBot Classic's is set
 
     # --- commands -------------------------------------------------------------------------
     @abc.abstractmethod

@@ -48,7 +48,7 @@ class SafetyWrapper(Robot):
         self.clamped = 0           # commands that were clamped to the limits
         self.saturated = 0         # commands scaled into the wheel limits
         self.last_command = (0.0, 0.0)   # the last body command sent (vx [m/s], wz [rad/s])
-        self._wheels = None        # (WheelLimits, base_radius [m], wheel_radius [m]) once connected
+        self._wheels: tuple | None = None        # (WheelLimits, base_radius [m], wheel_radius [m]) once connected
 
     # --- lifecycle ------------------------------------------------------------------------
     def connect(self) -> None:

@@ -92,7 +92,7 @@ class MazeLayout:
         path = [tuple(goal)]
         while parent[path[-1]] is not None:
             path.append(parent[path[-1]])
-        return path[::-1]
+        return path[::-1]  # type: ignore[return-value]  # cells are (row, col)
 
     def _bfs(self, origin):
         dist = np.full((self.rows, self.cols), -1, dtype=np.int64)
@@ -183,7 +183,7 @@ def generate_maze(seed: int = 0, rows: int = 4, cols: int = 4, cell: float = 0.6
     dist = layout.distances()
     far_cell = tuple(int(v) for v in np.unravel_index(int(np.argmax(dist)), dist.shape))
     far = Pose(*centre(far_cell), 0.0)
-    route = layout.route(far_cell)
+    route = layout.route(far_cell)  # type: ignore[arg-type]  # cells are (row, col)
     turns = [route[k] for k in range(1, len(route) - 1)
              if (route[k][0] - route[k - 1][0], route[k][1] - route[k - 1][1])
              != (route[k + 1][0] - route[k][0], route[k + 1][1] - route[k][1])]

@@ -110,7 +110,7 @@ class MBotParams:
     def stored_calibration(self) -> tuple[MotorCalibration, MotorCalibration]:
         """The calibration the firmware believes in (true lines scaled by `calibration_error`)."""
         k = 1.0 + self.calibration_error
-        return tuple(replace(c, slope_pos=c.slope_pos * k, slope_neg=c.slope_neg * k) for c in self.calibration)
+        return tuple(replace(c, slope_pos=c.slope_pos * k, slope_neg=c.slope_neg * k) for c in self.calibration)  # type: ignore[return-value]  # two motors
 
     def wheel_speeds(self, vx: float, wz: float) -> tuple[float, float]:
         """Inverse kinematics: wheel rates [rad/s] in each wheel's outward-axis frame."""

@@ -279,7 +279,7 @@ class Simulator:
         body = next((sh.body for sh in arbiter.shapes if sh.collision_type == CRATE), None)
         tag = next((t for t, b in self._crate_bodies.items() if b is body), None)
         pose = (self.body.position.x, self.body.position.y, self.body.angle)
-        crate = self.forklift.crates.get(tag)
+        crate = self.forklift.crates.get(tag)  # type: ignore[arg-type]  # None finds no crate
         if crate is not None and self.forklift.docked_with(crate, pose):
             self.dockings += 1
         else:

@@ -53,7 +53,7 @@ def run_emulated(folder: Path, seed: int = 1, timeout_s: float = 90.0) -> tuple[
         ready, _, _ = select.select([emu.stdout], [], [], 30.0)
         if not ready:
             raise RuntimeError("botlab emulate printed no ports within 30 s")
-        ports = dict(item.split("=", 1) for item in emu.stdout.readline().split())
+        ports = dict(item.split("=", 1) for item in emu.stdout.readline().split())  # type: ignore[misc, union-attr]  # stdout=PIPE; key=value words
         places = [a for name, xy in CHECKPOINTS.items() for a in ("--set", f"robot.places.{name}={xy}")]
         run = subprocess.run([*_botlab(), "run", str(SPEED_RUN), "--backend", "mbot", "--port", ports["pico"],
                               "--lidar-port", ports["lidar"], *places, "--timeout", str(timeout_s),

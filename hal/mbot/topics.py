@@ -308,7 +308,7 @@ def _check_layouts() -> None:
     sizes = {201: 8, 210: 20, 211: 20, 214: 20, 220: 76, 221: 48, 222: 48, 223: 32, 230: 20, 231: 20,
              232: 20, 233: 20, 234: 20, 236: 64}
     for topic_id, cls in TOPICS.items():
-        names = [f.name for f in fields(cls)]
+        names = [f.name for f in fields(cls)]  # type: ignore[arg-type]  # every topic class is a dataclass
         if names != [name for name, _, _ in cls.LAYOUT]:
             raise TypeError(f"{cls.__name__}: fields {names} do not follow its layout")
         if cls.STRUCT.size != sizes[topic_id]:

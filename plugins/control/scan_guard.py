@@ -151,7 +151,7 @@ class ScanGuard:
         room = room_ahead(self._points, self.params.body_radius, 1.0 if vx >= 0.0 else -1.0)
         return room - self.params.margin
 
-    def limit(self, vx: float, wz: float, period: float, moving=None) -> tuple[float, float]:
+    def limit(self, vx: float, wz: float, period: float, moving: tuple[float, float] | None = None) -> tuple[float, float]:
         """(vx, wz) with vx cut to what the room in its direction allows; wz unchanged. The
         points move by `moving` (vx, wz), the robot's measured motion (odometry), over `period`
         (default: by the command let through)."""

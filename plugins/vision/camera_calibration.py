@@ -84,9 +84,9 @@ def calibrate_camera(images: Sequence[np.ndarray], board: tuple[int, int], squar
     if len(used) < min_images:
         raise ValueError(f"found the {board[0]}x{board[1]} checkerboard in {len(used)} of {len(images)} "
                          f"images; need at least {min_images}")
-    rms, K, dist, _r, _t = cv2.calibrateCamera(obj_pts, img_pts, size, None, None, flags=flags)
+    rms, K, dist, _r, _t = cv2.calibrateCamera(obj_pts, img_pts, size, None, None, flags=flags)  # type: ignore[arg-type]  # set by the first image used
     return CameraCalibration(np.asarray(K, dtype=np.float64), np.asarray(dist, dtype=np.float64).reshape(-1)[:5],
-                             float(rms), size, tuple(used))
+                             float(rms), size, tuple(used))  # type: ignore[arg-type]  # set by the first image used
 
 
 def save_intrinsics(path, calibration) -> Path:

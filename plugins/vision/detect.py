@@ -142,7 +142,7 @@ def _drop_duplicates(dets: list[TagDetection]) -> list[TagDetection]:
     if len(dets) < 2:
         return dets
     areas = [abs(cv2.contourArea(d.corners.astype(np.float32))) for d in dets]
-    keep = []
+    keep: list = []
     for i in sorted(range(len(dets)), key=lambda k: -areas[k]):
         d = dets[i]
         if any(k.tag_id == d.tag_id and cv2.pointPolygonTest(k.corners.astype(np.float32).reshape(-1, 1, 2),
@@ -266,7 +266,7 @@ class TagDetector:
         if better is None:
             return det
         better = _order_ccw(better)
-        turns = min(range(4), key=lambda r: float(np.abs(np.roll(better, -r, axis=0) - det.corners).sum()))
+        turns = min(range(4), key=lambda r: float(np.abs(np.roll(better, -r, axis=0) - det.corners).sum()))  # type: ignore[type-var]  # not None (returned above)
         better = np.roll(better, -turns, axis=0)
         module = float(np.mean(np.linalg.norm(det.corners - np.roll(det.corners, 1, axis=0), axis=1))) / n
         if np.max(np.linalg.norm(better - det.corners, axis=1)) > max(1.0, module / 3):
