@@ -171,7 +171,7 @@ def judge(expect: dict | None, summary: RunSummary | dict, has_truth: bool) -> d
     kept["checks"] = [c for c in expect.get("checks") or () if not check_truth_figures(c)]
     failures += evaluate(kept, summary)
     not_judged = [k for k in scoped if k != "checks"] + list(scoped.get("checks") or ())
-    out = {"failures": failures}
+    out: dict = {"failures": failures}
     if not_judged:
         out["not_judged"] = not_judged
         out["not_judged_why"] = f"expect.ground_truth: no ground truth on the {backend} backend"

@@ -306,7 +306,7 @@ class Loader:
         if not isinstance(name, str):
             raise MissionError([f"{doc.where_value('mission')}: mission: expected a name (text)"], self._warnings.items)
         return Mission(name=name, path=path, description=str(doc.get("description", "")), robot=robot,
-                       parameters=parameters, parameter_units=units, plugins=plugins, tree=tree,
+                       parameters=parameters, parameter_units=units, plugins=plugins, tree=tree,  # type: ignore[arg-type]  # None only with a problem recorded (a missing tree), which raised above
                        expect=expect, record=record, overrides=dict(self._applied), footprint=self._footprint,
                        warnings=list(self._warnings.items))
 

@@ -103,7 +103,7 @@ class TraceFile(RunObserver):
         self.close()
 
     def after_tick(self, line: dict) -> None:
-        self.file.write(json.dumps(line, separators=(",", ":")) + "\n")
+        self.file.write(json.dumps(line, separators=(",", ":")) + "\n")  # type: ignore[union-attr]  # open from start() to finish()
 
     def close(self) -> None:
         """Close the file (twice is harmless)."""

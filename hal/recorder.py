@@ -65,7 +65,7 @@ class RunRecorder:
 
     def record(self, robot: Robot) -> int:
         """Write the robot's new messages; returns how many were written."""
-        out = []
+        out: list = []
         for reading in self.readings:
             channel = self.channels[reading]
             if reading == "scans":

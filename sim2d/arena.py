@@ -80,8 +80,8 @@ def arena(world: str, seed: int, randomize: Randomize | None = None) -> World:
     spec = world_for_seed(world, seed)
     if randomize.maze_start == "random" and spec.startswith("maze:") and "start_row" not in spec:
         name = load_world(spec).name                 # the canonical spec names rows and cols
-        rows = int(re.search(r"rows=(\d+)", name).group(1))
-        cols = int(re.search(r"cols=(\d+)", name).group(1))
+        rows = int(re.search(r"rows=(\d+)", name).group(1))  # type: ignore[union-attr]  # a maze's canonical name holds rows= and cols=
+        cols = int(re.search(r"cols=(\d+)", name).group(1))  # type: ignore[union-attr]  # a maze's canonical name holds rows= and cols=
         spec = f"{spec},start_row={int(rng.integers(rows))},start_col={int(rng.integers(cols))}"
     w = load_world(spec)
     crates = tuple(_draw_crate(c, w, rng, randomize) for c in w.crates)

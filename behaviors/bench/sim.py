@@ -31,7 +31,7 @@ SIM_TARGETS = (
 
 def _rtf(world: str, duration: float, camera_rate: float, seed: int = 1) -> dict:
     with hal.connect("sim", world=world, seed=seed, camera_rate=camera_rate) as robot:
-        route = robot.sim_extras.route() or [(0.5, 0.0), (0.0, 0.0)]
+        route = robot.sim_extras.route() or [(0.5, 0.0), (0.0, 0.0)]  # type: ignore[union-attr]  # the sim backend has them
         wall0 = time.perf_counter()
         cpu0 = time.process_time()
         laps = 0
@@ -42,7 +42,7 @@ def _rtf(world: str, duration: float, camera_rate: float, seed: int = 1) -> dict
             laps += 1
         wall = time.perf_counter() - wall0
         cpu = time.process_time() - cpu0
-        summary = robot.sim_extras.summary()
+        summary = robot.sim_extras.summary()  # type: ignore[union-attr]  # the sim backend has them
         return {"sim_time_s": round(robot.clock.now(), 3), "wall_time_s": round(wall, 3), "cpu_time_s": round(cpu, 3),
                 "real_time_factor": round(robot.clock.now() / wall, 1), "camera_rate_hz": camera_rate,
                 "camera_frames": summary["camera_frames"], "distance_m": summary["distance_m"], "laps": laps}

@@ -212,7 +212,7 @@ def degrade(gray: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.
     if rng.random() < 0.6:
         p["jpeg"] = int(rng.integers(40, 96))
         ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, p["jpeg"]])
-        out = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
+        out = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)  # type: ignore[assignment]  # decodes the JPEG just encoded
     return out, A, p
 
 

@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:          # bad usage (BotlabParser printed it) or --help: its status, not an exit
-        return e.code
+        return e.code  # type: ignore[return-value]  # argparse exits with an int status
     if getattr(args, "include_dir", None):
         from ..mission import INCLUDE_PATH_ENV
         os.environ[INCLUDE_PATH_ENV] = os.pathsep.join(

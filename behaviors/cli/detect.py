@@ -84,7 +84,7 @@ def cmd_detect(args) -> int:
             return err(f"{name}: cannot read the image")
         dets = detector.detect(img)
         poses = [estimator.estimate(d) for d in dets] if estimator is not None else []
-        entry = {"image": str(name), "width": int(img.shape[1]), "height": int(img.shape[0]),
+        entry: dict = {"image": str(name), "width": int(img.shape[1]), "height": int(img.shape[0]),
                  "tags": [d.to_dict() for d in dets]}
         for t, p in zip(entry["tags"], poses):
             t["pose"] = p.to_dict()

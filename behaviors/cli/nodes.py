@@ -50,7 +50,7 @@ def cmd_nodes(args) -> int:
             if spec.plugin_kind:
                 print(f"      plugin: a {spec.plugin_kind} plugin")
     print("plugins:")
-    for name, spec in sorted(registry.plugins.items()):
+    for name, spec in sorted(registry.plugins.items()):  # type: ignore[assignment]  # a PluginSpec here (the loop above had NodeSpecs)
         print(f"  {name} ({spec.kind}): {spec.doc}")
         for p in spec.params:
             print(f"      {p.describe()}")

@@ -35,7 +35,7 @@ def run(args) -> int:
                 data = graph.create(format=fmt)
             except Exception as e:  # pydot needs Graphviz's `dot` for images
                 raise UsageError(f"cannot render {fmt}: {e} (write .dot, or install Graphviz)") from None
-            out.write_bytes(data)
+            out.write_bytes(data)  # type: ignore[arg-type]  # bytes for an image format
         print(f"wrote {out}", file=sys.stderr)
     else:
         print(py_trees.display.unicode_tree(root))

@@ -32,7 +32,8 @@ def run(args) -> int:
     from ..mission import MissionError, load_mission
     from ..shipped import resolve
     failed = 0
-    results, warnings = {}, {}
+    results: dict = {}
+    warnings: dict = {}
     for path in args.files:
         try:
             m = load_mission(resolve(path), overrides=mission_overrides(args.set, backend=getattr(args, "backend", None)))

@@ -110,7 +110,7 @@ def bench_compete(episodes: int = 100, workers=(1, 2), world: str | None = None,
     peers = [reference_scaling(max(counts))] if len(counts) > 1 else []
     pools = {n: _KeptOpen(LocalPool(n)) for n in counts}
     walls = {n: 0.0 for n in counts}
-    results = {n: [] for n in counts}
+    results: dict = {n: [] for n in counts}
     with tempfile.TemporaryDirectory(prefix="botlab-bench-compete-") as tmp:
         try:
             for k, plan in enumerate(plans):
@@ -147,7 +147,7 @@ def bench_compete(episodes: int = 100, workers=(1, 2), world: str | None = None,
         r["cpu_bound_speedup"] = (round(r["workers"] * runs[0]["episode_cpu_mean_s"] / r["episode_cpu_mean_s"], 3)
                                   if r["episode_cpu_mean_s"] else None)
     same = all(o == outcomes[0] for o in outcomes[1:])
-    differences = []                         # the first few episodes whose outcome changed, and how
+    differences: list = []                   # the first few episodes whose outcome changed, and how
     n_different = 0
     for n, other in zip(counts[1:], outcomes[1:]):
         for key, first in outcomes[0].items():

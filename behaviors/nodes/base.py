@@ -116,7 +116,7 @@ class Leaf(py_trees.behaviour.Behaviour):
         self.time_spent = 0.0       # wall seconds spent in update() [s]
 
     def setup(self, **kwargs) -> None:
-        self.ctx = kwargs.get("context")
+        self.ctx = kwargs.get("context")  # type: ignore[assignment]  # None when set up with no context (a tree only built)
         robot = self.ctx.robot if self.ctx is not None else None
         if robot is not None:
             # Parameters left at the robot's default take the connected robot's figures (the

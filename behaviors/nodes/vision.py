@@ -39,7 +39,7 @@ class TrackCrates(Leaf):
         self.detector = TagDetector(p["family"], backend=p["backend"])
         self.extrinsics = CameraExtrinsics(x=p["camera_x"], y=0.0, z=p["camera_z"], pitch=p["camera_pitch"])
         self.tracker = CrateTracker()
-        self.estimator = None
+        self.estimator: TagPoseEstimator | None = None
         self._last = None
 
     def update(self) -> Status:
@@ -59,7 +59,7 @@ class TrackCrates(Leaf):
             tag = self.estimator.estimate(det)
             if tag is None or tag.t_robot is None:
                 continue
-            yaw = tag.yaw_robot                          # the pallet face's outward normal
+            yaw: float = tag.yaw_robot  # type: ignore[assignment]  # set with t_robot; the pallet face's outward normal
             cx = float(tag.t_robot[0]) - half * math.cos(yaw)
             cy = float(tag.t_robot[1]) - half * math.sin(yaw)
             self.tracker.observe(int(det.tag_id), (cx, cy, yaw), pose, t)

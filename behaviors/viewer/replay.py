@@ -240,7 +240,7 @@ class RunReplay:
 
     def _trail(self, tick: int) -> dict:
         t = self.time_of(tick)
-        out = {"true": [], "est": []}
+        out: dict = {"true": [], "est": []}
         if self._truth is not None:
             n = bisect.bisect_right(self._truth[:, 0], t + 1e-9)
             step = max(1, int(np.ceil(n / MAX_TRAIL)))
@@ -313,7 +313,7 @@ def _tree_from_postorder(paths: list[str]) -> list[dict]:
         return None
 
     children: dict = {p: [] for p in paths}
-    roots = []
+    roots: list = []
     for p in paths:
         parent = parent_of(p)
         (children[parent] if parent is not None else roots).append(p)

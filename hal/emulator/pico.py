@@ -586,7 +586,7 @@ class PicoEmulator:
         if t1 <= t0 or target >= t1:
             return after
         frac = max(0.0, (target - t0) / (t1 - t0))
-        return tuple(_int32(before[i] + math.floor(frac * _int32(after[i] - before[i]))) for i in (0, 1))
+        return tuple(_int32(before[i] + math.floor(frac * _int32(after[i] - before[i]))) for i in (0, 1))  # type: ignore[return-value]  # two wheels
 
     def _read_encoders(self, utime: int, raw: tuple[int, int]) -> tuple[Encoders, MotorVelocity, BodyVelocity]:
         """mbot_read_encoders, mbot_calculate_motor_vel and the forward kinematics."""
@@ -628,7 +628,7 @@ class PicoEmulator:
     def _read_adc(self, utime: int) -> AnalogIn:
         raw = (0, 0, 0, self._battery_raw)
         volts = tuple(r * ADC_VOLTS_PER_COUNT for r in raw[:3]) + (BATTERY_DIVIDER * ADC_VOLTS_PER_COUNT * raw[3],)
-        return AnalogIn(utime, raw, volts)
+        return AnalogIn(utime, raw, volts)  # type: ignore[arg-type]  # four channels
 
     def _drive(self, utime: int) -> None:
         """The drive-mode switch of the loop: duties from the latched command, to the motors."""

@@ -302,11 +302,11 @@ class RplidarEmulator:
                 self._write(inject)
             self._t_stream = None
             if self.pacing == "measured":
-                self.revolution.take_new()     # not scanning: these revolutions are never sent
+                self.revolution.take_new()  # type: ignore[attr-defined]  # a ScanRelay (__init__ checks); not scanning: these revolutions are never sent
             return
         if self.pacing == "measured":
             out = bytearray()
-            for ranges, thetas in self.revolution.take_new():
+            for ranges, thetas in self.revolution.take_new():  # type: ignore[attr-defined]  # a ScanRelay: __init__ checks it for pacing=measured
                 rev = encode_revolution(ranges, thetas, self.mount_yaw, self.quality)
                 out += rev
                 self.revolutions_sent += 1

@@ -11,6 +11,7 @@ from __future__ import annotations
 import threading
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -38,7 +39,7 @@ class WireLog:
     def __init__(self, path: Path | None):
         self.path = path
         self.counts: Counter = Counter()       # events written per channel
-        self._log = None
+        self._log: Any = None                  # the LogWriter (imported on opening), while open
         self._lock = threading.Lock()
 
     def open(self) -> None:
