@@ -74,6 +74,17 @@ def test_the_code_passes_pyflakes_rules():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
+def test_the_packages_type_check(tmp_path):
+    """mypy over the botlab package as the wheel lays it out, with [tool.mypy] of pyproject.toml
+    (lenient: the bodies of unannotated functions are not checked yet): zero errors."""
+    tree = namespace_tree(tmp_path / "tree")
+    result = subprocess.run([sys.executable, "-m", "mypy", "--config-file", str(ROOT / "pyproject.toml"),
+                             "--cache-dir", str(tmp_path / "mypy_cache"), "--no-color-output", "-p", "botlab"],
+                            cwd=tree, capture_output=True, text=True,
+                            env={k: v for k, v in __import__("os").environ.items() if k not in ("PYTHONPATH", "MYPYPATH")})
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
 #: Import cycles among botlab's modules that are known and accepted (none: the registry <->
 #: builtin one went when the node specs moved beside their classes).
 KNOWN_CYCLES: list[set[str]] = []
