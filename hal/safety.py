@@ -49,6 +49,7 @@ class SafetyWrapper(Robot):
         self.saturated = 0         # commands scaled into the wheel limits
         self.last_command = (0.0, 0.0)   # the last body command sent (vx [m/s], wz [rad/s])
         self._wheels = None        # (WheelLimits, base_radius [m], wheel_radius [m]) once connected
+        self._forklift = None      # the fork's ForkliftConfig, read from the backend on first use
 
     # --- lifecycle ------------------------------------------------------------------------
     def connect(self) -> None:
@@ -183,7 +184,7 @@ class SafetyWrapper(Robot):
     @property
     def forklift_config(self):
         """The fork's configuration: from the backend (`info.extras["forklift"]`) or the defaults."""
-        if getattr(self, "_forklift", None) is None:
+        if self._forklift is None:
             from .forklift import ForkliftConfig
             spec = dict(self.inner.info.extras.get("forklift") or {}) if self.inner.connected else {}
             self._forklift = ForkliftConfig.from_dict(spec) if spec else ForkliftConfig()
