@@ -185,7 +185,7 @@ def test_robot_geometry_defaults_are_robotinfos():
     from botlab.hal.messages import RobotInfo
     from botlab.hal.profiles import MBOT_CLASSIC, MBOT_CLEARANCE_MARGIN
     from botlab.plugins.control import ScanGuardParams
-    from botlab.plugins.control.calibration import CalibrationProcedure
+    from botlab.plugins.control.motor_calibration import CalibrationProcedure
     from botlab.plugins.planning import Planner
     assert ScanGuardParams.body_radius == RobotInfo.body_radius
     assert inspect.signature(Planner).parameters["robot_radius"].default == RobotInfo.body_radius
