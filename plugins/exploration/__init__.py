@@ -4,6 +4,7 @@ Pure algorithms on arrays (no robot, no simulator):
 
 * `find_frontiers` (frontiers.py): unknown cells next to free ones, grouped by 8-connected
   components, short ones dropped, each with a reachable goal point that keeps a clearance;
+  `GridFrontiers`, the `frontier_finder` plugin of find_frontier (`plugins.protocols.FrontierFinder`);
 * `frontier_score` / `best_frontier`: which frontier to explore next;
 * `reachable_goals` / `hidden_area` (goals.py): where to go to see a frontier (a `ViewPoint`:
   the reachable place nearest to it with a cell of it in view, and the cells in view from
@@ -19,13 +20,15 @@ from .frontiers import (
     REACHED_POSITION_THRESHOLD,
     Frontier,
     FrontierWeights,
+    GridFrontiers,
     best_frontier,
     explored_fraction,
     find_frontiers,
     frontier_score,
 )
 
-__all__ = ["MIN_FRONTIER_LENGTH", "REACHED_POSITION_THRESHOLD", "Frontier", "FrontierWeights", "best_frontier",
+__all__ = ["MIN_FRONTIER_LENGTH", "REACHED_POSITION_THRESHOLD", "Frontier", "FrontierWeights", "GridFrontiers",
+           "best_frontier",
            "explored_fraction", "find_frontiers", "frontier_score"]
 
 from .goals import ViewPoint, hidden_area, reachable_goals  # noqa: E402

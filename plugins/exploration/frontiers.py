@@ -56,7 +56,7 @@ import numpy as np
 
 from botlab.plugins.mapping.distance import distance_to_zero
 
-__all__ = ["MIN_FRONTIER_LENGTH", "REACHED_POSITION_THRESHOLD", "Frontier", "FrontierWeights",
+__all__ = ["MIN_FRONTIER_LENGTH", "REACHED_POSITION_THRESHOLD", "Frontier", "FrontierWeights", "GridFrontiers",
            "best_frontier", "explored_fraction", "find_frontiers", "frontier_score"]
 
 #: Frontiers shorter than this are ignored [m] (course `find_map_frontiers` minFrontierLength).
@@ -199,6 +199,21 @@ def find_frontiers(cells, origin, resolution: float, min_length: float = MIN_FRO
 
 #: Up to this clearance [cells] an erosion by a disc is cheaper than an exact distance transform.
 _ERODE_MAX_CELLS = 10
+
+
+@dataclass(frozen=True)
+class GridFrontiers:
+    """botlab's frontier finder plugin (kind `frontier_finder`, `plugins.protocols.FrontierFinder`):
+    `find_frontiers` with the course's cell rules (`free_threshold`, `occupied_threshold`: its
+    parameters, and their defaults)."""
+
+    free_threshold: int = 0
+    occupied_threshold: int = 0
+
+    def find(self, cells, origin, resolution: float, *, min_length: float = MIN_FRONTIER_LENGTH) -> list[Frontier]:
+        """The frontiers of the grid at least `min_length` [m] long (`find_frontiers`)."""
+        return find_frontiers(cells, origin, resolution, min_length=min_length, free_threshold=self.free_threshold,
+                              occupied_threshold=self.occupied_threshold)
 
 
 def _safe_cells(ringed: np.ndarray, clearance_cells: float) -> np.ndarray:

@@ -34,6 +34,7 @@ Failures are results, not exceptions: `PlanResult.ok` is False and `reason` is o
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -45,10 +46,12 @@ import numpy as np
 from botlab.hal.messages import Pose2D, RobotInfo
 from botlab.plugins.mapping.distance import bounding_box
 
+from ..protocols import START_IN_CLEARANCE
 from .astar import MAX_EXTRA, collinear_indices, path_rows_cols, shortcut_indices, workspace
 from .obstacle_distance import distance_cells, obstacle_mask
 
-__all__ = ["FAILURE_REASONS", "COST_FORMS", "PlanResult", "Planner", "plan", "path_is_valid",
+__all__ = ["FAILURE_REASONS", "COST_FORMS", "AstarPlanner", "PlanResult", "Planner", "PlannerParams", "plan",
+           "path_is_valid",
            "START_OFF_MAP", "GOAL_OFF_MAP", "START_IN_OBSTACLE", "GOAL_IN_OBSTACLE",
            "START_IN_CLEARANCE", "GOAL_IN_CLEARANCE", "UNREACHABLE", "OK"]
 
@@ -57,7 +60,6 @@ START_OFF_MAP = "start off the map"
 GOAL_OFF_MAP = "goal off the map"
 START_IN_OBSTACLE = "start in an obstacle"
 GOAL_IN_OBSTACLE = "goal in an obstacle"
-START_IN_CLEARANCE = "start inside the clearance"
 GOAL_IN_CLEARANCE = "goal inside the clearance"
 UNREACHABLE = "unreachable"
 #: Every failure `reason`, in the order the planner checks them.
@@ -123,6 +125,21 @@ class _MapProducts:
         return self.full[name]
 
 
+@dataclass(frozen=True)
+class PlannerParams:
+    """The A* planner's tuning besides its clearance (see `Planner`, whose defaults these are):
+    `max_distance_with_cost` [m] (None: 10 x robot_radius), `cost_exponent`, `cost_form`,
+    `cost_weight`, `occupied_threshold`, `simplify`, `shortcut`."""
+
+    max_distance_with_cost: float | None = None
+    cost_exponent: float = 1.0
+    cost_form: str = "course"
+    cost_weight: float = 1.0
+    occupied_threshold: int = 0
+    simplify: bool = True
+    shortcut: bool = False
+
+
 class Planner:
     """A* planner with the course's clearance and cost parameters (see the module docstring).
 
@@ -140,10 +157,12 @@ class Planner:
     cells are compared with the cached copy.
     """
 
-    def __init__(self, robot_radius: float = RobotInfo.body_radius, max_distance_with_cost: float | None = None,
-                 cost_exponent: float = 1.0, cost_form: str = "course", cost_weight: float = 1.0,
-                 unknown_is_obstacle: bool = True, occupied_threshold: int = 0,
-                 simplify: bool = True, shortcut: bool = False,
+    def __init__(self, robot_radius: float = RobotInfo.body_radius,
+                 max_distance_with_cost: float | None = PlannerParams.max_distance_with_cost,
+                 cost_exponent: float = PlannerParams.cost_exponent, cost_form: str = PlannerParams.cost_form,
+                 cost_weight: float = PlannerParams.cost_weight, unknown_is_obstacle: bool = True,
+                 occupied_threshold: int = PlannerParams.occupied_threshold,
+                 simplify: bool = PlannerParams.simplify, shortcut: bool = PlannerParams.shortcut,
                  clock: Callable[[], int] = time.perf_counter_ns):
         self.robot_radius = _nonneg(robot_radius, "robot_radius [m]")
         self.max_distance_with_cost = (10.0 * self.robot_radius if max_distance_with_cost is None
@@ -335,6 +354,31 @@ class Planner:
         if 0 <= row < p.shape[0] and 0 <= col < p.shape[1]:
             return (row, col)
         return None
+
+
+class AstarPlanner:
+    """botlab's planner plugin (kind `planner`, `plugins.protocols.PathPlanner`): a `Planner`
+    with `params` for each clearance and unknown-cell rule it is asked for, each keeping its map
+    products per map version (a node plans with the same one or two again and again)."""
+
+    def __init__(self, params: PlannerParams | None = None):
+        self.params = params or PlannerParams()
+        Planner(**dataclasses.asdict(self.params))    # bad parameters fail here, not at the first plan
+        self._planners: dict[tuple[float, bool], Planner] = {}
+
+    def planner(self, robot_radius: float, unknown_is_obstacle: bool = True) -> Planner:
+        """The `Planner` for that clearance [m] and unknown-cell rule (made once)."""
+        key = (float(robot_radius), bool(unknown_is_obstacle))
+        if key not in self._planners:
+            self._planners[key] = Planner(robot_radius=key[0], unknown_is_obstacle=key[1],
+                                          **dataclasses.asdict(self.params))
+        return self._planners[key]
+
+    def plan(self, cells, origin, resolution: float, start, goal, *, robot_radius: float,
+             unknown_is_obstacle: bool = True, version: int | None = None) -> PlanResult:
+        """`Planner.plan` with that clearance [m] and unknown-cell rule."""
+        return self.planner(robot_radius, unknown_is_obstacle).plan(cells, origin, resolution, start, goal,
+                                                                    version=version)
 
 
 def _free_window(obstacle: np.ndarray) -> tuple[int, int, int, int]:
