@@ -9,8 +9,13 @@ specs are below.
 from __future__ import annotations
 
 from botlab.plugins.control import Gyrodometry, GyrodometryParams, WheelOdometry, WheelOdometryParams
+from botlab.plugins.exploration import GridFrontiers
 from botlab.plugins.mapping import OccupancyGrid
+from botlab.plugins.planning import COST_FORMS, AstarPlanner, PlannerParams
+from botlab.plugins.protocols import FRONTIER_FINDER, PLANNER, TAG_DETECTOR
 from botlab.plugins.slam import MODES, Slam, SlamParams
+from botlab.plugins.vision import FAMILIES, TagDetector
+from botlab.plugins.vision.tags import BACKENDS, DEFAULT_BACKEND
 
 from . import nodes
 from .nodes.params import SLAM_PARAMS, mapper_params
@@ -22,6 +27,11 @@ def make_slam(map: str | None = None, *, rng, **params):
     names a mission gives them), on the map file when one is given."""
     grid = OccupancyGrid.load(map) if map else None
     return Slam.from_params(SlamParams(**params), rng=rng, grid=grid)
+
+
+def make_planner(**params) -> AstarPlanner:
+    """The `astar` plugin: a plugins.planning.AstarPlanner with `params` (`PlannerParams`' fields)."""
+    return AstarPlanner(PlannerParams(**params))
 
 
 def register(registry) -> None:
@@ -55,3 +65,29 @@ def register(registry) -> None:
         Param("sigma_hit", "float", SlamParams.sigma_hit, "m", "sensor model: std of a ray end's distance to the "
               f"nearest obstacle (the course's {SlamParams.sigma_hit:g})", minimum=0.005, maximum=1.0)),
         doc="Particle-filter SLAM on an int8 log-odds grid (report II-B)."))
+
+    # The roles of plugins.protocols: what plan_path / follow_plan, find_frontier and track_crates
+    # use when the mission declares no plugin of the kind (behaviors/nodes/params.py).
+    planner = PlannerParams
+    registry.add_plugin(PluginSpec("astar", PLANNER, make_planner, (
+        Param("cost_form", "str", planner.cost_form, "", "clearance cost: the course's, the report's 1/d, or "
+              "none (shortest path)", choices=COST_FORMS),
+        Param("cost_exponent", "float", planner.cost_exponent, "", "exponent of the course's cost", minimum=0.01),
+        Param("cost_weight", "float", planner.cost_weight, "", "weight of the clearance cost", minimum=0.0),
+        Param("max_distance_with_cost", "float", planner.max_distance_with_cost, "m", "obstacles farther than "
+              "this cost nothing (null: 10 x the node's robot_radius)", minimum=0.0),
+        Param("occupied_threshold", "int", planner.occupied_threshold, "", "log-odds above this is an obstacle"),
+        Param("simplify", "bool", planner.simplify, "", "drop collinear cells of the path"),
+        Param("shortcut", "bool", planner.shortcut, "", "line-of-sight shortcuts (implies simplify)")),
+        doc="A* on the occupancy grid with the course's clearance and cost (report II-C-1); each node's "
+            "robot_radius and unknown rule."))
+    registry.add_plugin(PluginSpec("frontiers", FRONTIER_FINDER, GridFrontiers, (
+        Param("free_threshold", "int", GridFrontiers.free_threshold, "", "a cell is free when its log-odds is "
+                                                                          "below this"),
+        Param("occupied_threshold", "int", GridFrontiers.occupied_threshold, "", "a cell is occupied when its "
+                                                                                  "log-odds is above this")),
+        doc="Unknown cells next to free ones, 8-connected, short ones dropped (report II-C-2)."))
+    registry.add_plugin(PluginSpec("apriltag", TAG_DETECTOR, TagDetector, (
+        Param("family", "str", "tag36h11", "", "AprilTag family", choices=tuple(FAMILIES)),
+        Param("backend", "str", DEFAULT_BACKEND, "", "pupil_apriltags or OpenCV's aruco", choices=BACKENDS)),
+        doc="AprilTags in camera images, with a rescue pass for small and blurred tags."))

@@ -83,6 +83,7 @@ class NodeDesc:
     pos: Pos
     path: str
     robot_defaults: dict = field(default_factory=dict)   # param -> RobotDefault it was resolved from
+    plugin_defaults: dict = field(default_factory=dict)  # plugin choice -> (PluginSpec, params) of its built-in
 
 
 @dataclass
@@ -622,6 +623,7 @@ class Loader:
         keys = self._keys(spec, body, path, problems)
         if spec.plugin_kind:
             self._plugin_ref(spec, body, path, problems, plugins, params)
+        plugin_defaults = self._plugin_choices(spec, body, path, problems, plugins, params) if spec.plugins else {}
         children: list[NodeDesc] = []
         if spec.kind == "composite":
             kids = body.get("children")
@@ -649,7 +651,7 @@ class Loader:
                     children.append(child)
         self._dedupe_paths(children)
         return NodeDesc(type=type_name, name=str(name), params=params, keys=keys, children=children, pos=type_pos,
-                        path=path, robot_defaults=robot_defaults)
+                        path=path, robot_defaults=robot_defaults, plugin_defaults=plugin_defaults)
 
     @staticmethod
     def _dedupe_paths(children: list[NodeDesc]) -> None:
@@ -801,6 +803,51 @@ class Loader:
                                                            f"'{spec.name}' needs a {spec.plugin_kind} plugin")
         params["plugin"] = ref
 
+    def _plugin_choices(self, spec, body, path, problems, plugins, params) -> dict:
+        """Resolve the node's plugin choices (`NodeSpec.plugins`): a parameter naming a plugin
+        instance must name one of the mission's, of the choice's kind; left out, it is the one
+        of that kind the mission declares, or, when it declares none, the choice's built-in
+        plugin, which the node builds for itself: returned as parameter -> (PluginSpec, params)."""
+        defaults = {}
+        for name, choice in spec.plugins.items():
+            ref = params.get(name)
+            of_kind = [inst for inst, (ps, _) in plugins.items() if ps.kind == choice.kind]
+            if ref is None:
+                if len(of_kind) == 1:
+                    ref = params[name] = of_kind[0]
+                elif of_kind:
+                    problems.add(body.pos, path, f"'{spec.name}' needs {name}: NAME: the mission declares "
+                                                 f"{len(of_kind)} {choice.kind} plugins ({', '.join(of_kind)})")
+                    continue
+            elif ref not in plugins:
+                declared = f"{choice.kind} plugins declared: {', '.join(of_kind)}" if of_kind else (
+                    f"no {choice.kind} plugin is declared; declare one, e.g. plugins: {{{ref}: {{use: "
+                    f"{choice.default}}}}}")
+                problems.add(body.where_value(name), f"{path}.{name}",
+                             f"no plugin instance '{ref}' under plugins:{_suggest(ref, plugins)}; {declared}")
+                continue
+            elif plugins[ref][0].kind != choice.kind:
+                problems.add(body.where_value(name), f"{path}.{name}",
+                             f"plugin '{ref}' ({plugins[ref][0].name}) is of kind {plugins[ref][0].kind}; "
+                             f"'{spec.name}' needs a {choice.kind} plugin")
+                continue
+            if ref is not None:
+                for key in choice.configure:
+                    if key in body:
+                        problems.add(body.where(key), f"{path}.{key}",
+                                     f"'{key}' configures the built-in {choice.kind} ({choice.default}); this node "
+                                     f"uses the plugin '{ref}': give it its parameters under plugins.{ref}")
+                continue
+            builtin = self.registry.plugins.get(choice.default)
+            if builtin is None or builtin.kind != choice.kind:
+                problems.add(body.pos, path, f"'{spec.name}' needs a {choice.kind} plugin and the built-in one, "
+                                             f"'{choice.default}', is not registered; declare one under plugins:")
+                continue
+            given = {p.name: p.default for p in builtin.params if not p.required}
+            given.update({key: params[key] for key in choice.configure if key in params})
+            defaults[name] = (builtin, given)
+        return defaults
+
     def _check_blackboard(self, tree: NodeDesc, record: dict, problems: _Problems) -> None:
         written = set(RUNNER_KEYS)
         reads = []
@@ -857,7 +904,8 @@ def build_tree(mission: Mission, registry: Registry | None = None):
         spec = registry.nodes[desc.type]
         behaviour = spec.factory(NodeBuild(name=desc.name, type=desc.type, params=dict(desc.params),
                                            keys=dict(desc.keys), children=children, path=desc.path,
-                                           robot_defaults=dict(desc.robot_defaults)))
+                                           robot_defaults=dict(desc.robot_defaults),
+                                           plugin_defaults=dict(desc.plugin_defaults)))
         behaviour.botlab_path = desc.path
         behaviour.botlab_type = desc.type
         by_path[desc.path] = behaviour

@@ -125,6 +125,26 @@ class Param:
 
 
 @dataclass(frozen=True)
+class PluginChoice:
+    """A node parameter that names the mission's plugin for a role (`plugins.protocols`): the
+    plugin `kind` it must be, and the registered plugin the node builds for itself, with its
+    parameter defaults, when the mission declares none of that kind (`default`). `configure`:
+    node parameters passed to that default plugin under their own names (the built-in tag
+    detector's `family` and `backend`); they are refused beside a named plugin, whose own
+    parameters are under `plugins:`."""
+
+    kind: str
+    default: str
+    configure: tuple[str, ...] = ()
+
+
+def plugin_param(name: str, kind: str, doc: str) -> Param:
+    """The `Param` of a plugin choice: the name of a plugin instance under the mission's `plugins:`."""
+    return Param(name, "str", None, "", f"{doc}: a {kind} plugin of the mission's plugins: (default: the one "
+                                        f"declared, or the built-in one when none is)")
+
+
+@dataclass(frozen=True)
 class NodeSpec:
     """A node type. `factory(build)` returns the py_trees behaviour; `build` (a `NodeBuild`)
     carries the node's name, parameters, children and the mission's plugin instances.
@@ -133,6 +153,8 @@ class NodeSpec:
     children: (min, max) child count; composites (1, None), decorators (1, 1), leaves (0, 0).
     plugin_kind: when set, the node takes a `plugin:` parameter naming a mission plugin of
     that kind.
+    plugins: parameter name -> `PluginChoice`: the parameter (one of `params`, see
+    `plugin_param`) names a mission plugin of that kind, the built-in one by default.
     """
 
     name: str
@@ -145,6 +167,7 @@ class NodeSpec:
     plugin_kind: str | None = None
     child_count: tuple | None = None
     optional_reads: dict = field(default_factory=dict)   # roles read only in some configurations
+    plugins: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if self.kind not in ("composite", "decorator", "leaf"):
@@ -152,6 +175,10 @@ class NodeSpec:
         names = [p.name for p in self.params]
         if len(names) != len(set(names)):
             raise RegistryError(f"node {self.name}: a parameter is declared twice")
+        for name, choice in self.plugins.items():
+            if name not in names or not set(choice.configure) <= set(names):
+                raise RegistryError(f"node {self.name}: plugin choice '{name}' and what configures its default "
+                                    f"must be parameters of the node")
 
     @property
     def children(self) -> tuple[int, int | None]:
@@ -179,7 +206,7 @@ class PluginSpec:
 
 def node(name: str, kind: str = "leaf", params: tuple = (), *, reads: dict | None = None,
          writes: dict | None = None, doc: str = "", plugin_kind: str | None = None,
-         child_count: tuple | None = None, optional_reads: dict | None = None):
+         child_count: tuple | None = None, optional_reads: dict | None = None, plugins: dict | None = None):
     """Declare the decorated class (or factory function) a node type: its `NodeSpec` (the
     arguments, with the decorated object as its factory) is set as its `node_spec` attribute,
     where `Registry.add_nodes_from` finds it. The class is returned unchanged otherwise.
@@ -189,7 +216,8 @@ def node(name: str, kind: str = "leaf", params: tuple = (), *, reads: dict | Non
     def declare(factory: Callable) -> Callable:
         setattr(factory, SPEC_ATTRIBUTE, NodeSpec(
             name, kind, factory, tuple(params), reads=dict(reads or {}), writes=dict(writes or {}), doc=doc,
-            plugin_kind=plugin_kind, child_count=child_count, optional_reads=dict(optional_reads or {})))
+            plugin_kind=plugin_kind, child_count=child_count, optional_reads=dict(optional_reads or {}),
+            plugins=dict(plugins or {})))
         return factory
     return declare
 

@@ -15,6 +15,7 @@ Lifecycle of a botlab leaf (the py_trees one, with what belongs where):
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -94,6 +95,7 @@ class NodeBuild:
     children: list
     path: str
     robot_defaults: dict = field(default_factory=dict)   # param -> RobotDefault, left at the robot's
+    plugin_defaults: dict = field(default_factory=dict)  # plugin choice -> (PluginSpec, params) of its built-in
 
 
 class Leaf(py_trees.behaviour.Behaviour):
@@ -105,6 +107,7 @@ class Leaf(py_trees.behaviour.Behaviour):
         self.keys = build.keys
         self.path = build.path
         self.robot_defaults = build.robot_defaults
+        self.plugin_defaults = build.plugin_defaults
         self.ctx: RunContext | None = None
         self.time_spent = 0.0       # wall seconds spent in update() [s]
 
@@ -128,6 +131,21 @@ class Leaf(py_trees.behaviour.Behaviour):
 
     def write(self, role: str, value: Any) -> None:
         self.ctx.blackboard.set(self.keys[role], value)
+
+    def plugin(self, choice: str):
+        """The plugin the node's parameter `choice` chose (a `specs.PluginChoice`): the mission's
+        instance of that name, or, when the mission declares none of its kind, the built-in one,
+        built here for this node with its defaults (as the loader resolved them)."""
+        name = self.params.get(choice)
+        if name is not None:
+            return self.ctx.plugins[name]
+        if choice not in self.plugin_defaults:
+            raise RuntimeError(f"{self.path}: no plugin for '{choice}' (the node was built without the loader)")
+        spec, params = self.plugin_defaults[choice]
+        kwargs = dict(params)
+        if "rng" in inspect.signature(spec.factory).parameters:
+            kwargs["rng"] = self.ctx.rng(f"{self.path}.{choice}")
+        return spec.factory(**kwargs)
 
     @property
     def robot(self):

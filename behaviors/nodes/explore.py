@@ -2,8 +2,9 @@
 
 * `find_frontier`: the best frontier of the current map (not blacklisted) -> its goal point on
   role `goal` (default /frontier_goal); FAILURE "no reachable frontier left" ends exploring.
-* `plan_path`: A* on the current map from the pose to a goal (a blackboard key or a place) ->
-  the path on role `path` (/path); FAILURE with the planner's reason.
+* `plan_path`: A* (or the mission's `planner` plugin) on the current map from the pose to a goal
+  (a blackboard key or a place) -> the path on role `path` (/path); FAILURE with the planner's
+  reason.
 * `follow_plan`: drive the path on the blackboard, re-planning every `replan_period` seconds
   as the map grows; FAILURE when a re-plan finds no way.
 * `blacklist_frontier`: remember the current frontier goal as one not to try again.
@@ -21,12 +22,13 @@ from py_trees.common import Status
 
 from botlab.hal.messages import Pose2D
 from botlab.plugins.control import GoToPoseParams, GoToPoseSequence, MotionController, MotionParams
-from botlab.plugins.exploration import MIN_FRONTIER_LENGTH, find_frontiers, hidden_area, reachable_goals
-from botlab.plugins.planning import Planner
+from botlab.plugins.exploration import MIN_FRONTIER_LENGTH, hidden_area, reachable_goals
+from botlab.plugins.protocols import START_IN_CLEARANCE
 
 from ..specs import ROBOT_CLEARANCE, Param, node
 from .base import DrivingLeaf, Leaf
-from .params import MOTION_LIMITS, PURSUIT_PARAMS, controller_param, scan_guard_params
+from .params import (FRONTIER_CHOICE, FRONTIER_PARAM, MOTION_LIMITS, PLANNER_CHOICE, PLANNER_PARAM, PURSUIT_PARAMS,
+                     controller_param, scan_guard_params)
 from .motion import limits_from, make_pursuit, resolve_pose
 
 BLACKLIST_KEY = "/frontier_blacklist"
@@ -59,7 +61,8 @@ def _map_of(leaf: Leaf):
     Param("views", "int", 2, "", "a frontier is given up once at least half of its cells were in view from "
           "this many places the robot stood at", minimum=1),
     Param("pocket_area", "float", 0.25, "m^2", "no second view of a frontier in front of an enclosed unknown "
-          "pocket smaller than this", minimum=0.0)),
+          "pocket smaller than this", minimum=0.0),
+    FRONTIER_PARAM), plugins=FRONTIER_CHOICE,
     reads={"map": "/map", "pose": "/pose"}, writes={"goal": "/frontier_goal"},
     doc="Pick the best reachable frontier (distance and size) and write its goal point; FAILURE when "
         "no reachable frontier is left.")
@@ -73,11 +76,15 @@ class FindFrontier(Leaf):
     box). A view counts for the cells it had in view, not for the rest of their frontier (the
     part round a wall's end, or the part a short frontier grew into through an opening)."""
 
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        self.finder = self.plugin("frontier_finder")
+
     def update(self) -> Status:
         grid, pose = _map_of(self), self.read("pose")
         if grid is None or pose is None:
             return self.fail("no map or pose yet")
-        frontiers = find_frontiers(grid.cells, grid.origin, grid.resolution, min_length=self.params["min_length"])
+        frontiers = self.finder.find(grid.cells, grid.origin, grid.resolution, min_length=self.params["min_length"])
         banned = self.ctx.blackboard.get(BLACKLIST_KEY, [])
         radius = self.params["blacklist_radius"]
         goals = reachable_goals(grid.cells, grid.origin, grid.resolution, frontiers, (pose.x, pose.y),
@@ -172,38 +179,51 @@ class BlacklistFrontier(Leaf):
 RADIUS_FALLBACK = (1.0, 0.85, 0.7)
 
 
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+    """A path a node drives: its poses, length [m] and the planner's time [us]."""
+
+    poses: list
+    length_m: float
+    time_us: float
+
+
 def _plan(leaf: Leaf, goal_xy):
-    """Plan on the current map with the node's planners (one per fallback radius, each caching
-    its distance grid and components per map version)."""
+    """Plan on the current map with the node's planner (its `planner` plugin: the mission's, or
+    the built-in A*, which keeps its distance grid and components per map version), with the
+    node's clearance, then the fallback radii; (a `_Plan`, "") or (None, the reason)."""
     grid, pose = _map_of(leaf), leaf.read("pose")
     if grid is None or pose is None:
         return None, "no map or pose yet"
-    if not hasattr(leaf, "_planners"):
+    if not hasattr(leaf, "_radii"):
         r, body = leaf.params["robot_radius"], leaf.robot.info.body_radius
-        # unknown "free": plan through cells the lidar has not seen yet (they are mapped as the
-        # robot goes, and follow_plan re-plans), as for a goal the camera found beyond the map.
-        unknown_blocks = leaf.params.get("unknown", "obstacle") == "obstacle"
-        leaf._planners = [Planner(robot_radius=max(r * f, min(r, body)), unknown_is_obstacle=unknown_blocks)
-                          for f in RADIUS_FALLBACK]
+        leaf._radii = [max(r * f, min(r, body)) for f in RADIUS_FALLBACK]
+    # unknown "free": plan through cells the lidar has not seen yet (they are mapped as the
+    # robot goes, and follow_plan re-plans), as for a goal the camera found beyond the map.
+    unknown_blocks = leaf.params.get("unknown", "obstacle") == "obstacle"
+
+    def plan(start, radius):
+        return leaf.planner.plan(grid.cells, grid.origin, grid.resolution, start, goal_xy, robot_radius=radius,
+                                 unknown_is_obstacle=unknown_blocks, version=grid.version)
+
     result = None
     start = (pose.x, pose.y, pose.theta)
-    for planner in leaf._planners:
-        result = planner.plan(grid.cells, grid.origin, grid.resolution, start, goal_xy, version=grid.version)
-        if result.ok or result.reason != "start inside the clearance":
+    for radius in leaf._radii:
+        result = plan(start, radius)
+        if result.ok or result.reason != START_IN_CLEARANCE:
             break
-    if not result.ok and result.reason == "start inside the clearance":
+    poses = list(result.poses) if result.ok else []
+    if not result.ok and result.reason == START_IN_CLEARANCE:
         # Still hugging a wall: plan from the nearest point with the full clearance (within
         # ESCAPE_RADIUS), and get there first.
         escape = _escape_point(grid, (pose.x, pose.y), leaf.params["robot_radius"])
         if escape is not None:
-            result = leaf._planners[0].plan(grid.cells, grid.origin, grid.resolution, (*escape, pose.theta), goal_xy,
-                                            version=grid.version)
+            result = plan((*escape, pose.theta), leaf._radii[0])
             if result.ok:
-                first = Pose2D(pose.utime, pose.x, pose.y, pose.theta)
-                result = dataclasses.replace(result, poses=[first] + list(result.poses))
+                poses = [Pose2D(pose.utime, pose.x, pose.y, pose.theta)] + list(result.poses)
     if not result.ok:
         return None, result.reason
-    return result, ""
+    return _Plan(poses, float(result.length_m), float(result.time_us)), ""
 
 
 #: How far the robot may go to get out of the clearance zone before a plan [m].
@@ -237,15 +257,17 @@ def _escape_point(grid, xy, radius: float):
 @node("plan_path", params=(
     Param("goal", "pose", None, "m", "a place or [x, y]; without it the pose on role goal"),
     Param("robot_radius", "float", ROBOT_CLEARANCE, "m", "clearance the path keeps from obstacles", minimum=0.0),
-    UNKNOWN_PARAM),
+    UNKNOWN_PARAM, PLANNER_PARAM), plugins=PLANNER_CHOICE,
     reads={"map": "/map", "pose": "/pose"}, optional_reads={"goal": "/frontier_goal"}, writes={"path": "/path"},
-    doc="A* on the current map from the pose to a goal; writes the path, or FAILURE with the reason.")
+    doc="A* (or the mission's planner) on the current map from the pose to a goal; writes the path, or "
+        "FAILURE with the reason.")
 class PlanPath(Leaf):
-    """A* from the pose to `goal` (a place or [x, y]) or, without it, to the pose on role
-    `goal` (default /frontier_goal); writes the path (role `path`)."""
+    """A* (the `planner` plugin) from the pose to `goal` (a place or [x, y]) or, without it, to
+    the pose on role `goal` (default /frontier_goal); writes the path (role `path`)."""
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
+        self.planner = self.plugin("planner")
         g = self.params["goal"]
         self.fixed_goal = None if g is None else resolve_pose(self.ctx, g, self.path)
 
@@ -282,12 +304,17 @@ GUARD_MAX_BACKOFFS = 3
     controller_param(),
     *[p if p.name != "tolerance" else Param("tolerance", "float", 0.05, "m", "waypoint reached within",
                                             minimum=0.001) for p in MOTION_LIMITS], *PURSUIT_PARAMS,
-    *scan_guard_params(True)),
+    *scan_guard_params(True), PLANNER_PARAM), plugins=PLANNER_CHOICE,
     reads={"map": "/map", "pose": "/pose", "path": "/path"}, writes={"path": "/path"},
     doc="Drive the planned path, re-planning as the map grows; FAILURE when no way is left.")
 class FollowPlan(DrivingLeaf):
     """Drive the path on role `path`, re-planning to its end every `replan_period` seconds of
-    robot time on the current map; SUCCESS at the end, FAILURE when no way is left."""
+    robot time on the current map (the `planner` plugin); SUCCESS at the end, FAILURE when no way
+    is left."""
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        self.planner = self.plugin("planner")
 
     def initialise(self) -> None:
         self.controller = None

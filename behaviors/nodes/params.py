@@ -3,7 +3,8 @@ imported by the node modules (each node's own parameters are declared on its cla
 
 What is shared: the driving limits (`MOTION_LIMITS`), the `controller:` choice and the pursuit
 controller's parameters, the scan guard's switch and margin, the SLAM services' roles and
-parameters, the pose role most leaves read.
+parameters, the pose role most leaves read, the plugin choices of the roles of
+`plugins.protocols` (the planner, the frontier finder, the tag detector).
 """
 
 from __future__ import annotations
@@ -12,9 +13,20 @@ import math
 
 from botlab.plugins.control import MotionLimits, MotionParams, PursuitParams, ScanGuardParams
 from botlab.plugins.mapping import MapperParams
+from botlab.plugins.protocols import FRONTIER_FINDER, PLANNER, TAG_DETECTOR
 from botlab.plugins.slam import SlamParams
 
-from ..specs import ROBOT_CLEARANCE, Param
+from ..specs import ROBOT_CLEARANCE, Param, PluginChoice, plugin_param
+
+#: The plugin choices (`node(..., plugins=...)`) and their parameters: the planner of plan_path and
+#: follow_plan, the frontier finder of find_frontier, the tag detector of track_crates (whose
+#: `family` and `backend` configure the built-in detector).
+PLANNER_CHOICE = {"planner": PluginChoice(PLANNER, "astar")}
+PLANNER_PARAM = plugin_param("planner", PLANNER, "the path planner")
+FRONTIER_CHOICE = {"frontier_finder": PluginChoice(FRONTIER_FINDER, "frontiers")}
+FRONTIER_PARAM = plugin_param("frontier_finder", FRONTIER_FINDER, "the frontier finder")
+DETECTOR_CHOICE = {"detector": PluginChoice(TAG_DETECTOR, "apriltag", configure=("family", "backend"))}
+DETECTOR_PARAM = plugin_param("detector", TAG_DETECTOR, "the tag detector")
 
 #: The pose estimate, read by most leaves.
 POSE_IN = {"pose": "/pose"}

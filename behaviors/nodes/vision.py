@@ -1,6 +1,7 @@
 """Vision services: camera frames -> AprilTag detections -> crate estimates on the blackboard.
 
-`track_crates` runs for ever beside the task: for each new camera frame it detects the tags,
+`track_crates` runs for ever beside the task: for each new camera frame it detects the tags (its
+`detector` plugin: the mission's, or the built-in AprilTag detector),
 estimates each tag's pose relative to the robot (camera intrinsics from the frame, the camera
 mounting from its parameters), moves it to the crate's centre (the tag sits on the crate's +x
 face, the pallet side), and fuses it into a `CrateTracker` with the pose estimate at that moment.
@@ -14,29 +15,32 @@ import math
 
 from py_trees.common import Status
 
-from botlab.plugins.vision import CameraExtrinsics, TagDetector, TagPoseEstimator, TagSizes
+from botlab.plugins.vision import CameraExtrinsics, TagPoseEstimator, TagSizes
 from botlab.plugins.vision.tracking import CrateTracker
 
 from ..specs import ROBOT_CLEARANCE, Param, node
 from .base import DrivingLeaf, Leaf
+from .params import DETECTOR_CHOICE, DETECTOR_PARAM
 
 
 @node("track_crates", params=(
-    Param("family", "str", "tag36h11", "", "AprilTag family", choices=("tag36h11", "tag25h9", "tag16h5")),
-    Param("backend", "str", "apriltag", "", "detector", choices=("apriltag", "opencv")),
+    Param("family", "str", "tag36h11", "", "AprilTag family (of the built-in detector)",
+          choices=("tag36h11", "tag25h9", "tag16h5")),
+    Param("backend", "str", "apriltag", "", "the built-in detector's backend", choices=("apriltag", "opencv")),
+    DETECTOR_PARAM,
     Param("tag_size", "float", 0.08, "m", "side of the tags' black square", minimum=0.005),
     Param("crate_size", "float", 0.15, "m", "side of the crates", minimum=0.01),
     Param("camera_x", "float", CameraExtrinsics.x, "m", "camera ahead of the robot centre"),
     Param("camera_z", "float", CameraExtrinsics.z, "m", "camera height"),
     Param("camera_pitch", "float", CameraExtrinsics.pitch, "rad", "camera tilt, positive down")),
-    reads={"camera": "/camera", "pose": "/pose"}, writes={"crates": "/crates"},
+    plugins=DETECTOR_CHOICE, reads={"camera": "/camera", "pose": "/pose"}, writes={"crates": "/crates"},
     doc="Service: AprilTags in the camera frames -> crate estimates (map pose, covariance, last seen) "
         "on /crates. RUNNING for ever.")
 class TrackCrates(Leaf):
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
         p = self.params
-        self.detector = TagDetector(p["family"], backend=p["backend"])
+        self.detector = self.plugin("detector")
         self.extrinsics = CameraExtrinsics(x=p["camera_x"], y=0.0, z=p["camera_z"], pitch=p["camera_pitch"])
         self.tracker = CrateTracker()
         self.estimator = None
