@@ -18,6 +18,8 @@ from botlab.behaviors.registry import REQUIRED, Registry, RobotDefault, node_spe
 from botlab.behaviors.schema import mission_schema
 from botlab.behaviors.specs import declared_spec
 
+from .doc_packages import doc_blocks, install_package
+
 ROOT = Path(__file__).resolve().parents[2]
 REGISTRY = Registry.default()
 BUILTIN_NODES = sorted(spec.name for spec in node_specs_of(nodes_package))
@@ -217,9 +219,7 @@ def test_no_robot_geometry_literal_outside_robotinfo():
 
 def _docs_example() -> dict:
     """The python, toml and yaml blocks of docs/missions.md's section on adding a node."""
-    text = (ROOT / "docs" / "missions.md").read_text()
-    section = text.split("## Add a node or a plugin from your own package", 1)[1].split("\n## ", 1)[0]
-    return {lang: re.findall(rf"```{lang}\n(.*?)```", section, re.S)[0] for lang in ("python", "toml", "yaml")}
+    return doc_blocks("missions.md", "Add a node or a plugin from your own package")
 
 
 def test_a_node_type_is_one_class_in_one_file_registered_by_its_module(tmp_path, monkeypatch):
@@ -234,16 +234,7 @@ def test_a_node_type_is_one_class_in_one_file_registered_by_its_module(tmp_path,
     (name, target), = tomllib.loads(example["toml"])["project"]["entry-points"]["botlab.plugins"].items()
     assert ":" not in target                                   # the module itself, no register function
     site = tmp_path / "site"
-    module_file = site.joinpath(*target.split(".")).with_suffix(".py")
-    module_file.parent.mkdir(parents=True)
-    for folder in module_file.relative_to(site).parents:
-        if folder != Path("."):
-            (site / folder / "__init__.py").touch()
-    module_file.write_text(example["python"])                 # the one file: one class and its spec
-    dist = site / "mynodes-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: mynodes\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text(f"[botlab.plugins]\n{name} = {target}\n")
+    install_package(site, "mynodes", target, example["python"], {name: target})   # one class and its spec
 
     # `botlab nodes` of an installation with the package on its path lists it
     env = {**__import__("os").environ, "PYTHONPATH": str(site)}
