@@ -30,6 +30,8 @@ def cmd_nodes(args) -> int:
     if args.json:
         payload = {"nodes": {n: {"kind": s.kind, "doc": s.doc, "reads": s.reads, "writes": s.writes,
                                  "plugin_kind": s.plugin_kind,
+                                 "plugin_choices": {name: {"kind": c.kind, "default": c.default}
+                                                    for name, c in s.plugins.items()},
                                  "params": [{"name": p.name, "type": p.type, "unit": p.unit, "doc": p.doc,
                                              "required": p.required, "default": None if p.required else p.default}
                                             for p in s.params]} for n, s in sorted(registry.nodes.items())},
@@ -49,6 +51,8 @@ def cmd_nodes(args) -> int:
                 print(f"      blackboard: reads {spec.reads or '-'}, writes {spec.writes or '-'}")
             if spec.plugin_kind:
                 print(f"      plugin: a {spec.plugin_kind} plugin")
+            for param, choice in spec.plugins.items():
+                print(f"      {param}: a {choice.kind} plugin (built-in: {choice.default})")
     print("plugins:")
     for name, spec in sorted(registry.plugins.items()):
         print(f"  {name} ({spec.kind}): {spec.doc}")
