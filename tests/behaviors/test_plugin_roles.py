@@ -183,3 +183,76 @@ def test_a_students_planner_plugs_in_with_use_and_its_path_is_driven(tmp_path, m
         "mine: {use: straight_line, step: 0.01}", "astar1: {use: astar}"))
     summary = run_mission(load_mission(mission_file, registry=registry), tmp_path / "astar", registry=registry)
     assert summary["status"] == "SUCCESS" and len(summary["keys"]["/path"]) > 2
+
+
+# --- the frontier finder and the tag detector a mission names are the ones the nodes call ----------
+
+class _NoFrontiers:
+    """A frontier finder that finds none (and counts its calls)."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def find(self, cells, origin, resolution, *, min_length):
+        self.calls += 1
+        return []
+
+
+class _Blind:
+    """A tag detector that sees no tag (and counts the images it was given)."""
+
+    def __init__(self):
+        self.images = 0
+
+    def detect(self, image):
+        self.images += 1
+        return []
+
+
+def _registry_with(spec_factory, name: str, kind: str):
+    """A registry of botlab's own plugins and nodes plus `name`, whose instances are kept in the
+    returned list."""
+    from botlab.behaviors.specs import PluginSpec
+    registry = Registry()
+    registry.load_entry_points()
+    made = []
+
+    def factory():
+        made.append(spec_factory())
+        return made[-1]
+
+    registry.add_plugin(PluginSpec(name, kind, factory, doc="a test double"))
+    return registry, made
+
+
+def test_find_frontier_calls_the_missions_frontier_finder(tmp_path):
+    from botlab.behaviors.runner import run_mission
+    registry, made = _registry_with(_NoFrontiers, "no_frontiers", protocols.FRONTIER_FINDER)
+    path = _mission(tmp_path, {"none": {"use": "no_frontiers"}},
+                    {"sequence": {"memory": True, "children": [{"wait": {"duration": 0.5}}, {"find_frontier": {}}]}})
+    summary = run_mission(load_mission(path, registry=registry), tmp_path / "run", registry=registry)
+    assert summary["status"] == "FAILURE"
+    assert summary["failed_leaf"]["message"].startswith("no reachable frontier left (0 frontiers")
+    assert len(made) == 1 and made[0].calls == 1
+    # the built-in one finds the frontiers of the map the robot sees
+    path = _mission(tmp_path, None,
+                    {"sequence": {"memory": True, "children": [{"wait": {"duration": 0.5}}, {"find_frontier": {}}]}})
+    summary = run_mission(load_mission(path, registry=registry), tmp_path / "builtin", registry=registry)
+    assert summary["status"] == "SUCCESS"
+    assert any(e["kind"] == "frontier_chosen" for e in summary["events"])
+
+
+def test_track_crates_calls_the_missions_tag_detector(tmp_path):
+    import yaml as _yaml
+    from botlab.behaviors.runner import run_mission
+    registry, made = _registry_with(_Blind, "blind", protocols.TAG_DETECTOR)
+    doc = {"mission": "blind", "robot": {"backend": "sim", "world": "crates:seed=1,crates=1", "seed": 1,
+                                          "camera_rate": 5.0},
+           "plugins": {"eyes": {"use": "blind"}},
+           "tree": {"parallel": {"name": "Run", "policy": "success_on_one", "children": [
+               {"track_crates": {"detector": "eyes"}}, {"wait": {"duration": 1.0}}]}}}
+    path = tmp_path / "blind.yaml"
+    path.write_text(_yaml.safe_dump(doc, sort_keys=False))
+    summary = run_mission(load_mission(path, registry=registry), tmp_path / "run", registry=registry)
+    assert summary["status"] == "SUCCESS"
+    assert len(made) == 1 and made[0].images >= 4          # 5 frames a second for 1 s
