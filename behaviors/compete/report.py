@@ -118,7 +118,7 @@ def failure_groups(results: list[dict]) -> list[tuple[str, list[dict]]]:
 
 def load_batch(folder: str | Path) -> dict:
     """A batch folder's batch.json, event and results."""
-    from .compete.rules import EventError, load_event
+    from .rules import EventError, load_event
     folder = Path(folder)
     if not (folder / BATCH).exists():
         raise ReportError(f"{folder}: not a botlab compete folder (no {BATCH}); run botlab compete --out {folder} first")

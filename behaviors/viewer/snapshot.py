@@ -35,7 +35,7 @@ import math
 import numpy as np
 from py_trees.common import Status
 
-from botlab.hal.messages import RobotInfo, scan_to_world
+from botlab.hal.messages import scan_to_world
 
 LETTER = {Status.SUCCESS: "S", Status.FAILURE: "F", Status.RUNNING: "R", Status.INVALID: "-"}
 #: Particles sent per frame: enough to see the cloud's shape, few enough to draw at 15 Hz.
