@@ -92,7 +92,7 @@ class TopDown:
 
     def _draw_grid(self, img: np.ndarray) -> None:
         g = self.world.grid
-        cells = g.cells  # type: ignore[union-attr]  # drawn only when the world has a grid.astype(np.int16)
+        cells = g.cells.astype(np.int16)  # type: ignore[union-attr]  # drawn only when the world has a grid
         shade = np.full(cells.shape, 200, np.uint8)               # unknown: light grey
         shade[cells < 0] = FLOOR[0]
         shade[cells > 0] = WALL[0]
