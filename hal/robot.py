@@ -121,7 +121,7 @@ class Robot(abc.ABC):
         with `info.footprint` once connected. Default: the MBot Classic's
         (`hal.profiles.MBOT_CLASSIC`); a backend that drives another robot overrides it."""
         from .profiles import MBOT_CLASSIC
-        return MBOT_CLASSIC.footprint
+        return MBOT_CLASSIC.footprint  # type: ignore[return-value]  # the MBot Classic's is set
 
     # --- commands -------------------------------------------------------------------------
     @abc.abstractmethod
@@ -181,7 +181,7 @@ class Robot(abc.ABC):
     def forklift(self) -> ForkliftState | None:
         """The forklift's state."""
 
-    def ground_truth(self) -> Pose2D:
+    def ground_truth(self) -> Pose2D | None:
         """The true pose; only a simulator knows it."""
         raise NotSupportedError(f"the {self.backend or type(self).__name__} backend has no ground truth")
 

@@ -54,7 +54,7 @@ def cmd_nodes(args) -> int:
             for param, choice in spec.plugins.items():
                 print(f"      {param}: a {choice.kind} plugin (built-in: {choice.default})")
     print("plugins:")
-    for name, spec in sorted(registry.plugins.items()):
+    for name, spec in sorted(registry.plugins.items()):  # type: ignore[assignment]  # a PluginSpec here (the loop above had NodeSpecs)
         print(f"  {name} ({spec.kind}): {spec.doc}")
         for p in spec.params:
             print(f"      {p.describe()}")

@@ -80,7 +80,7 @@ def leaderboard(results: list[dict], event) -> list[dict]:
         times = [v for v in (_metric(r, event.report["time"]) for r in rs) if v is not None]
         errors = [v for v in (_metric(r, event.report["pose_error"]) for r in rs) if v is not None]
         lo, hi = wilson(k, n)
-        row = {"point_label": label, "point": rs[0].get("point") or {}, "n": n, "successes": k,
+        row: dict = {"point_label": label, "point": rs[0].get("point") or {}, "n": n, "successes": k,
                "success_rate": k / n if n else 0.0, "ci95": [lo, hi],
                "errors": sum(1 for r in rs if r.get("status") == "ERROR"),
                "score_mean": statistics.fmean(scores) if scores else None,

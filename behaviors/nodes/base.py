@@ -64,7 +64,7 @@ class RunContext:
     blackboard: Blackboard = field(default_factory=Blackboard)
     #: The mission's plugin instances by name (what each `PluginSpec.factory` built: a planner,
     #: a SLAM, a controller, ... of no common base class).
-    plugins: dict[str, object] = field(default_factory=dict)
+    plugins: dict[str, Any] = field(default_factory=dict)
     places: dict = field(default_factory=dict)
     parameters: dict = field(default_factory=dict)
     log: list = field(default_factory=list)
@@ -113,11 +113,13 @@ class Leaf(py_trees.behaviour.Behaviour):
         self.path = build.path
         self.robot_defaults = build.robot_defaults
         self.plugin_defaults = build.plugin_defaults
-        self.ctx: RunContext | None = None
+        # None until setup(context=...); update() and the helpers below run only after it, so
+        # they take it as set (mypy cannot follow py_trees' setup-before-tick lifecycle).
+        self.ctx: RunContext = None  # type: ignore[assignment]  # set in setup(), before any tick
         self.time_spent = 0.0       # wall seconds spent in update() [s]
 
     def setup(self, **kwargs) -> None:
-        self.ctx = kwargs.get("context")
+        self.ctx = kwargs.get("context")  # type: ignore[assignment]  # None when set up with no context (a tree only built)
         robot = self.ctx.robot if self.ctx is not None else None
         if robot is not None:
             # Parameters left at the robot's default take the connected robot's figures (the
@@ -153,8 +155,10 @@ class Leaf(py_trees.behaviour.Behaviour):
         return spec.factory(**kwargs)
 
     @property
-    def robot(self) -> SafetyWrapper | None:
-        return self.ctx.robot
+    def robot(self) -> SafetyWrapper:
+        # None only in a tree built with no robot, which is rendered and validated, not ticked
+        # (a node that may run without one checks `self.robot is None`).
+        return self.ctx.robot  # type: ignore[return-value]  # see above
 
     def fail(self, message: str) -> Status:
         self.feedback_message = message

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 from py_trees.common import Status
 
@@ -197,7 +198,7 @@ def _plan(leaf: Leaf, goal_xy):
         return None, "no map or pose yet"
     if not hasattr(leaf, "_radii"):
         r, body = leaf.params["robot_radius"], leaf.robot.info.body_radius
-        leaf._radii = [max(r * f, min(r, body)) for f in RADIUS_FALLBACK]
+        leaf._radii = [max(r * f, min(r, body)) for f in RADIUS_FALLBACK]  # type: ignore[attr-defined]  # the leaf's own, made on first use
     # unknown "free": plan through cells the lidar has not seen yet (they are mapped as the
     # robot goes, and follow_plan re-plans), as for a goal the camera found beyond the map.
     unknown_blocks = leaf.params.get("unknown", "obstacle") == "obstacle"
@@ -206,9 +207,9 @@ def _plan(leaf: Leaf, goal_xy):
         return leaf.planner.plan(grid.cells, grid.origin, grid.resolution, start, goal_xy, robot_radius=radius,
                                  unknown_is_obstacle=unknown_blocks, version=grid.version)
 
-    result = None
+    result: Any = None                  # a PlanResult: the loop below runs at least once
     start = (pose.x, pose.y, pose.theta)
-    for radius in leaf._radii:
+    for radius in leaf._radii:  # type: ignore[attr-defined]  # as above
         result = plan(start, radius)
         if result.ok or result.reason != START_IN_CLEARANCE:
             break
@@ -218,7 +219,7 @@ def _plan(leaf: Leaf, goal_xy):
         # ESCAPE_RADIUS), and get there first.
         escape = _escape_point(grid, (pose.x, pose.y), leaf.params["robot_radius"])
         if escape is not None:
-            result = plan((*escape, pose.theta), leaf._radii[0])
+            result = plan((*escape, pose.theta), leaf._radii[0])  # type: ignore[attr-defined]  # as above
             if result.ok:
                 poses = [Pose2D(pose.utime, pose.x, pose.y, pose.theta)] + list(result.poses)
     if not result.ok:
@@ -317,10 +318,10 @@ class FollowPlan(DrivingLeaf):
         self.planner = self.plugin("planner")
 
     def initialise(self) -> None:
-        self.controller = None
+        self.controller: Any = None     # the chosen controller (no common base class)
         self._last_plan = self.ctx.now()
-        self._goal = None
-        self._blocked_since = None      # robot time the scan guard stopped the robot [s]
+        self._goal: tuple[float, float] = None  # type: ignore[assignment]  # set on the first update
+        self._blocked_since: float | None = None      # robot time the scan guard stopped the robot [s]
         self._backing = 0.0             # still to back off after a stop [m]
         self._backoffs = 0              # back-offs in this run of the node
 
@@ -332,7 +333,7 @@ class FollowPlan(DrivingLeaf):
             self.controller = make_pursuit(self, points, pose, checkpoints=False)
             return
         if kind == "smooth":
-            params = GoToPoseParams(d_end_crit=self.params["tolerance"], limits=limits_from(self.params))
+            params: Any = GoToPoseParams(d_end_crit=self.params["tolerance"], limits=limits_from(self.params))
             self.controller = GoToPoseSequence(points, params)
             return
         params = MotionParams(d_end_crit=self.params["tolerance"], fwd_kp=2.0, limits=limits_from(self.params))
