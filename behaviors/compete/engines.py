@@ -24,6 +24,7 @@ botlab installed (`pip install 'botlab-robotics[cluster]'`) and the mission file
 from __future__ import annotations
 
 import concurrent.futures as cf
+import logging
 import multiprocessing
 import os
 from typing import Any
@@ -142,10 +143,10 @@ class RayEngine:
                 pass
             elif self.address == "local":
                 ray.init(num_cpus=self.requested or default_workers(), include_dashboard=False,
-                         log_to_driver=False, logging_level="ERROR", runtime_env=runtime_env)
+                         log_to_driver=False, logging_level=logging.ERROR, runtime_env=runtime_env)
                 self._owns = True
             else:
-                ray.init(address=self.address, log_to_driver=False, logging_level="ERROR", runtime_env=runtime_env)
+                ray.init(address=self.address, log_to_driver=False, logging_level=logging.ERROR, runtime_env=runtime_env)
                 self._owns = True
         except (ConnectionError, RuntimeError, ValueError) as e:
             raise EngineError(f"--cluster {self.address}: {_ray_problem(e)}") from None
