@@ -9,11 +9,15 @@ import numpy as np
 from py_trees.common import Status
 
 from botlab.plugins.mapping import OccupancyGrid
-from botlab.plugins.slam import Slam, SlamParams, scan_end
+from botlab.plugins.slam import Slam, SlamParams, scan_end, without_box
 
 from ..specs import REQUIRED, Param, node
 from .base import Leaf
 from .params import SLAM_IN, SLAM_OUT, SLAM_PARAMS, mapper_params
+
+
+#: The crate on the fork (written by lift_crate, cleared by place_on): its returns are left out.
+CARRIED = {"carried": "/carried"}
 
 
 class _SlamService(Leaf):
@@ -49,7 +53,7 @@ class _SlamService(Leaf):
         if self._pending is not None and self._ready(odom):
             scan, self._pending = self._pending[0], None
             given = self.read("given_pose") if "given_pose" in self.keys else None
-            slam.update(scan, given_pose=given)
+            slam.update(self._without_carried(scan), given_pose=given)
             self.write("map", slam.grid)
             if slam.particles is not None:
                 self.write("particles", slam.particles)
@@ -59,6 +63,15 @@ class _SlamService(Leaf):
             self.feedback_message = f"{slam.mode}: ({pose.x:.3f}, {pose.y:.3f}, {pose.theta:.3f}), {slam.scans} scans"
         return Status.RUNNING
 
+
+    def _without_carried(self, scan):
+        """The scan without the returns off the crate on the tines (role `carried`): they move
+        with the robot, and would pull the scan match and be mapped along the way it is carried."""
+        carried = self.read("carried") if "carried" in self.keys else None
+        if not carried or self.robot is None:
+            return scan
+        return without_box(scan, tuple(carried["offset"]), 0.5 * carried.get("size", CRATE_SIZE),
+                           tuple(getattr(self.robot.info, "lidar_offset", (0.0, 0.0))))
 
     def _ready(self, odom) -> bool:
         """Whether to process the pending scan now: once the odometry covers its time (its
@@ -79,8 +92,12 @@ class _SlamService(Leaf):
 #: odometry at 25 Hz: 40 ms between messages, plus the link's latency).
 SCAN_WAIT_S = 0.1
 
+#: The side of a crate [m] when the carried record does not give it (the course's crates).
+CRATE_SIZE = 0.15
 
-@node("slam", reads={**SLAM_IN, "given_pose": "/true_pose"}, writes=SLAM_OUT, plugin_kind="slam",
+
+@node("slam", reads={**SLAM_IN, "given_pose": "/true_pose"}, writes=SLAM_OUT, optional_reads=CARRIED,
+      plugin_kind="slam",
       doc="Service: SLAM with a mission plugin (full, localization or mapping mode); publishes the "
           "pose, the map and the particles. RUNNING for ever.")
 class SlamNode(_SlamService):
@@ -93,7 +110,7 @@ class SlamNode(_SlamService):
 @node("localize", params=(
     Param("map", "path", REQUIRED, "", "the .map file to localize in"), *SLAM_PARAMS,
     Param("global_start", "bool", SlamParams.global_start, "", "unknown start: particles over all free space")),
-    reads=SLAM_IN, writes=SLAM_OUT,
+    reads=SLAM_IN, writes=SLAM_OUT, optional_reads=CARRIED,
     doc="Service: Monte Carlo localization on a fixed map; publishes the pose. RUNNING for ever.")
 class Localize(_SlamService):
     """Service: MCL on a fixed map (`map`: a .map file), publishing the pose."""
@@ -106,7 +123,7 @@ class Localize(_SlamService):
 
 
 @node("map", params=mapper_params(),
-    reads={**SLAM_IN, "given_pose": "/true_pose"}, writes={"map": "/map"},
+    reads={**SLAM_IN, "given_pose": "/true_pose"}, writes={"map": "/map"}, optional_reads=CARRIED,
     doc="Service: occupancy-grid mapping from given poses (the sim's truth by default).")
 class Map(_SlamService):
     """Service: occupancy-grid mapping from given poses (role `given_pose`, default the sim's
