@@ -9,14 +9,15 @@ description: >
   seeded random places: run it on other arenas with --world crates:seed=N,crates=K. It ends
   when every crate it knows of is in the stack and it has looked everywhere a crate could hide
   (or, with --set crates=K, as soon as the K crates the arena holds are in the stack). A crate
-  already standing at the stack place is the stack's base.
+  already standing at the stack place is the stack's base. The pose is full SLAM's (dead
+  reckoning drifts over the minutes a search lasts).
 robot: {backend: sim, world: "crates:seed=1,crates=3", seed: 1, camera_rate: 5.0}
 parameters:
   crates: {default: null, doc: "how many crates the arena holds, when known (null: look until nothing is left to look at)"}
   speed: {default: 0.2, unit: m/s}
   radius: {default: 0.13, unit: m, doc: "clearance of planned paths (robot radius 0.1 m + margin)"}
 plugins:
-  fused: {use: gyrodometry}
+  slam: {use: mcl_slam, mode: full, particles: 600, k1: 0.0005, k2: 0.001}
 subtrees:
   find:
     selector:
@@ -102,8 +103,7 @@ tree:
     name: StackCrates
     policy: success_on_one
     children:
-      - odometry: {plugin: fused}
-      - map: {remap: {given_pose: /pose}}
+      - slam: {plugin: slam}
       - track_crates: {}
       - sequence:
           name: Mission

@@ -203,6 +203,8 @@ def test_the_courses_set_up_stacks_the_first_crate_on_the_one_already_at_the_sta
                           robot_options={"world": str(ROOT / "sim2d" / "events" / "arenas" / "course_stack.yaml")})
     assert summary["status"] == "SUCCESS", summary.get("reason")
     assert summary["stack"]["crates"] == [2, 1] and summary["stack"]["distance_to_place_m"] < 0.05
+    # the pose is SLAM's: at the end within 5 cm and 0.03 rad of the truth
+    assert summary["pose_error_m"] < 0.05 and abs(summary["heading_error_rad"]) < 0.03
 
 
 def test_an_obstacle_whose_centre_moves_on_the_growing_map_is_looked_at_from_each_side_once():

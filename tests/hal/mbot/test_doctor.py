@@ -83,12 +83,12 @@ def test_doctor_says_what_a_mission_needs_that_the_robot_lacks(robot, capsys):
     assert code == 1
     m = checks["mission"]
     assert m["status"] == "fail"
-    assert "StackCrates/map needs a lidar" in m["detail"]
+    assert "StackCrates/slam needs a lidar" in m["detail"]
     assert "lift_crate" in m["detail"] and "need forklift servos" in m["detail"]
     assert "track_crates needs a camera" in m["detail"]
     assert "the place 'stack'" in m["detail"]
     assert "expect.max_collisions" in m["detail"] and "need ground truth" in m["detail"]
-    assert m["data"]["needs"]["lidar"] == ["StackCrates/map"]
+    assert m["data"]["needs"]["lidar"] == ["StackCrates/slam"]
     # the same mission fits the simulator
     code, checks = doctor(capsys, "--backend", "sim", "--mission", STACK)
     assert code == 0 and checks["mission"]["status"] == "ok"
