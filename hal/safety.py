@@ -15,6 +15,8 @@
   stalled program leaves the robot driving.
 * Interrupts: leaving the `with` block for any reason (Ctrl-C included) stops, then closes.
 * Any command or reading before `connect()` or after `close()` raises `NotConnectedError`.
+* Nothing passes through on its own: the wrapper is the Robot contract (with its `places()`,
+  `link_report()` and `sim_extras`); what else one backend has is `inner`'s, by that name.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import threading
 import time
 
 from .messages import Limits
-from .robot import HalError, NotConnectedError, Robot
+from .robot import HalError, NotConnectedError, Robot, SimExtras
 
 
 class SafetyWrapper(Robot):
@@ -47,6 +49,7 @@ class SafetyWrapper(Robot):
         self.saturated = 0         # commands scaled into the wheel limits
         self.last_command = (0.0, 0.0)   # the last body command sent (vx [m/s], wz [rad/s])
         self._wheels = None        # (WheelLimits, base_radius [m], wheel_radius [m]) once connected
+        self._forklift = None      # the fork's ForkliftConfig, read from the backend on first use
 
     # --- lifecycle ------------------------------------------------------------------------
     def connect(self) -> None:
@@ -181,7 +184,7 @@ class SafetyWrapper(Robot):
     @property
     def forklift_config(self):
         """The fork's configuration: from the backend (`info.extras["forklift"]`) or the defaults."""
-        if getattr(self, "_forklift", None) is None:
+        if self._forklift is None:
             from .forklift import ForkliftConfig
             spec = dict(self.inner.info.extras.get("forklift") or {}) if self.inner.connected else {}
             self._forklift = ForkliftConfig.from_dict(spec) if spec else ForkliftConfig()
@@ -232,8 +235,15 @@ class SafetyWrapper(Robot):
         self._require("ground_truth")
         return self.inner.ground_truth()
 
-    def __getattr__(self, name: str):
-        # Backend-specific extras (the simulator's picture, crates, ...) pass straight through.
-        if name == "inner":
-            raise AttributeError(name)
-        return getattr(self.inner, name)
+    # --- what some backends have: explicit, as the contract names it ----------------------
+    def places(self) -> dict[str, tuple[float, float, float]]:
+        return self.inner.places()
+
+    def link_report(self) -> dict | None:
+        return self.inner.link_report()
+
+    @property
+    def sim_extras(self) -> SimExtras | None:
+        """The simulator's extras (hal.robot.SimExtras), None on other backends. Anything else
+        of one backend's own is `inner`'s (the wrapped backend), reached by that name."""
+        return self.inner.sim_extras

@@ -15,12 +15,16 @@ Lifecycle of a botlab leaf (the py_trees one, with what belongs where):
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import py_trees
 from py_trees.common import Status
+
+from botlab.hal.robot import Clock
+from botlab.hal.safety import SafetyWrapper
 
 
 class Blackboard:
@@ -55,10 +59,12 @@ class RunContext:
     when only building), clock, blackboard, plugin instances by name, the world's named places
     (sim) and the mission's parameters."""
 
-    robot: Any = None
-    clock: Any = None
+    robot: SafetyWrapper | None = None
+    clock: Clock | None = None
     blackboard: Blackboard = field(default_factory=Blackboard)
-    plugins: dict = field(default_factory=dict)
+    #: The mission's plugin instances by name (what each `PluginSpec.factory` built: a planner,
+    #: a SLAM, a controller, ... of no common base class).
+    plugins: dict[str, object] = field(default_factory=dict)
     places: dict = field(default_factory=dict)
     parameters: dict = field(default_factory=dict)
     log: list = field(default_factory=list)
@@ -94,6 +100,7 @@ class NodeBuild:
     children: list
     path: str
     robot_defaults: dict = field(default_factory=dict)   # param -> RobotDefault, left at the robot's
+    plugin_defaults: dict = field(default_factory=dict)  # plugin choice -> (PluginSpec, params) of its built-in
 
 
 class Leaf(py_trees.behaviour.Behaviour):
@@ -105,12 +112,13 @@ class Leaf(py_trees.behaviour.Behaviour):
         self.keys = build.keys
         self.path = build.path
         self.robot_defaults = build.robot_defaults
+        self.plugin_defaults = build.plugin_defaults
         self.ctx: RunContext | None = None
         self.time_spent = 0.0       # wall seconds spent in update() [s]
 
     def setup(self, **kwargs) -> None:
         self.ctx = kwargs.get("context")
-        robot = getattr(self.ctx, "robot", None)
+        robot = self.ctx.robot if self.ctx is not None else None
         if robot is not None:
             # Parameters left at the robot's default take the connected robot's figures (the
             # loader resolved them from the robot the mission names; --backend may differ).
@@ -129,8 +137,23 @@ class Leaf(py_trees.behaviour.Behaviour):
     def write(self, role: str, value: Any) -> None:
         self.ctx.blackboard.set(self.keys[role], value)
 
+    def plugin(self, choice: str):
+        """The plugin the node's parameter `choice` chose (a `specs.PluginChoice`): the mission's
+        instance of that name, or, when the mission declares none of its kind, the built-in one,
+        built here for this node with its defaults (as the loader resolved them)."""
+        name = self.params.get(choice)
+        if name is not None:
+            return self.ctx.plugins[name]
+        if choice not in self.plugin_defaults:
+            raise RuntimeError(f"{self.path}: no plugin for '{choice}' (the node was built without the loader)")
+        spec, params = self.plugin_defaults[choice]
+        kwargs = dict(params)
+        if "rng" in inspect.signature(spec.factory).parameters:
+            kwargs["rng"] = self.ctx.rng(f"{self.path}.{choice}")
+        return spec.factory(**kwargs)
+
     @property
-    def robot(self):
+    def robot(self) -> SafetyWrapper | None:
         return self.ctx.robot
 
     def fail(self, message: str) -> Status:
@@ -158,8 +181,8 @@ class DrivingLeaf(Leaf):
                 latency=info.response_lag if info.response_lag is not None else ScanGuardParams.latency))
         twist = self.robot.velocity()
         self._guard_motion = None if twist is None else (twist.vx, twist.wz)
-        speed = twist.vx if twist is not None else getattr(self.robot, "last_command", (0.0, 0.0))[0]
-        guard.observe_scan(self.robot.scan(), self.ctx.now(), getattr(info, "lidar_offset", (0.0, 0.0)), speed)
+        speed = twist.vx if twist is not None else self.robot.last_command[0]
+        guard.observe_scan(self.robot.scan(), self.ctx.now(), info.lidar_offset, speed)
         return guard
 
     def guarded(self, vx: float, wz: float) -> tuple[float, float]:
