@@ -384,7 +384,9 @@ def check_camera(source, intrinsics: str | None, seconds: float = 1.0) -> tuple[
         return Check("camera", "fail", str(e), data), False
     finally:
         cam.close()
-    w, h = frame.width, frame.height  # type: ignore[union-attr]  # None if no frame came in `seconds`: left as is
+    if frame is None:           # the device opened but sent nothing within the window
+        return Check("camera", "fail", f"{source}: opened, but no frame came in {seconds:g} s", data), False
+    w, h = frame.width, frame.height
     data.update(width=w, height=h, fps=round(fps, 2))
     detail, status = f"{source}: {w}x{h} at {fps:.1f} frames/s", "ok"
     if intrinsics:

@@ -283,7 +283,10 @@ class RunReplay:
         else:
             if not _MAP_FILE.match(file) or not (self.dir / file).is_file():
                 return None
-            data = snapshot.map_png(snapshot.read_raw_map_png((self.dir / file).read_bytes()))
+            cells = snapshot.read_raw_map_png((self.dir / file).read_bytes())
+            if cells is None:               # a damaged recording: no picture, not a crash
+                return None
+            data = snapshot.map_png(cells)
         if len(self._map_cache) > 64:
             self._map_cache.clear()
         self._map_cache[file] = data

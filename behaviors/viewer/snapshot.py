@@ -294,10 +294,14 @@ def raw_map_png(cells: np.ndarray) -> bytes:
     return data.tobytes()
 
 
-def read_raw_map_png(data: bytes) -> np.ndarray:
+def read_raw_map_png(data: bytes) -> np.ndarray | None:
+    """The log-odds cells of a `raw_map_png` picture; None for bytes that are not one (a damaged
+    or truncated recording)."""
     import cv2
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
-    return (img.astype(np.int16) - 128).astype(np.int8)  # type: ignore[union-attr]  # None for bytes that are no PNG: left as is
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
+    if img is None or img.ndim != 2:
+        return None
+    return (img.astype(np.int16) - 128).astype(np.int8)
 
 
 # --- the camera ---------------------------------------------------------------------------------

@@ -57,6 +57,17 @@ def test_a_nodes_status_changes_are_listed_with_their_reasons(recorded_run):
     assert replay.node_changes("no/such/node") == []
 
 
+def test_a_damaged_map_picture_is_no_picture_not_a_crash(recorded_run, tmp_path):
+    damaged = tmp_path / "damaged"
+    shutil.copytree(recorded_run, damaged)
+    maps = sorted((damaged / "view").glob("map_*.png"))
+    maps[0].write_bytes(maps[0].read_bytes()[:20])          # cut short
+    maps[1].write_bytes(b"")
+    replay = RunReplay(damaged)
+    assert replay.map_png(f"view/{maps[0].name}") is None and replay.map_png(f"view/{maps[1].name}") is None
+    assert replay.map_png(f"view/{maps[2].name}").startswith(b"\x89PNG")
+
+
 def test_a_run_recorded_before_the_viewer_still_replays(recorded_run, tmp_path):
     old = tmp_path / "old"
     shutil.copytree(recorded_run, old)

@@ -44,7 +44,10 @@ class Emulated:
         self.robots = []
 
     def connect(self, wrapped: bool = True, **options):
-        options = {"port": self.pico.port, "lidar_port": self.lidar.port, "log": None, **options}
+        # A test that is not about the telemetry watchdog gives it 5 s, not the robot's 0.3 s: a
+        # loaded machine can starve the emulator's threads for half a second (seen: 0.48 s).
+        options = {"port": self.pico.port, "lidar_port": self.lidar.port, "log": None,
+                   "telemetry_timeout": 5.0, **options}
         robot = hal.connect("mbot", **options) if wrapped else MbotRobot(**options)
         self.robots.append(robot)
         if not wrapped:
@@ -281,7 +284,13 @@ def test_a_lidar_in_protection_stop(emulated):
     e = emulated(lidar_health=HEALTH_ERROR)
     with pytest.raises(hal.HalError, match=r"lidar on .*RPLidar health is error \(protection stop\), error code 0x8001"):
         e.connect()
-    last = e.pico.last_command                          # the Pico was left with a zero command
+    # the Pico was left with a zero command: it was written before the port closed, and the
+    # emulator's reader takes it in its own time (under load, after connect() has returned)
+    deadline = time.monotonic() + 5.0
+    while not (isinstance(e.pico.last_command, BodyVelocityCommand) and e.pico.last_command.vx == 0.0) \
+            and time.monotonic() < deadline:
+        time.sleep(0.01)
+    last = e.pico.last_command
     assert isinstance(last, BodyVelocityCommand) and last.vx == 0.0
 
 
@@ -289,7 +298,7 @@ def test_a_lidar_in_protection_stop(emulated):
 
 def test_firmware_falling_silent_mid_run_stops_the_robot_then_raises(emulated):
     e = emulated()
-    robot = e.connect(lidar_port=False)
+    robot = e.connect(lidar_port=False, telemetry_timeout=0.3)
     robot.drive(0.2, 0.0)
     steps(robot, 0.3)
     e.pico.stop()                           # the firmware hangs: no telemetry, bytes pile up unread
