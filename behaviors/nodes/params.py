@@ -18,6 +18,10 @@ from botlab.plugins.slam import SlamParams
 
 from ..specs import ROBOT_CLEARANCE, Param, PluginChoice, plugin_param
 
+#: The side of the course's crates [m]: the default of every node that needs it, and of the carried
+#: crate SLAM leaves out of the scans when its record gives no size.
+CRATE_SIZE = 0.15
+
 #: The plugin choices (`node(..., plugins=...)`) and their parameters: the planner of plan_path and
 #: follow_plan, the frontier finder of find_frontier, the tag detector of track_crates (whose
 #: `family` and `backend` configure the built-in detector).

@@ -13,7 +13,7 @@ from botlab.plugins.slam import Slam, SlamParams, scan_end, without_box
 
 from ..specs import REQUIRED, Param, node
 from .base import Leaf
-from .params import SLAM_IN, SLAM_OUT, SLAM_PARAMS, mapper_params
+from .params import CRATE_SIZE, SLAM_IN, SLAM_OUT, SLAM_PARAMS, mapper_params
 
 
 #: The crate on the fork (written by lift_crate, cleared by place_on): its returns are left out.
@@ -91,9 +91,6 @@ class _SlamService(Leaf):
 #: The longest a scan waits for the odometry to reach its time [s] (the MBot firmware publishes
 #: odometry at 25 Hz: 40 ms between messages, plus the link's latency).
 SCAN_WAIT_S = 0.1
-
-#: The side of a crate [m] when the carried record does not give it (the course's crates).
-CRATE_SIZE = 0.15
 
 
 @node("slam", reads={**SLAM_IN, "given_pose": "/true_pose"}, writes=SLAM_OUT, optional_reads=CARRIED,

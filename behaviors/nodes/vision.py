@@ -20,7 +20,7 @@ from botlab.plugins.vision.tracking import CrateTracker
 
 from ..specs import ROBOT_CLEARANCE, Param, node
 from .base import DrivingLeaf, Leaf
-from .params import DETECTOR_CHOICE, DETECTOR_PARAM
+from .params import CRATE_SIZE, DETECTOR_CHOICE, DETECTOR_PARAM
 
 
 @node("track_crates", params=(
@@ -29,7 +29,7 @@ from .params import DETECTOR_CHOICE, DETECTOR_PARAM
     Param("backend", "str", "apriltag", "", "the built-in detector's backend", choices=("apriltag", "opencv")),
     DETECTOR_PARAM,
     Param("tag_size", "float", 0.08, "m", "side of the tags' black square", minimum=0.005),
-    Param("crate_size", "float", 0.15, "m", "side of the crates", minimum=0.01),
+    Param("crate_size", "float", CRATE_SIZE, "m", "side of the crates", minimum=0.01),
     Param("camera_x", "float", CameraExtrinsics.x, "m", "camera ahead of the robot centre"),
     Param("camera_z", "float", CameraExtrinsics.z, "m", "camera height"),
     Param("camera_pitch", "float", CameraExtrinsics.pitch, "rad", "camera tilt, positive down")),
@@ -148,7 +148,7 @@ class FindCrate(DrivingLeaf):
 
 @node("align_to_tag", params=(
     Param("standoff", "float", 0.20, "m", "distance in front of the pallet face", minimum=0.05, maximum=1.0),
-    Param("crate_size", "float", 0.15, "m", "side of the crates", minimum=0.01),
+    Param("crate_size", "float", CRATE_SIZE, "m", "side of the crates", minimum=0.01),
     Param("tolerance", "float", 0.01, "m", "position tolerance", minimum=0.001),
     Param("angle_tolerance", "float", 0.03, "rad", "heading tolerance", minimum=0.001),
     Param("max_speed", "float", 0.15, "m/s", "approach speed", minimum=0.01, maximum=0.5),
@@ -202,7 +202,7 @@ APPROACH_SHIFTS = (0.05, 0.10, 0.15, 0.20, 0.25, 0.30, -0.05, -0.10)
     Param("distance", "float", 0.40, "m", "how far in front of the pallet face / short of the place pose",
           minimum=0.0, maximum=2.0),
     Param("place", "pose", "stack", "m, rad", "where the stack starts (a place or [x, y])"),
-    Param("crate_size", "float", 0.15, "m", "side of the crates", minimum=0.01),
+    Param("crate_size", "float", CRATE_SIZE, "m", "side of the crates", minimum=0.01),
     Param("robot_radius", "float", ROBOT_CLEARANCE, "m", "clearance the pose must keep from obstacles on the "
                                                          "map (the path planner's)", minimum=0.0),
     Param("min_distance", "float", 0.25, "m", "nearest the pose may move towards the crate or stack",
