@@ -74,12 +74,17 @@ def test_the_code_passes_pyflakes_rules():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
+#: mypy's cache kept between runs (beside pytest's own): the third-party stubs are then read, not
+#: checked again; botlab's modules are re-checked whenever their content changes (mypy hashes them).
+MYPY_CACHE = ROOT / ".pytest_cache" / "mypy"
+
+
 def test_the_packages_type_check(tmp_path):
     """mypy over the botlab package as the wheel lays it out, with [tool.mypy] of pyproject.toml
     (lenient: the bodies of unannotated functions are not checked yet): zero errors."""
     tree = namespace_tree(tmp_path / "tree")
     result = subprocess.run([sys.executable, "-m", "mypy", "--config-file", str(ROOT / "pyproject.toml"),
-                             "--cache-dir", str(tmp_path / "mypy_cache"), "--no-color-output", "-p", "botlab"],
+                             "--cache-dir", str(MYPY_CACHE), "--no-color-output", "-p", "botlab"],
                             cwd=tree, capture_output=True, text=True,
                             env={k: v for k, v in __import__("os").environ.items() if k not in ("PYTHONPATH", "MYPYPATH")})
     assert result.returncode == 0, result.stdout + result.stderr

@@ -35,8 +35,10 @@ ROOT = Path(__file__).resolve().parents[2]
 LAPS = "tests/compete/laps.yaml"
 BATCH = ["speed_run", "--mission", LAPS, "--worlds", "maze:rows=1,cols=2",
          "--sweep", "speed=0.4,0.6", "--sweep", "tolerance=0.01,0.08"]
-#: Ray's local-cluster mode: every Ray service on 127.0.0.1 (see ray_head.py).
-RAY_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+#: Ray's local-cluster mode: every Ray service on 127.0.0.1 (see ray_head.py). Ray starts its
+#: workers at niceness 15, so on a machine busy with anything else they crawl (20 episodes: 14 s
+#: idle, 250 s beside two CPU-bound processes); at 0 they get their share like the pool's workers.
+RAY_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_worker_niceness": "0"}
 
 
 @pytest.fixture(autouse=True)
