@@ -32,14 +32,14 @@ subtrees:
                 name: LookAround
                 memory: true
                 children:
-                  - crate_lookout: {}                    # FAILURE: nothing left to look at
+                  - crate_lookout: {robot_radius: $radius, unknown: free}   # FAILURE: nothing left to look at
                   - force_success:                       # on the way a tag may show up anyway
                       child:
                         sequence:
                           memory: true
                           children:
-                            - plan_path: {robot_radius: $radius, remap: {goal: /lookout}}
-                            - follow_plan: {robot_radius: $radius, max_speed: $speed, tolerance: 0.08}
+                            - plan_path: {robot_radius: $radius, unknown: free, remap: {goal: /lookout}}
+                            - follow_plan: {robot_radius: $radius, unknown: free, max_speed: $speed, tolerance: 0.08}
                   - find_crate: {remap: {face: /lookout}}        # the short way round to the obstacle first
   pick:
     retry:

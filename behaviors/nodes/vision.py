@@ -15,12 +15,14 @@ import math
 
 from py_trees.common import Status
 
+from botlab.plugins.exploration.views import ViewLog
 from botlab.plugins.vision import CameraExtrinsics, TagPoseEstimator, TagSizes
 from botlab.plugins.vision.tracking import CrateTracker
 
 from ..specs import ROBOT_CLEARANCE, Param, node
 from .base import DrivingLeaf, Leaf
-from .params import CRATE_SIZE, DETECTOR_CHOICE, DETECTOR_PARAM
+from .explore import UNKNOWN_PARAM, _plan
+from .params import CRATE_SIZE, DETECTOR_CHOICE, DETECTOR_PARAM, PLANNER_CHOICE, PLANNER_PARAM
 
 
 @node("track_crates", params=(
@@ -33,9 +35,10 @@ from .params import CRATE_SIZE, DETECTOR_CHOICE, DETECTOR_PARAM
     Param("camera_x", "float", CameraExtrinsics.x, "m", "camera ahead of the robot centre"),
     Param("camera_z", "float", CameraExtrinsics.z, "m", "camera height"),
     Param("camera_pitch", "float", CameraExtrinsics.pitch, "rad", "camera tilt, positive down")),
-    plugins=DETECTOR_CHOICE, reads={"camera": "/camera", "pose": "/pose"}, writes={"crates": "/crates"},
+    plugins=DETECTOR_CHOICE, reads={"camera": "/camera", "pose": "/pose"},
+    writes={"crates": "/crates", "views": "/camera_views"},
     doc="Service: AprilTags in the camera frames -> crate estimates (map pose, covariance, last seen) "
-        "on /crates. RUNNING for ever.")
+        "on /crates, and where the camera looked from on /camera_views. RUNNING for ever.")
 class TrackCrates(Leaf):
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
@@ -44,6 +47,7 @@ class TrackCrates(Leaf):
         self.extrinsics = CameraExtrinsics(x=p["camera_x"], y=0.0, z=p["camera_z"], pitch=p["camera_pitch"])
         self.tracker = CrateTracker()
         self.estimator: TagPoseEstimator | None = None
+        self.views: ViewLog | None = None     # the camera's poses, for crate_lookout
         self._last = None
 
     def update(self) -> Status:
@@ -56,6 +60,10 @@ class TrackCrates(Leaf):
                 return self.fail("camera frames carry no intrinsics (K)")
             self.estimator = TagPoseEstimator(frame.K, None, TagSizes(default=self.params["tag_size"]),
                                               extrinsics=self.extrinsics)
+            self.views = ViewLog(half_fov=math.atan2(frame.image.shape[1] / 2.0, float(frame.K[0][0])))
+        assert self.views is not None
+        cam = self.extrinsics.x
+        self.views.add(pose.x + cam * math.cos(pose.theta), pose.y + cam * math.sin(pose.theta), pose.theta)
         t = self.ctx.now()
         half = self.params["crate_size"] / 2.0
         seen = []
@@ -69,6 +77,7 @@ class TrackCrates(Leaf):
             self.tracker.observe(int(det.tag_id), (cx, cy, yaw), pose, t)
             seen.append(int(det.tag_id))
         self.write("crates", dict(self.tracker.crates))
+        self.write("views", self.views)
         self.feedback_message = f"{len(self.tracker.crates)} crates known, seen now: {sorted(seen)}"
         return Status.RUNNING
 
@@ -285,45 +294,95 @@ class CrateApproach(Leaf):
         return first, 0.0
 
 
-#: Obstacles whose centres on the map are this close [m] are one obstacle (for the sides tried).
+#: Obstacles whose centres on the map are this close [m] are one obstacle (for what was tried).
 SAME_OBSTACLE_M = 0.15
+#: Lookouts sent to one obstacle at most (a look shows 2 x view_angle of its faces' normals:
+#: three cover the full turn; one more for a look cut short).
+MAX_LOOKS = 4
+#: An arc of unshown normals narrower than this many bins (of 10 degrees) is not looked at.
+MIN_ARC_BINS = 3
+#: A lookout spot this close [m] to one sent before, for the same obstacle, is not sent again
+#: (the robot did not get there, or got there and saw nothing new).
+SAME_SPOT_M = 0.1
+
+
+class _Looked:
+    """What crate_lookout remembers of one obstacle: where it first stood [m] and the lookout
+    spots sent for it [m]."""
+
+    def __init__(self, x: float, y: float):
+        self.at = (x, y)
+        self.spots: list[tuple[float, float]] = []
 
 
 @node("crate_lookout", params=(
     Param("distance", "float", 0.55, "m", "how far from the obstacle to look from", minimum=0.2, maximum=2.0),
     Param("max_extent", "float", 0.35, "m", "largest obstacle that may be a crate", minimum=0.05),
     Param("explained_radius", "float", 0.25, "m", "an obstacle this close to a known crate is that crate",
-          minimum=0.0)),
-    reads={"map": "/map", "pose": "/pose", "crates": "/crates"},
+          minimum=0.0),
+    Param("view_range", "float", 1.0, "m", "farthest a camera view shows a tag from (the obstacle's centre)",
+          minimum=0.3),
+    Param("view_angle", "float", round(math.radians(60.0), 4), "rad",
+          "largest angle off a tag's normal at which the detector finds it", minimum=0.2, maximum=1.5),
+    Param("robot_radius", "float", ROBOT_CLEARANCE, "m", "clearance of the path to a lookout (as plan_path's)",
+          minimum=0.0),
+    UNKNOWN_PARAM, PLANNER_PARAM), plugins=PLANNER_CHOICE,
+    reads={"map": "/map", "pose": "/pose", "crates": "/crates"}, optional_reads={"views": "/camera_views"},
     writes={"goal": "/lookout", "exhausted": "/search_exhausted"},
-    doc="Pick a lidar-mapped obstacle no crate estimate explains and a side of it not looked at yet; "
-        "write the pose to look from. FAILURE when nothing is left to look at.")
+    doc="Pick a lidar-mapped obstacle no crate estimate explains and the side of it no camera view has "
+        "shown yet, nearest by path; write the pose to look from. FAILURE when nothing is left to look at.")
 class CrateLookout(Leaf):
-    """Where to look next for a crate not seen yet: a small free-standing obstacle on the lidar
-    map (plugins.exploration.small_obstacles) that no crate estimate explains, and around it the
-    next of four lookout poses `distance` [m] away (a tag shows on one side only). Writes the
-    pose on role `goal` (default /lookout); FAILURE "nothing left to look at" once every side of
-    every unexplained obstacle was tried. Remembers what it tried for the whole run."""
+    """Where to look next for a crate not seen yet. Candidates are the small free-standing
+    obstacles on the lidar map (plugins.exploration.small_obstacles) that no crate estimate
+    explains. A tag shows on one face only, so for each the node works out which of its faces'
+    normals the camera has shown so far — every view on role `views` (track_crates' log of the
+    camera's poses) within `view_range` [m], in the image, not hidden behind a mapped obstacle,
+    shows the normals within `view_angle` [rad] of its bearing (plugins.exploration.views) — and
+    looks from the middle of the widest arc not shown, `distance` [m] away. Of all obstacles, the
+    spot nearest along a path the planner finds (with `robot_radius` and `unknown`, as the
+    plan_path that takes the robot there) is written on role `goal` (default /lookout).
+
+    Without a view log, a spot sent counts as a full turn there. An arc no reachable spot shows
+    is skipped; an obstacle gets MAX_LOOKS lookouts at most, and a spot is not sent twice.
+    FAILURE "nothing left to look at" (and role `exhausted` True) when no unexplained obstacle
+    has an arc left that a reachable spot shows."""
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
+        self.planner = self.plugin("planner")
         self._first_seen: dict[int, tuple[float, float]] = {}   # tag id -> where first seen [m]
-        self._tried: dict = {}        # obstacle (x, y) when first tried [m] -> (first side's angle [rad], sides tried)
+        self._looked: list[_Looked] = []
 
-    def _free_spot(self, grid, blob, angle: float, crates):
-        """A pose looking at `blob` from about `angle` [rad] whose surroundings (the robot's
-        clearance: its radius + clearance margin) are not occupied on the map; None if the side
-        has no such spot."""
+    def _memory(self, blob) -> _Looked:
+        """The obstacle's record: its centre on the map moves by a few cm as the map grows, so
+        it is matched by distance, not by a grid cell (a 10 cm grid split one box into two
+        "obstacles" and sent the robot to look at it eight times)."""
+        for rec in self._looked:
+            if math.hypot(rec.at[0] - blob.x, rec.at[1] - blob.y) <= SAME_OBSTACLE_M:
+                return rec
+        rec = _Looked(blob.x, blob.y)
+        self._looked.append(rec)
+        return rec
+
+    def _spots(self, grid, blob, bearing: float, rec: _Looked, crates):
+        """Poses looking at `blob` from about `bearing` [rad], nearest the nominal one first, whose
+        surroundings (the robot's clearance) are not occupied on the map, from which no mapped
+        obstacle hides it (one standing against it hides its faces on that side from every
+        spot), and which were not sent before for this obstacle."""
+        from botlab.plugins.exploration.views import segment_blocked
+        blocked = segment_blocked(grid, spare=0.75 * blob.extent + grid.resolution)
         d0 = self.params["distance"]
         clearance = self.robot.info.clearance
         for d in (d0, d0 - 0.1, d0 + 0.12):
             for da in (0.0, 0.35, -0.35):
-                a = angle + da
+                a = bearing + da
                 x, y = blob.x + d * math.cos(a), blob.y + d * math.sin(a)
-                near_crate = any(math.hypot(c.x - x, c.y - y) < 0.3 for c in crates.values())
-                if not near_crate and self._clear(grid, x, y, clearance):
-                    return (x, y, math.remainder(a + math.pi, 2 * math.pi))
-        return None
+                if any(math.hypot(c.x - x, c.y - y) < 0.3 for c in crates.values()):
+                    continue
+                if any(math.hypot(sx - x, sy - y) < SAME_SPOT_M for sx, sy in rec.spots):
+                    continue
+                if self._clear(grid, x, y, clearance) and not blocked(x, y, blob.x, blob.y):
+                    yield (x, y, math.remainder(a + math.pi, 2 * math.pi))
 
     @staticmethod
     def _clear(grid, x: float, y: float, radius: float) -> bool:
@@ -335,12 +394,28 @@ class CrateLookout(Leaf):
         window = grid.cells[iy - r:iy + r + 1, ix - r:ix + r + 1]
         return bool((window <= 10).all())     # not occupied (unknown counts as clear)
 
+    def _open_normals(self, grid, blob, rec: _Looked, views):
+        """The normal bins of `blob` no view has shown (bool array)."""
+        import numpy as np
+        from botlab.plugins.exploration.views import ViewLimits, drop_slivers, normals_shown, segment_blocked
+        limits = ViewLimits(far=self.params["view_range"], view_angle=self.params["view_angle"])
+        blocked = segment_blocked(grid, spare=0.75 * blob.extent + grid.resolution)
+        if views is not None:
+            shown = normals_shown(blob.x, blob.y, views.poses, views.half_fov, blocked, limits)
+        else:                           # no camera log: a full turn at each spot sent
+            spots = np.array([(x, y, 0.0) for x, y in rec.spots]).reshape(-1, 3)
+            shown = normals_shown(blob.x, blob.y, spots, math.pi, blocked, limits, omnidirectional=True)
+        return drop_slivers(~shown, MIN_ARC_BINS)
+
     def update(self) -> Status:
+        import numpy as np
         from botlab.hal.messages import Pose2D
         from botlab.plugins.exploration import small_obstacles
+        from botlab.plugins.exploration.views import bin_centres, widest_gap
         grid, pose, crates = self.read("map"), self.read("pose"), self.read("crates") or {}
         if grid is None or pose is None:
             return self.fail("no map or no pose yet")
+        views = self.read("views")
         # An obstacle is explained by a crate where it is now, or where it was first seen (a
         # picked crate leaves its old cells on the map for a while) — not by the places a
         # carried crate passed through.
@@ -350,32 +425,51 @@ class CrateLookout(Leaf):
         blobs = [b for b in small_obstacles(grid.cells, grid.origin, grid.resolution,
                                             max_extent=self.params["max_extent"])
                  if all(math.hypot(b.x - x, b.y - y) > self.params["explained_radius"] for x, y in explained)]
-        blobs.sort(key=lambda b: math.hypot(b.x - pose.x, b.y - pose.y))
+        span = 2.0 * self.params["view_angle"]          # what one look shows of the normals [rad]
+        centres = bin_centres()
+        # Every obstacle's next look, cheapest straight-line first; a path's length is at least
+        # that, so the search stops once the next straight line is longer than the best path.
+        looks = []
         for b in blobs:
-            # The same obstacle, seen again: its centre on the map moves by a few cm as the map
-            # grows, so it is matched by distance, not by a grid cell (a 10 cm grid split one
-            # box into two "obstacles" and sent the robot to look at it eight times).
-            key = next((k for k in self._tried if math.hypot(k[0] - b.x, k[1] - b.y) <= SAME_OBSTACLE_M),
-                       (b.x, b.y))
-            # The sides are fixed when an obstacle is first picked: the one facing the robot,
-            # then those beside it, then the far one.
-            start, tried = self._tried.get(key, (math.atan2(pose.y - b.y, pose.x - b.x), 0))
-            spot = None                 # every side of it tried already: none
-            while tried < 4:
-                side = (0, 1, 3, 2)[tried]
-                tried += 1
-                spot = self._free_spot(grid, b, start + side * math.pi / 2, crates)
-                if spot is not None:
-                    break
-            self._tried[key] = (start, tried)
-            if spot is None:
+            rec = self._memory(b)
+            if len(rec.spots) >= MAX_LOOKS:
                 continue
-            x, y, th = spot
-            self.write("exhausted", False)
-            self.write("goal", Pose2D(pose.utime, x, y, th))
-            self.ctx.event(self.path, "lookout", obstacle=[round(b.x, 3), round(b.y, 3)], side=tried - 1,
-                           goal=[round(x, 3), round(y, 3)])
-            self.feedback_message = f"look at the obstacle at ({b.x:.2f}, {b.y:.2f}) from ({x:.2f}, {y:.2f})"
-            return Status.SUCCESS
-        self.write("exhausted", True)
-        return self.fail(f"nothing left to look at ({len(blobs)} unexplained obstacles, every side tried)")
+            open_bins = self._open_normals(grid, b, rec, views)
+            if open_bins.any():
+                looks.append((b, rec, open_bins))
+        best = None                         # (path length [m], blob, spot, open fraction)
+        order = sorted(looks, key=lambda t: math.hypot(t[0].x - pose.x, t[0].y - pose.y))
+        for b, rec, open_bins in order:
+            if best is not None and math.hypot(b.x - pose.x, b.y - pose.y) - self.params["distance"] - 0.12 >= best[0]:
+                break
+            while open_bins.any():
+                bearing = widest_gap(open_bins, span, first=math.atan2(pose.y - b.y, pose.x - b.x))
+                assert bearing is not None
+                found = None
+                for spot in self._spots(grid, b, bearing, rec, crates):
+                    result, _ = _plan(self, spot[:2])
+                    if result is not None:
+                        found = (result.length_m, spot)
+                        break
+                if found is not None:
+                    if best is None or found[0] < best[0]:
+                        best = (found[0], b, found[1], float(open_bins.mean()))
+                    break
+                # no reachable spot shows this arc now: the next one (a tag facing a wall that
+                # close could not be picked either)
+                gap = np.abs(np.remainder(centres - bearing + math.pi, 2 * math.pi) - math.pi) <= span / 2
+                open_bins = open_bins & ~gap
+        if best is None:
+            self.write("exhausted", True)
+            return self.fail(f"nothing left to look at ({len(blobs)} unexplained obstacles, every face shown "
+                             "or out of reach)")
+        length, b, (x, y, th), open_fraction = best
+        rec = self._memory(b)
+        rec.spots.append((x, y))
+        self.write("exhausted", False)
+        self.write("goal", Pose2D(pose.utime, x, y, th))
+        self.ctx.event(self.path, "lookout", obstacle=[round(b.x, 3), round(b.y, 3)], look=len(rec.spots),
+                       unseen=round(open_fraction, 2), goal=[round(x, 3), round(y, 3)], path_m=round(length, 2))
+        self.feedback_message = (f"look at the obstacle at ({b.x:.2f}, {b.y:.2f}) from ({x:.2f}, {y:.2f}): "
+                                 f"{open_fraction:.0%} of its faces not shown yet")
+        return Status.SUCCESS

@@ -4,6 +4,7 @@ crate on another one; the top-down picture shows the stack."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from botlab.behaviors.mission import load_mission
@@ -135,14 +136,23 @@ def _stack_leaf(leaf_cls, params, places, crates, **roles):
 
     from botlab.behaviors.nodes.base import NodeBuild, RunContext
     keys = {"crates": "/crates", "stack": "/stack", "carried": "/carried", "exhausted": "/search_exhausted",
-            "pose": "/pose", "target": "/target_crate", "goal": "/approach", "map": "/map"}
+            "pose": "/pose", "target": "/target_crate", "goal": "/approach", "map": "/map", "views": "/camera_views"}
     ctx = RunContext(robot=None, clock=None)
     ctx.places = places
     ctx.blackboard.set("/crates", {k: SimpleNamespace(x=x, y=y, theta=0.0, last_seen=float(k))
                                    for k, (x, y) in crates.items()})
     for role, value in roles.items():
         ctx.blackboard.set(keys[role], value)
-    leaf = leaf_cls(NodeBuild("leaf", "leaf", params, keys, [], "leaf"))
+    # the built-in plugins its spec chooses (the A* planner, say), with their defaults
+    from botlab.behaviors.registry import Registry
+    from botlab.behaviors.specs import declared_spec
+    builtins = Registry.default().plugins
+    spec = declared_spec(leaf_cls)
+    plugin_defaults = {name: (builtins[c.default], {q.name: q.default for q in builtins[c.default].params})
+                       for name, c in (spec.plugins if spec else {}).items()}
+    defaults = {q.name: q.default for q in spec.params} if spec else {}
+    leaf = leaf_cls(NodeBuild("leaf", "leaf", {**defaults, **params}, keys, [], "leaf",
+                              plugin_defaults=plugin_defaults))
     leaf.setup(context=ctx)
     return leaf, ctx
 
@@ -207,32 +217,113 @@ def test_the_courses_set_up_stacks_the_first_crate_on_the_one_already_at_the_sta
     assert summary["pose_error_m"] < 0.05 and abs(summary["heading_error_rad"]) < 0.03
 
 
-def test_an_obstacle_whose_centre_moves_on_the_growing_map_is_looked_at_from_each_side_once():
-    from py_trees.common import Status
+def _box_grid(cy: float = 0.75, unknown_beyond: float | None = None):
+    """A 4 m x 4 m map, free but for a 0.2 m box (no tag on it) at (1.0, cy); with
+    `unknown_beyond`, the cells above that y [m] not mapped yet."""
+    from botlab.plugins.mapping import OccupancyGrid
+    grid = OccupancyGrid(width=160, height=160, resolution=0.025, origin=(-1.0, -1.0))
+    grid.cells[:] = -50
+    ix, iy = grid.world_to_cell(1.0, cy)
+    grid.cells[iy - 4:iy + 4, ix - 4:ix + 4] = 100
+    if unknown_beyond is not None:
+        grid.cells[grid.world_to_cell(0.0, unknown_beyond)[1]:, :] = 0
+    return grid
 
+
+def _lookout(**params):
+    from botlab import hal
     from botlab.behaviors.nodes.vision import CrateLookout
     from botlab.hal.messages import Pose2D
-    from botlab.plugins.mapping import OccupancyGrid
-
-    def grid_with_box(cy):
-        grid = OccupancyGrid(width=160, height=160, resolution=0.025, origin=(-1.0, -1.0))
-        grid.cells[:] = -50
-        ix, iy = grid.world_to_cell(1.0, cy)
-        grid.cells[iy - 4:iy + 4, ix - 4:ix + 4] = 100          # a 0.2 m box, no tag on it
-        return grid
-
-    from botlab import hal
-    params = {"distance": 0.55, "max_extent": 0.35, "explained_radius": 0.25}
+    params = {"distance": 0.55, "max_extent": 0.35, "explained_radius": 0.25, "robot_radius": 0.13, **params}
     leaf, ctx = _stack_leaf(CrateLookout, params, {}, {}, pose=Pose2D(0, 0.0, 0.0, 0.0))
     leaf.keys["goal"] = "/lookout"
     ctx.robot = hal.make("sim", world="empty")               # its footprint: the lookout's clearance
-    sides = []
+    return leaf, ctx
+
+
+def test_an_obstacle_whose_centre_moves_on_the_growing_map_is_looked_at_all_round_once():
+    # No camera log: each lookout sent counts as a full turn there, showing the faces within 60
+    # degrees of it; three show all of them, 120 degrees apart, and the box's centre jittering
+    # by 4 cm on the map neither makes it a new obstacle nor opens a sliver to look at again.
+    from py_trees.common import Status
+
+    from botlab.hal.messages import Pose2D
+    leaf, ctx = _lookout()
+    statuses, bearings = [], []
     for i in range(6):
-        ctx.blackboard.set("/map", grid_with_box(0.76 if i % 2 == 0 else 0.72))   # 4 cm of jitter across 0.75
+        ctx.blackboard.set("/map", _box_grid(0.76 if i % 2 == 0 else 0.72))
         status = leaf.update()
-        sides.append(status)
+        statuses.append(status)
         if status == Status.SUCCESS:
             goal = ctx.blackboard.get("/lookout")
+            bearings.append(math.degrees(math.atan2(goal.y - 0.75, goal.x - 1.0)))
             ctx.blackboard.set("/pose", Pose2D(0, goal.x, goal.y, goal.theta))
-    assert sides[:4] == [Status.SUCCESS] * 4 and sides[4] == Status.FAILURE       # four sides, then done
+    assert statuses[:3] == [Status.SUCCESS] * 3 and set(statuses[3:]) == {Status.FAILURE}
     assert ctx.blackboard.get("/search_exhausted") is True
+    assert -150 < bearings[0] < -100                              # first the side facing the robot
+    gaps = sorted((b - a) % 360 for a, b in zip(bearings, bearings[1:] + bearings[:1]))
+    assert all(90 <= g <= 150 for g in gaps), bearings            # then round it, ~120 degrees apart
+
+
+def test_the_faces_the_camera_showed_on_the_way_are_not_looked_at_again():
+    # The camera saw the box from the robot's side on the way (a view log of a turn on the spot at
+    # the origin): the first lookout is on its far side, not in front of the robot.
+    from py_trees.common import Status
+
+    from botlab.plugins.exploration.views import ViewLog
+    leaf, ctx = _lookout()
+    views = ViewLog(half_fov=math.atan2(320, 500))
+    at = (0.55, 0.45)                                             # 0.55 m from the box
+    for k in range(64):
+        views.add(*at, k * 0.1)
+    ctx.blackboard.set("/camera_views", views)
+    ctx.blackboard.set("/map", _box_grid())
+    assert leaf.update() == Status.SUCCESS
+    goal = ctx.blackboard.get("/lookout")
+    seen_from = math.degrees(math.atan2(at[1] - 0.75, at[0] - 1.0))
+    looks_from = math.degrees(math.atan2(goal.y - 0.75, goal.x - 1.0))
+    assert abs((looks_from - seen_from + 180) % 360 - 180) >= 100, (seen_from, looks_from)
+    assert "67% of its faces not shown yet" in leaf.feedback_message
+
+
+def test_a_lookout_is_a_spot_the_path_to_it_can_reach():
+    # Beyond y = 1.0 the map is unknown. With unknown: obstacle (as the plan_path that takes the
+    # robot there) no lookout is sent there: each one sent has a path. With unknown: free the
+    # far side of the box is looked at too.
+    from py_trees.common import Status
+
+    from botlab.behaviors.nodes.explore import _plan
+    from botlab.hal.messages import Pose2D
+    for unknown, far_side in (("obstacle", False), ("free", True)):
+        leaf, ctx = _lookout(unknown=unknown)
+        ctx.blackboard.set("/map", _box_grid(unknown_beyond=1.0))
+        goals = []
+        while leaf.update() == Status.SUCCESS and len(goals) < 6:
+            goal = ctx.blackboard.get("/lookout")
+            assert _plan(leaf, (goal.x, goal.y))[0] is not None, (unknown, goal)
+            goals.append(goal)
+            ctx.blackboard.set("/pose", Pose2D(0, goal.x, goal.y, goal.theta))
+        assert goals and any(g.y > 1.0 for g in goals) == far_side, (unknown, [(g.x, g.y) for g in goals])
+
+
+def test_no_lookout_is_sent_where_an_obstacle_standing_against_the_box_hides_it():
+    # A 0.1 m box 5 cm east of a 0.3 m one (seed 132 of the obstacle arenas): the small box's
+    # faces towards the big one show from no spot, and none is offered there (three such spots
+    # were sent in a row, each view from there hidden, the faces never shown); its other side is.
+    from botlab.behaviors.nodes.vision import _Looked
+    from botlab.plugins.exploration import small_obstacles
+    from botlab.plugins.exploration.views import segment_blocked
+    from botlab.plugins.mapping import OccupancyGrid
+    grid = OccupancyGrid(width=160, height=160, resolution=0.025, origin=(-1.0, -1.0))
+    grid.cells[:] = -50
+    for (xa, ya), (xb, yb) in (((0.55, 0.6), (0.85, 0.9)), ((0.95, 0.7), (1.05, 0.8))):
+        (c0, r0), (c1, r1) = grid.world_to_cell(xa, ya), grid.world_to_cell(xb, yb)
+        grid.cells[r0:r1, c0:c1] = 100
+    leaf, ctx = _lookout()
+    small = min(small_obstacles(grid.cells, grid.origin, grid.resolution), key=lambda b: b.extent)
+    assert math.isclose(small.x, 1.0, abs_tol=0.02)
+    hidden = segment_blocked(grid, spare=0.1)
+    for bearing in (math.pi, math.radians(160), math.radians(-160)):       # behind the big box
+        spots = list(leaf._spots(grid, small, bearing, _Looked(small.x, small.y), {}))
+        assert not spots, [(round(x, 2), round(y, 2), hidden(x, y, small.x, small.y)) for x, y, _ in spots]
+    assert list(leaf._spots(grid, small, 0.0, _Looked(small.x, small.y), {}))
