@@ -33,12 +33,13 @@ def describe_collision(event: dict) -> str:
 
 def describe_collisions(summary: RunSummary | dict, shown: int = SHOWN) -> str | None:
     """The summary's collisions in words (None without any): `2 collisions: t=... ; t=...`; the
-    first `shown` of them, those alike at the same instant (the edges of a corner) as one "(xN)"."""
+    first `shown` of them, those alike at the same instant as one "(xN)" (summaries written before
+    sim2d counted a corner's two edges as one collision hold such pairs)."""
     summary = RunSummary.of(summary)
     n = summary.collisions or 0
     if not n:
         return None
-    groups: list[list] = []          # [description, how many]: a corner counts one per edge, at once
+    groups: list[list] = []          # [description, how many]
     for e in summary.collision_events or []:
         d = describe_collision(e)
         if groups and groups[-1][0] == d:

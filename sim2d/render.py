@@ -188,7 +188,7 @@ class TopDown:
     def draw_collisions(self, img, collisions) -> None:
         """A red disc at each collision's place (x, y [m]) and its time t [s] beside it, e.g.
         "3.7s"; labels that would overlap one already drawn move down a line (the same label at
-        the same place, as at a corner that counts two collisions, is drawn once)."""
+        the same place is drawn once)."""
         placed: list[tuple[int, int, int, int]] = []
         drawn: set[tuple[int, int, str]] = set()
         font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.4

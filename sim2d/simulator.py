@@ -20,7 +20,8 @@ when it is stuck, as on a real floor.
 Collisions: `collisions` counts the contacts that began between the robot (its chassis, or the
 crate it carries) and a wall edge or a crate on the floor, a crate touched with the fork in its
 pallet excepted (`dockings`). A contact that lasts counts once, however many steps it lasts; a
-corner where two wall edges meet, touched at once, counts two (one per edge).
+wall edge touched while the robot still touches another (a corner, where two edges meet; the
+joint of two edges along one wall, slid past) is the same collision, not a new one.
 `collision_log` holds one `Collision` per count: when, where the robot was, what it hit, and when
 the contact ended. `stuck_log` holds the periods the robot was stuck (`StuckRule`).
 """
@@ -270,6 +271,11 @@ class Simulator:
         self._crate_bodies[crate.tag_id] = body
 
     def _count_collision(self, arbiter, space, data) -> None:
+        # Still touching a wall: this edge is part of that collision (it ends with its last edge).
+        touching = next((e for e in self._open_contacts.values() if e.hit == "wall"), None)
+        if touching is not None:
+            self._open_contacts[self._contact_key(arbiter)] = touching
+            return
         self.collisions += 1
         self._log_collision(arbiter, "wall", None)
 
@@ -300,9 +306,10 @@ class Simulator:
         self._open_contacts[self._contact_key(arbiter)] = event
 
     def _end_contact(self, arbiter, space, data) -> None:
-        """A contact ended (also called when a shape in contact is removed): close its event."""
+        """A contact ended (also called when a shape in contact is removed): close its event once
+        none of its edges is touched any more."""
         event = self._open_contacts.pop(self._contact_key(arbiter), None)
-        if event is not None:
+        if event is not None and not any(e is event for e in self._open_contacts.values()):
             event.until = self._contact_time
 
     # --- commands ---------------------------------------------------------------------------

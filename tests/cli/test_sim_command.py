@@ -103,15 +103,16 @@ def docs_corridor(tmp_path, **replace):
 
 def test_sim_on_the_docs_corridor_fails_stuck_on_the_box_not_success(tmp_path):
     """The robot catches the box's corner on the way home; on odometry alone it used to 'reach'
-    home and report SUCCESS (8 collisions, 1.36 m of odometry error)."""
+    home and report SUCCESS (8 collisions as counted then, one per wall edge; 1.36 m of odometry
+    error). Three contacts: the box and the wall end on the way out, the box's corner on the way home."""
     result = botlab("sim", "--world", str(docs_corridor(tmp_path)), "--out", str(tmp_path / "run"), "--json")
     assert result.returncode == 1, result.stderr
     summary = json.loads(result.stdout)
     assert summary["status"] == "STUCK" and summary["checkpoints_reached"] == 1
     assert summary["reason"].startswith("stuck from t=11.34 s at (1.70, 0.09) for 1.00 s: the wheels drove")
     assert "against a wall since t=11.34 s, during leg 2/2 to checkpoint 2 (0.30, 0.00)" in summary["reason"]
-    assert "8 collisions, the first t=3.72 s at (1.39, 0.00): hit a wall during leg 1/2" in summary["reason"]
-    assert summary["collisions"] == len(summary["collision_events"]) == 8
+    assert "3 collisions, the first t=3.72 s at (1.39, 0.00): hit a wall during leg 1/2" in summary["reason"]
+    assert summary["collisions"] == len(summary["collision_events"]) == 3
     for event in summary["collision_events"]:
         assert set(event) == {"t", "x", "y", "hit", "leaf", "until"} and event["hit"] == "wall"
     assert summary["collision_events"][-1]["leaf"] == "leg 2/2 to checkpoint 2 (0.30, 0.00)"
@@ -128,14 +129,16 @@ def test_sim_that_brushes_walls_fails_collided_unless_allowed(tmp_path):
     assert result.returncode == 1
     summary = json.loads(result.stdout)
     assert summary["status"] == "COLLIDED" and summary["checkpoints_reached"] == 1 and summary["stuck"] == []
-    assert summary["reason"] == ("6 collisions, the first t=3.72 s at (1.39, 0.00): hit a wall during "
+    assert summary["reason"] == ("2 collisions, the first t=3.72 s at (1.39, 0.00): hit a wall during "
                                  "leg 1/1 to checkpoint 1 (2.40, 0.00)")
-    assert summary["collisions"] == len(summary["collision_events"]) == 6
-    allowed = botlab("sim", "--world", str(world), "--out", str(tmp_path / "b"), "--json", "--max-collisions", "6")
+    # two contacts, each with the edges it slid along (six edges touched, counted six before)
+    assert summary["collisions"] == len(summary["collision_events"]) == 2
+    assert [(e["t"], e["until"]) for e in summary["collision_events"]] == [(3.72, 4.46), (6.38, 6.7)]
+    allowed = botlab("sim", "--world", str(world), "--out", str(tmp_path / "b"), "--json", "--max-collisions", "2")
     assert allowed.returncode == 0 and json.loads(allowed.stdout)["status"] == "SUCCESS"
     picture = cv2.imread(str(tmp_path / "a" / "topdown.png"))
     red = (picture[..., 2] > 200) & (picture[..., 1] < 60) & (picture[..., 0] < 60)
-    assert red.sum() > 6 * 50                          # the marks (the scan's dots are far fewer)
+    assert red.sum() > 2 * 50                          # the marks (the scan's dots are far fewer)
 
 
 def test_robot_options_are_checked_against_the_backend_the_command_runs_on(tmp_path):

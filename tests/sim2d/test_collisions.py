@@ -62,6 +62,27 @@ def test_a_contact_that_ends_is_closed_and_a_second_touch_is_a_second_collision(
     assert sim.collisions == 2 and [c.until is None for c in sim.collision_log] == [False, True]
 
 
+#: A 1.2 m x 1 m room whose right wall is two edges meeting at y = 0.
+TWO_EDGE_ROOM = ROOM.replace("[1.2, -0.5], [1.2, 0.5]", "[1.2, -0.5], [1.2, 0.0], [1.2, 0.5]")
+
+
+def test_a_corner_or_the_joint_of_two_edges_is_one_collision_not_one_per_edge(tmp_path):
+    # Into the top-right corner, where two walls meet: one collision (it was two, one per edge).
+    path = tmp_path / "room.yaml"
+    path.write_text(ROOM)
+    sim = sim2d.Simulator(sim2d.load_world(path), seed=1)
+    sim.teleport(0.9, 0.2, math.pi / 4)
+    drive(sim, 0.2, 6.0)
+    assert sim.collisions == 1 and len(sim.collision_log) == 1, sim.collision_log
+    drive(sim, -0.2, 1.5)                                     # off both walls: the contact ends
+    assert sim.collision_log[0].until is not None
+    # Straight at the joint of two edges of one wall: one collision.
+    path.write_text(TWO_EDGE_ROOM)
+    sim = sim2d.Simulator(sim2d.load_world(path), seed=1)
+    drive(sim, 0.2, 6.0)
+    assert sim.collisions == 1 and len(sim.collision_log) == 1, sim.collision_log
+
+
 def test_a_crate_hit_from_its_back_is_logged_with_its_id_and_a_docking_is_not():
     world = dataclasses.replace(sim2d.load_world("empty"),
                                 crates=(CrateSpec(tag_id=5, pose=Pose(0.6, 0.0, 0.0)),))   # pallet away
