@@ -228,7 +228,12 @@ class CrateApproach(Leaf):
     that pose lies within `robot_radius` of an obstacle on the map (another crate stands in
     front of the pallet, a wall is near), the pose moves along the same line, farther out or
     nearer (`APPROACH_SHIFTS`, never nearer than `min_distance`), to the first one clear of
-    them: the final straight approach is on that line whichever point of it the path ends."""
+    them: the final straight approach is on that line whichever point of it the path ends.
+
+    With a crate on the tines (`of: stack`) the robot turns at that pose with the crate sticking
+    out ahead: the pose keeps the circle the crate sweeps (its far corner's distance from the
+    robot's centre, plus the clearance margin) clear when some point of the line does, the
+    robot's own clearance otherwise."""
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
@@ -258,40 +263,50 @@ class CrateApproach(Leaf):
             def at(d):
                 return place_pose(target, offset, d)
         d0 = self.params["distance"]
-        goal, moved = self._clear_of_obstacles(at, d0)
+        radius = self.params["robot_radius"]
+        radii = [radius]
+        if self.params["of"] == "stack":
+            half = self.params["crate_size"] / 2.0
+            swept = math.hypot(abs(offset[0]) + half, abs(offset[1]) + half)
+            margin = max(0.0, radius - self.robot.info.body_radius) if self.robot is not None else 0.0
+            radii = [max(radius, swept + margin), radius]
+        for r in radii:
+            goal, moved, ok = self._clear_of_obstacles(at, d0, r)
+            if ok:
+                break
         self.write("goal", Pose2D(0 if pose is None else pose.utime, *goal))
         self.feedback_message = f"approach ({goal[0]:.2f}, {goal[1]:.2f}, {goal[2]:.2f})" + (
-            f", {moved:+.2f} m along the line: {d0:g} m is within {self.params['robot_radius']:g} m of an obstacle"
+            f", {moved:+.2f} m along the line: {d0:g} m is within {r:g} m of an obstacle"
             if moved else "")
         return Status.SUCCESS
 
-    def _clear_of_obstacles(self, at, d0: float):
+    def _clear_of_obstacles(self, at, d0: float, radius: float):
         """(the pose at distance d0 or the first shift of it whose cell is farther than
-        robot_radius from every obstacle of the map, the shift [m]); d0 itself without a map
-        or when no shift is clear (the planner then says why)."""
+        `radius` [m] from every obstacle of the map, the shift [m], True); (the pose at d0, 0,
+        False) when no shift is clear (the planner then says why); True without a map."""
         grid = self.read("map")
         first = at(d0)
         if grid is None:
-            return first, 0.0
+            return first, 0.0, True
         from botlab.plugins.planning import obstacle_distance
         if getattr(self, "_dist_version", None) != (id(grid), grid.version):
             # occupied cells only: the pose may lie where the lidar has not looked yet (the path
             # to it then plans through unknown cells, `unknown: free`)
             self._dist = obstacle_distance(grid.cells, grid.resolution, unknown_is_obstacle=False)
             self._dist_version = (id(grid), grid.version)
-        radius, h, w = self.params["robot_radius"], *self._dist.shape
+        h, w = self._dist.shape
 
         def clear(p) -> bool:
             ix, iy = grid.world_to_cell(p[0], p[1])
             return 0 <= ix < w and 0 <= iy < h and float(self._dist[iy, ix]) > radius
 
         if clear(first):
-            return first, 0.0
+            return first, 0.0, True
         for shift in APPROACH_SHIFTS:
             d = d0 + shift
             if d >= self.params["min_distance"] and clear(at(d)):
-                return at(d), shift
-        return first, 0.0
+                return at(d), shift, True
+        return first, 0.0, False
 
 
 #: Obstacles whose centres on the map are this close [m] are one obstacle (for what was tried).

@@ -205,6 +205,37 @@ def test_the_approach_pose_moves_along_its_line_when_another_crate_blocks_it():
     assert free.update() == Status.SUCCESS and math.isclose(fctx.blackboard.get("/approach").x, 0.425)
 
 
+def test_the_pose_short_of_the_stack_leaves_room_for_the_carried_crate_to_turn():
+    # The robot turns at the pose short of the stack with the crate ahead of it on the tines
+    # (its far corner 0.25 m from the robot's centre): an obstacle 0.21 m beside the pose clears
+    # the robot (0.13 m) but not the crate. Seed 132 of the obstacle arenas touched one so, five
+    # times, carrying its last crate.
+    from py_trees.common import Status
+
+    from botlab import hal
+    from botlab.behaviors.nodes.vision import CrateApproach
+    from botlab.hal.messages import Pose2D
+    from botlab.plugins.mapping import OccupancyGrid
+    from botlab.plugins.planning import obstacle_distance
+    grid = OccupancyGrid(width=160, height=160, resolution=0.025, origin=(-2.0, -2.0))
+    grid.cells[:] = -50
+    (c0, r0), (c1, r1) = grid.world_to_cell(0.44, 0.225), grid.world_to_cell(0.59, 0.375)
+    grid.cells[r0:r1, c0:c1] = 100
+    params = {"of": "stack", "distance": 0.35, "place": "stack", "crate_size": 0.15, "robot_radius": 0.13,
+              "min_distance": 0.25}
+    leaf, ctx = _stack_leaf(CrateApproach, params, {"stack": (0.0, 0.0, 0.0)}, {}, map=grid,
+                            carried={"id": 1, "offset": [0.165, 0.0, math.pi]}, pose=Pose2D(0, 1.5, 0.0, 0.0))
+    ctx.robot = hal.make("sim", world="empty")
+    assert leaf.update() == Status.SUCCESS
+    goal = ctx.blackboard.get("/approach")
+    dist = obstacle_distance(grid.cells, grid.resolution, unknown_is_obstacle=False)
+    ix, iy = grid.world_to_cell(goal.x, goal.y)
+    swept = math.hypot(0.165 + 0.075, 0.075)
+    assert abs(goal.y) < 1e-9 and goal.x > 0.515                      # on the line, farther out
+    assert dist[iy, ix] > swept + (0.13 - ctx.robot.info.body_radius)
+    assert "along the line" in leaf.feedback_message
+
+
 def test_the_courses_set_up_stacks_the_first_crate_on_the_one_already_at_the_stack_place(tmp_path):
     from botlab.behaviors.mission import load_mission
     from botlab.behaviors.runner import run_mission
