@@ -121,7 +121,7 @@ class TickLines:
         self.behaviours = list(by_path.values())
         self.paths = list(by_path)
         self.bb = bb
-        self.keys = keys
+        self.keys = sorted(keys)          # a set's order follows the string hash seed: a trace would not repeat
         self.last_statuses: list[str | None] = [None] * len(self.paths)
         self.versions: dict = {}
         #: The last leaf that failed, as {"path", "message", "t"}; None while none has.

@@ -204,3 +204,22 @@ def test_a_run_into_a_folder_of_an_earlier_run_starts_fresh_and_keeps_the_earlie
     with pytest.raises(RunError, match="not a botlab run"):
         run_mission(load_mission(path), tmp_path / "mine", view=False)
     assert (tmp_path / "mine" / "thesis.tex").read_text() == "do not lose"
+
+
+def test_a_run_repeats_its_trace_byte_for_byte_whatever_the_string_hash_seed(tmp_path):
+    """`botlab run` twice, in processes with different PYTHONHASHSEED: the same trace.jsonl (its
+    blackboard keys came in a set's order, which follows the hash seed)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[2]
+    traces = []
+    for seed in ("3", "4"):
+        out = tmp_path / f"run{seed}"
+        done = subprocess.run([sys.executable, "-m", "botlab.behaviors.cli", "run", str(root / "missions" / "square.yaml"),
+                               "--out", str(out)], capture_output=True, text=True, timeout=300,
+                              env={**os.environ, "PYTHONHASHSEED": seed})
+        assert done.returncode == 0, done.stderr
+        traces.append((out / "trace.jsonl").read_bytes())
+    assert traces[0] == traces[1]
