@@ -354,13 +354,20 @@ def check_lidar(port: str | None, scan_seconds: float = 1.0) -> tuple[Check, boo
     if len(scans) < 2:
         return Check("lidar", "fail", f"{path}: {info}, health {health.status_name}, but {len(scans)} revolutions in "
                                       f"{scan_seconds:g} s (is the motor spinning?)", data), False
+    return lidar_result(path, info, health, scans, data), True
+
+
+def lidar_result(path: str, info, health, scans, data: dict) -> Check:
+    """The lidar check from two or more revolutions (`LidarScan`s, stamped [us]): their rate
+    [revolutions/s] and median rays each, rounded once, so the sentence and the data say the
+    same figure (6.6498 was "6.6" in the sentence and 6.65, read "6.7", in the data)."""
     span = (scans[-1].utime - scans[0].utime) * 1e-6
-    rate = (len(scans) - 1) / span if span > 0 else float("nan")
+    rate = round((len(scans) - 1) / span, 2) if span > 0 else float("nan")
     rays = sorted(s.num_ranges for s in scans)[len(scans) // 2]
-    data.update(revolutions_hz=round(rate, 2), rays_per_revolution=rays)
+    data.update(revolutions_hz=rate, rays_per_revolution=rays)
     status = "ok" if health.status_name == "good" else "warn"
     return Check("lidar", status, f"{path}: {info}, health {health.status_name}; {rate:.1f} revolutions/s, "
-                                  f"{rays} rays each", data), True
+                                  f"{rays} rays each", data)
 
 
 def check_camera(source, intrinsics: str | None, seconds: float = 1.0) -> tuple[Check, bool]:
@@ -387,7 +394,8 @@ def check_camera(source, intrinsics: str | None, seconds: float = 1.0) -> tuple[
     if frame is None:           # the device opened but sent nothing within the window
         return Check("camera", "fail", f"{source}: opened, but no frame came in {seconds:g} s", data), False
     w, h = frame.width, frame.height
-    data.update(width=w, height=h, fps=round(fps, 2))
+    fps = round(fps, 2)                 # once: the sentence and the data say the same figure
+    data.update(width=w, height=h, fps=fps)
     detail, status = f"{source}: {w}x{h} at {fps:.1f} frames/s", "ok"
     if intrinsics:
         from botlab.plugins.vision import IntrinsicsError, load_intrinsics

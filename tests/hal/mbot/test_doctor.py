@@ -149,3 +149,20 @@ def test_doctor_without_a_mission_takes_robot_options_and_refuses_mission_parame
     assert "nosuch: no built-in world" in capsys.readouterr().err
     assert main(["doctor", "--backend", "sim", "--set", "speed=2"]) == 2
     assert "needs --mission" in capsys.readouterr().err
+
+
+def test_the_lidar_checks_sentence_and_data_give_the_same_rate():
+    # 6.6498 revolutions/s: the sentence said "6.6", the data 6.65 (read "6.7") — a loaded run of
+    # the test above landed there.
+    import numpy as np
+
+    from botlab.behaviors.cli.doctor import lidar_result
+    from botlab.hal.messages import LidarScan
+    from types import SimpleNamespace
+    n = 290
+    period_us = 1e6 / 6.6498
+    scans = [LidarScan(int(round(k * period_us)), np.ones(n), np.linspace(0, 6.28, n), np.zeros(n, np.int64),
+                       np.zeros(n)) for k in range(3)]
+    check = lidar_result("/dev/ttyUSB0", "RPLidar model 24", SimpleNamespace(status_name="good"), scans, {})
+    rate = check.data["revolutions_hz"]
+    assert rate == 6.65 and f"{rate:.1f} revolutions/s, 290 rays each" in check.detail
