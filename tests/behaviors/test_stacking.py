@@ -208,7 +208,7 @@ def test_the_approach_pose_moves_along_its_line_when_another_crate_blocks_it():
 def test_the_pose_short_of_the_stack_leaves_room_for_the_carried_crate_to_turn():
     # The robot turns at the pose short of the stack with the crate ahead of it on the tines
     # (its far corner 0.25 m from the robot's centre): an obstacle 0.21 m beside the pose clears
-    # the robot (0.13 m) but not the crate. Seed 132 of the obstacle arenas touched one so, five
+    # the robot (0.13 m) but not the crate. Seed 132 of the obstacle arenas touched one so, four
     # times, carrying its last crate.
     from py_trees.common import Status
 
