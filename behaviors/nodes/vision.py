@@ -452,7 +452,7 @@ class CrateLookout(Leaf):
             open_bins = self._open_normals(grid, b, rec, views)
             if open_bins.any():
                 looks.append((b, rec, open_bins))
-        best = None                         # (path length [m], blob, spot, open fraction)
+        best = None                         # (path length [m], blob, its record, spot, open fraction)
         order = sorted(looks, key=lambda t: math.hypot(t[0].x - pose.x, t[0].y - pose.y))
         for b, rec, open_bins in order:
             if best is not None and math.hypot(b.x - pose.x, b.y - pose.y) - self.params["distance"] - 0.12 >= best[0]:
@@ -468,7 +468,7 @@ class CrateLookout(Leaf):
                         break
                 if found is not None:
                     if best is None or found[0] < best[0]:
-                        best = (found[0], b, found[1], float(open_bins.mean()))
+                        best = (found[0], b, rec, found[1], float(open_bins.mean()))
                     break
                 # no reachable spot shows this arc now: the next one (a tag facing a wall that
                 # close could not be picked either)
@@ -478,8 +478,7 @@ class CrateLookout(Leaf):
             self.write("exhausted", True)
             return self.fail(f"nothing left to look at ({len(blobs)} unexplained obstacles, every face shown "
                              "or out of reach)")
-        length, b, (x, y, th), open_fraction = best
-        rec = self._memory(b)
+        length, b, rec, (x, y, th), open_fraction = best
         rec.spots.append((x, y))
         self.write("exhausted", False)
         self.write("goal", Pose2D(pose.utime, x, y, th))
