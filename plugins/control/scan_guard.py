@@ -20,7 +20,10 @@ touches a return in the direction of travel:
   limited (the body is a circle about the centre of rotation).
 * returns the lidar no longer sees (nearer than its minimum range, 0.15 m on the RPLidar A1)
   are kept: between scans the guard's points move with the commanded motion, and a point nearer
-  than `min_range` stays after the next scan (which cannot show it) until it is out of it.
+  than `min_range` stays after the next scan (which cannot show it) until it is out of it —
+  or until a gap of more than `max_gap` in the guard's feed: it then no longer knows how the
+  robot moved since, so what it kept is forgotten (seen: a node run again after another node
+  drove the robot 0.6 m kept a stack's corner 0.1 m ahead of the body for the rest of the run).
 
 Pure computation on numbers; a node feeds it the scan's points (`hal.messages.scan_to_world`
 with the identity pose gives them in the robot frame).
@@ -41,13 +44,16 @@ class ScanGuardParams:
     """body_radius [m] (default the MBot Classic's, `RobotInfo`'s; nodes give the robot's);
     margin [m] kept between body and returns; decel [m/s^2] the stop may use; latency [s]
     between a command and the motion; min_range [m]: the lidar's, below which a return drops
-    out of the scan (those are kept, moved with the robot, until seen again)."""
+    out of the scan (those are kept, moved with the robot, until seen again); max_gap [s]: the
+    longest gap between two feeds (`observe_scan`) over which the kept returns are still moved
+    with the robot — after a longer one (the node stood idle while others drove) they are dropped."""
 
     body_radius: float = RobotInfo.body_radius
     margin: float = 0.02
     decel: float = 0.5
     latency: float = 0.1
     min_range: float = 0.15
+    max_gap: float = 0.25
 
 
 def room_ahead(points: np.ndarray, radius: float, direction: float = 1.0) -> float:
@@ -93,6 +99,15 @@ class ScanGuard:
         self.room = math.inf
         self.blocked = False
         self.cuts = 0
+        self._fed_at: float | None = None     # robot time of the last observe_scan [s]
+
+    def forget(self) -> None:
+        """Drop every return held (the next scan starts afresh): the motion since they were
+        seen is not known."""
+        self._points = np.zeros((0, 2))
+        self._scan_id = None
+        self.room = math.inf
+        self.blocked = False
 
     @property
     def radius(self) -> float:
@@ -107,7 +122,11 @@ class ScanGuard:
         """A new `LidarScan` (the same object again is ignored): its returns in the robot frame
         (`hal.messages.scan_to_world` from the identity pose), each moved back by the `speed`
         [m/s] the robot drove at since its own ray time (`scan.times` [us]; `now` [s] on the
-        scan's clock): a revolution lasts ~0.15 s, 4 cm at 0.25 m/s."""
+        scan's clock): a revolution lasts ~0.15 s, 4 cm at 0.25 m/s. Fed again after more than
+        `max_gap` [s] (robot time), the guard first forgets what it held."""
+        if self._fed_at is not None and now - self._fed_at > self.params.max_gap:
+            self.forget()
+        self._fed_at = now
         if scan is None or id(scan) == self._scan_id:
             return
         points = scan_to_world(scan, Pose2D(0, 0.0, 0.0, 0.0), lidar_offset)

@@ -73,6 +73,28 @@ def test_a_wall_end_in_the_sweep_stops_it_one_beside_it_does_not(tmp_path):
         assert guard.cuts == 0 and robot.ground_truth().x > 0.6
 
 
+def test_returns_kept_under_the_minimum_range_are_forgotten_after_a_gap_in_the_feed(tmp_path):
+    # Stopped 2-5 cm short of the wall, its returns are nearer than the lidar's 0.15 m: the guard
+    # keeps them. Another node then backs the robot off 0.5 m without feeding the guard; fed
+    # again, the guard must not still hold the wall 0.1 m ahead (it stopped a pick's path for
+    # good, seed 124 of the 4-crate cell), only what the scan shows: the wall 0.5 m ahead.
+    with hal.connect("sim", world=world(tmp_path, [[0.6, -1.0], [0.6, 1.0]]), seed=1) as robot:
+        guard = drive_guarded(robot, 0.25, 6.0)
+        pts = guard.points
+        assert guard.blocked and (np.hypot(pts[:, 0], pts[:, 1]) < 0.15).any()
+        for _ in range(int(2.5 / robot.info.period)):        # 0.2 m/s back, unguarded
+            robot.drive(-0.2, 0.0)
+            robot.step()
+        robot.stop()
+        for _ in range(25):
+            robot.step()
+        guard.observe_scan(robot.scan(), robot.clock.now(), robot.info.lidar_offset, 0.0)
+        v, _ = guard.limit(0.25, 0.0, robot.info.period)
+        assert v == 0.25 and guard.room > 0.3
+        pts = guard.points
+        assert not (np.hypot(pts[:, 0], pts[:, 1]) < 0.15).any()
+
+
 def test_without_the_guard_the_body_hits_the_wall(tmp_path):
     with hal.connect("sim", world=world(tmp_path, [[0.6, -1.0], [0.6, 1.0]]), seed=1) as robot:
         for _ in range(int(4.0 / robot.info.period)):
