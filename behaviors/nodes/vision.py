@@ -233,7 +233,12 @@ class CrateApproach(Leaf):
     With a crate on the tines (`of: stack`) the robot turns at that pose with the crate sticking
     out ahead: the pose keeps the circle the crate sweeps (its far corner's distance from the
     robot's centre, plus the clearance margin) clear when some point of the line does, the
-    robot's own clearance otherwise."""
+    robot's own clearance otherwise. The stack can be approached from more than one side
+    (`forklift.stack_sides`): a crate on it from any of its four faces, its pallet face first;
+    the floor place from any heading, the robot's side first. The first side with a line clear
+    for the crate to turn is taken, else the first clear for the robot (seen: a crate standing
+    0.6 m from the place, right on the line from the place to the robot, put every pose of that
+    line inside the clearance, and the mission tried the same line 30 times)."""
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
@@ -241,43 +246,48 @@ class CrateApproach(Leaf):
 
     def update(self) -> Status:
         from botlab.hal.messages import Pose2D
-        from .forklift import carried_offset, place_pose, stack_target
+        from .forklift import carried_offset, place_pose, stack_sides
         pose = self.read("pose")
+        d0 = self.params["distance"]
+        radius = self.params["robot_radius"]
+        radii = [radius]
+        sides: list = []
         if self.params["of"] == "target":
             crates, target = self.read("crates") or {}, self.read("target")
             if target not in crates:
                 return self.fail(f"no estimate of the target crate {target}")
-
-            def at(d):
-                return _standoff(crates[target], d, self.params["crate_size"])
+            lines = [lambda d: _standoff(crates[target], d, self.params["crate_size"])]
         else:
             from .motion import MissionSetupError
             try:
-                target = stack_target(self, self.place)
+                sides = stack_sides(self, self.place)
             except MissionSetupError as e:
                 return self.fail(str(e))
-            if target is None:
+            if not sides:
                 return self.fail("the stack's crates have no estimate")
             offset = carried_offset(self.read("carried"))
-
-            def at(d):
-                return place_pose(target, offset, d)
-        d0 = self.params["distance"]
-        radius = self.params["robot_radius"]
-        radii = [radius]
-        if self.params["of"] == "stack":
+            lines = [(lambda d, t=t: place_pose(t, offset, d)) for t in sides]
             half = self.params["crate_size"] / 2.0
             swept = math.hypot(abs(offset[0]) + half, abs(offset[1]) + half)
             margin = max(0.0, radius - self.robot.info.body_radius) if self.robot is not None else 0.0
             radii = [max(radius, swept + margin), radius]
+        side = 0
+        # the first side whose line has a clear pose for the crate to turn at, else for the robot
         for r in radii:
-            goal, moved, ok = self._clear_of_obstacles(at, d0, r)
+            for side, at in enumerate(lines):
+                goal, moved, ok = self._clear_of_obstacles(at, d0, r)
+                if ok:
+                    break
             if ok:
                 break
+        if not ok:
+            side, (goal, moved, _) = 0, self._clear_of_obstacles(lines[0], d0, radius)
         self.write("goal", Pose2D(0 if pose is None else pose.utime, *goal))
         self.feedback_message = f"approach ({goal[0]:.2f}, {goal[1]:.2f}, {goal[2]:.2f})" + (
             f", {moved:+.2f} m along the line: {d0:g} m is within {r:g} m of an obstacle"
-            if moved else "")
+            if moved else "") + (
+            f"; from the stack's side at {math.degrees(sides[side][2]):.0f} deg: the first choice "
+            f"has no pose clear of obstacles" if side else "")
         return Status.SUCCESS
 
     def _clear_of_obstacles(self, at, d0: float, radius: float):

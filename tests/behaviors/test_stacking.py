@@ -136,7 +136,8 @@ def _stack_leaf(leaf_cls, params, places, crates, **roles):
 
     from botlab.behaviors.nodes.base import NodeBuild, RunContext
     keys = {"crates": "/crates", "stack": "/stack", "carried": "/carried", "exhausted": "/search_exhausted",
-            "pose": "/pose", "target": "/target_crate", "goal": "/approach", "map": "/map", "views": "/camera_views"}
+            "pose": "/pose", "target": "/target_crate", "goal": "/approach", "map": "/map", "views": "/camera_views",
+            "camera": "/camera"}
     ctx = RunContext(robot=None, clock=None)
     ctx.places = places
     ctx.blackboard.set("/crates", {k: SimpleNamespace(x=x, y=y, theta=0.0, last_seen=float(k))
@@ -234,6 +235,80 @@ def test_the_pose_short_of_the_stack_leaves_room_for_the_carried_crate_to_turn()
     assert abs(goal.y) < 1e-9 and goal.x > 0.515                      # on the line, farther out
     assert dist[iy, ix] > swept + (0.13 - ctx.robot.info.body_radius)
     assert "along the line" in leaf.feedback_message
+
+
+def _approach_with_a_crate_on_the_line(stack_crates, box, pose):
+    """crate_approach `of: stack` on a map with a 0.15 m crate at `box` (x, y), carrying crate 9."""
+    from botlab import hal
+    from botlab.behaviors.nodes.vision import CrateApproach
+    from botlab.plugins.mapping import OccupancyGrid
+    grid = OccupancyGrid(width=160, height=160, resolution=0.025, origin=(-1.0, -1.0))
+    grid.cells[:] = -50
+    (c0, r0), (c1, r1) = grid.world_to_cell(box[0] - 0.075, box[1] - 0.075), grid.world_to_cell(box[0] + 0.075, box[1] + 0.075)
+    grid.cells[r0:r1 + 1, c0:c1 + 1] = 100
+    params = {"of": "stack", "distance": 0.3, "place": "stack", "crate_size": 0.15, "robot_radius": 0.13,
+              "min_distance": 0.25}
+    leaf, ctx = _stack_leaf(CrateApproach, params, {"stack": (1.2, 1.2, 0.0)}, stack_crates, map=grid, pose=pose,
+                            carried={"id": 9, "offset": [0.165, 0.0, math.pi]}, stack=list(stack_crates))
+    ctx.robot = hal.make("sim", world="empty")
+    return leaf, ctx, grid
+
+
+def _clear_for_the_crate(grid, goal) -> bool:
+    from botlab.plugins.planning import obstacle_distance
+    dist = obstacle_distance(grid.cells, grid.resolution, unknown_is_obstacle=False)
+    ix, iy = grid.world_to_cell(goal.x, goal.y)
+    return dist[iy, ix] > math.hypot(0.165 + 0.075, 0.075) + 0.03
+
+
+def _on_the_line_of(target, goal) -> bool:
+    """Whether the robot pose `goal` stands on the line place_on drives in along to `target`."""
+    from botlab.behaviors.nodes.forklift import place_pose
+    far = place_pose(target, (0.165, 0.0), 0.3)
+    near = place_pose(target, (0.165, 0.0), 0.0)
+    ux, uy = far[0] - near[0], far[1] - near[1]
+    across = abs(ux * (goal.y - near[1]) - uy * (goal.x - near[0])) / math.hypot(ux, uy)
+    return across < 1e-6 and abs(math.remainder(goal.theta - far[2], 2 * math.pi)) < 1e-6
+
+
+def test_a_crate_on_the_line_to_the_floor_place_sends_the_approach_round_to_another_side():
+    # Seed 113 of the 5-crate cell: a crate 0.6 m from the stack place stood right on the line
+    # from the place to the robot. Every pose of that line was inside the clearance, and the
+    # mission tried the same line 30 times. The floor place can be approached from any heading.
+    from py_trees.common import Status
+
+    from botlab.behaviors.nodes.forklift import stack_target
+    from botlab.hal.messages import Pose2D
+    robot = Pose2D(0, 0.76, 1.98, 2.8)
+    leaf, ctx, grid = _approach_with_a_crate_on_the_line({}, (1.02, 1.79), robot)
+    assert leaf.update() == Status.SUCCESS
+    goal = ctx.blackboard.get("/approach")
+    assert _clear_for_the_crate(grid, goal), goal
+    assert "from the stack's side at" in leaf.feedback_message
+    # place_on, started where the path ends, sets the crate down from that same side
+    ctx.blackboard.set("/pose", Pose2D(0, goal.x, goal.y, goal.theta))
+    assert _on_the_line_of(stack_target(leaf, leaf.place), goal)
+
+
+def test_a_stack_whose_pallet_face_is_blocked_takes_the_crate_from_another_face():
+    # a square crate takes the next one from any of its four faces; place_on then keeps the face
+    # the robot stands at
+    from py_trees.common import Status
+
+    from botlab.behaviors.nodes.forklift import stack_target
+    from botlab.hal.messages import Pose2D
+    robot = Pose2D(0, 1.9, 1.5, 3.0)
+    leaf, ctx, grid = _approach_with_a_crate_on_the_line({1: (1.2, 1.2)}, (1.72, 1.2), robot)
+    assert leaf.update() == Status.SUCCESS
+    goal = ctx.blackboard.get("/approach")
+    assert _clear_for_the_crate(grid, goal), goal
+    assert abs(goal.x - 1.2) < 1e-6 and goal.y > 1.6                    # from the +y face: the robot's side
+    ctx.blackboard.set("/pose", Pose2D(0, goal.x, goal.y, goal.theta))
+    assert _on_the_line_of(stack_target(leaf, leaf.place), goal)
+    # nothing in the way: the pallet face, as before
+    clear, cctx, _ = _approach_with_a_crate_on_the_line({1: (1.2, 1.2)}, (0.3, 0.3), robot)
+    assert clear.update() == Status.SUCCESS
+    assert cctx.blackboard.get("/approach").x > 1.6 and "side" not in clear.feedback_message
 
 
 def test_the_courses_set_up_stacks_the_first_crate_on_the_one_already_at_the_stack_place(tmp_path):
