@@ -86,7 +86,9 @@ class CameraModel:
     Intrinsics: `width`, `height` [px]; `fx`, `fy` focal lengths [px]; `cx`, `cy` principal point
     [px, OpenCV pixel-centre convention]. Mounting in the robot frame: `mount_x` forward of the
     robot centre [m], `mount_y` to the left [m], `mount_z` above the floor [m], `pitch` [rad]
-    (positive = tilted down). `near` is the clip plane [m, along the optical axis];
+    (positive = tilted down). `near` is the clip plane [m, along the optical axis]: nearer than
+    anything the robot carries (a crate on the tines stands 1 cm before the lens and fills the
+    image, as on the robot; a 2 cm plane once clipped it away, and the camera saw through it);
     `max_distance` the range beyond which walls and crates are not drawn [m, in the floor plane].
     `noise_sigma` is the standard deviation of the per-pixel sensor noise added when the renderer
     has a seed [grey levels].
@@ -102,7 +104,7 @@ class CameraModel:
     mount_y: float = 0.0
     mount_z: float = 0.10
     pitch: float = 0.0
-    near: float = 0.02
+    near: float = 0.005
     max_distance: float = 6.0
     noise_sigma: float = 2.0
 

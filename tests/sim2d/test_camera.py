@@ -184,6 +184,18 @@ def test_projection_and_near_clipping():
     assert img.dtype == np.uint8 and (gray(img)[:, :60] < 40).any()
 
 
+def test_a_crate_on_the_tines_fills_the_image(pupil):
+    # carried 0.165 m ahead of the robot's centre, lifted 5 cm: its pallet face stands 1 cm
+    # before the lens, so the camera sees the tag's paper and nothing of the arena beyond
+    renderer = CameraRenderer(box_world())
+    ahead = crate_facing_camera(4, 0.9)
+    assert set(pupil_detect(pupil, renderer.render(ROBOT, [ahead]))) == {4}
+    carried = CrateView(2, x=0.165, y=0.0, theta=math.pi, z=0.05)
+    img = renderer.render(ROBOT, [ahead, carried])
+    assert pupil_detect(pupil, img) == {}
+    assert gray(img).min() > 200                      # white paper edge to edge
+
+
 def test_pitched_camera_corners(pupil):
     model = CameraModel(pitch=0.3, mount_z=0.25)
     renderer = CameraRenderer(box_world(), model)
