@@ -35,10 +35,11 @@ from .params import CRATE_SIZE, DETECTOR_CHOICE, DETECTOR_PARAM, PLANNER_CHOICE,
     Param("camera_x", "float", CameraExtrinsics.x, "m", "camera ahead of the robot centre"),
     Param("camera_z", "float", CameraExtrinsics.z, "m", "camera height"),
     Param("camera_pitch", "float", CameraExtrinsics.pitch, "rad", "camera tilt, positive down")),
-    plugins=DETECTOR_CHOICE, reads={"camera": "/camera", "pose": "/pose"},
+    plugins=DETECTOR_CHOICE, reads={"camera": "/camera", "pose": "/pose"}, optional_reads={"carried": "/carried"},
     writes={"crates": "/crates", "views": "/camera_views"},
     doc="Service: AprilTags in the camera frames -> crate estimates (map pose, covariance, last seen) "
-        "on /crates, and where the camera looked from on /camera_views. RUNNING for ever.")
+        "on /crates, and where the camera looked from on /camera_views (not while a crate is carried: it "
+        "fills the image). RUNNING for ever.")
 class TrackCrates(Leaf):
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
@@ -62,8 +63,13 @@ class TrackCrates(Leaf):
                                               extrinsics=self.extrinsics)
             self.views = ViewLog(half_fov=math.atan2(frame.image.shape[1] / 2.0, float(frame.K[0][0])))
         assert self.views is not None
-        cam = self.extrinsics.x
-        self.views.add(pose.x + cam * math.cos(pose.theta), pose.y + cam * math.sin(pose.theta), pose.theta)
+        if not self.read("carried"):
+            # A crate on the tines stands a centimetre in front of the lens and fills the image:
+            # a frame taken then shows the camera nothing of the arena, so it is no view (seed
+            # 219 of the obstacle arenas: the views while carrying credited a hidden crate's
+            # faces, and the search ended without it).
+            cam = self.extrinsics.x
+            self.views.add(pose.x + cam * math.cos(pose.theta), pose.y + cam * math.sin(pose.theta), pose.theta)
         t = self.ctx.now()
         half = self.params["crate_size"] / 2.0
         seen = []

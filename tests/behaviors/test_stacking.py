@@ -311,6 +311,28 @@ def test_a_stack_whose_pallet_face_is_blocked_takes_the_crate_from_another_face(
     assert cctx.blackboard.get("/approach").x > 1.6 and "side" not in clear.feedback_message
 
 
+def test_frames_taken_with_a_crate_on_the_tines_are_no_views():
+    # The carried crate stands a centimetre before the lens: what the frame shows of the arena
+    # cannot credit a face to the search (seed 219 of the obstacle arenas ended its search with
+    # a crate never seen).
+    from botlab import hal
+    from botlab.behaviors.nodes.vision import TrackCrates
+    from botlab.hal.messages import Pose2D
+    with hal.connect("sim", world="crates:seed=3,crates=1", seed=3, camera_rate=5.0) as robot:
+        leaf, ctx = _stack_leaf(TrackCrates, {}, {}, {})
+        ctx.robot = robot
+        for k, carried in enumerate((None, None, {"id": 1, "offset": [0.165, 0.0, math.pi]})):
+            for _ in range(int(0.25 / robot.info.period)):      # a new frame (5 Hz)
+                robot.drive(0.0, 1.0)
+                robot.step()
+            frame = robot.camera()
+            ctx.blackboard.set("/camera", frame)
+            ctx.blackboard.set("/pose", Pose2D(frame.utime, 1.0, 1.0, 0.5 * k))
+            ctx.blackboard.set("/carried", carried)
+            leaf.update()
+        assert len(ctx.blackboard.get("/camera_views")) == 2
+
+
 def test_the_courses_set_up_stacks_the_first_crate_on_the_one_already_at_the_stack_place(tmp_path):
     from botlab.behaviors.mission import load_mission
     from botlab.behaviors.runner import run_mission
