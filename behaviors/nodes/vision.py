@@ -64,10 +64,9 @@ class TrackCrates(Leaf):
             self.views = ViewLog(half_fov=math.atan2(frame.image.shape[1] / 2.0, float(frame.K[0][0])))
         assert self.views is not None
         if not self.read("carried"):
-            # A crate on the tines stands a centimetre in front of the lens and fills the image:
-            # a frame taken then shows the camera nothing of the arena, so it is no view (seed
-            # 219 of the obstacle arenas: the views while carrying credited a hidden crate's
-            # faces, and the search ended without it).
+            # A crate on the tines stands a centimetre in front of the lens and fills the image
+            # (sim2d's camera draws it so too): a frame taken then shows nothing of the arena,
+            # so it credits no obstacle's faces to the search.
             cam = self.extrinsics.x
             self.views.add(pose.x + cam * math.cos(pose.theta), pose.y + cam * math.sin(pose.theta), pose.theta)
         t = self.ctx.now()

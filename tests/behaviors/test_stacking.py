@@ -312,9 +312,8 @@ def test_a_stack_whose_pallet_face_is_blocked_takes_the_crate_from_another_face(
 
 
 def test_frames_taken_with_a_crate_on_the_tines_are_no_views():
-    # The carried crate stands a centimetre before the lens: what the frame shows of the arena
-    # cannot credit a face to the search (seed 219 of the obstacle arenas ended its search with
-    # a crate never seen).
+    # The carried crate stands a centimetre before the lens and fills the image: such a frame
+    # shows no face of any obstacle, and must not count as having shown one to the search.
     from botlab import hal
     from botlab.behaviors.nodes.vision import TrackCrates
     from botlab.hal.messages import Pose2D
