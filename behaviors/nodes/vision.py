@@ -11,7 +11,9 @@ The estimates (id -> CrateEstimate: map pose, covariance, last seen) go on role 
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 
 from py_trees.common import Status
 
@@ -202,7 +204,7 @@ class AlignToTag(DrivingLeaf):
         return Status.RUNNING
 
 
-from .forklift import _LazyPlace  # noqa: E402  (shared with place_on)
+from .forklift import _LazyPlace, place_pose  # noqa: E402  (shared with place_on)
 
 
 #: How far the approach pose may move along its line [m] when `distance` is inside an obstacle's
@@ -251,12 +253,13 @@ class CrateApproach(Leaf):
 
     def update(self) -> Status:
         from botlab.hal.messages import Pose2D
-        from .forklift import carried_offset, place_pose, stack_sides
+        from .forklift import carried_offset, stack_sides
         pose = self.read("pose")
         d0 = self.params["distance"]
         radius = self.params["robot_radius"]
         radii = [radius]
         sides: list = []
+        lines: list[Callable[[float], tuple[float, float, float]]]   # distance [m] -> pose on a line
         if self.params["of"] == "target":
             crates, target = self.read("crates") or {}, self.read("target")
             if target not in crates:
@@ -271,7 +274,7 @@ class CrateApproach(Leaf):
             if not sides:
                 return self.fail("the stack's crates have no estimate")
             offset = carried_offset(self.read("carried"))
-            lines = [(lambda d, t=t: place_pose(t, offset, d)) for t in sides]
+            lines = [functools.partial(place_pose, t, offset) for t in sides]
             half = self.params["crate_size"] / 2.0
             swept = math.hypot(abs(offset[0]) + half, abs(offset[1]) + half)
             margin = max(0.0, radius - self.robot.info.body_radius) if self.robot is not None else 0.0
