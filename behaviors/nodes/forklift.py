@@ -355,15 +355,15 @@ def stack_sides(leaf: Leaf, place) -> list[tuple[float, float, float]]:
         faces = [math.remainder(theta + k * math.pi / 2, 2 * math.pi) for k in range(4)]
         rest = sorted(faces[1:], key=lambda f: abs(math.remainder(f - bearing, 2 * math.pi)))
         return [(x, y, f) for f in [faces[0]] + rest]
-    steps = int(round(math.pi / FLOOR_SIDE_STEP))
+    steps = round(math.pi / FLOOR_SIDE_STEP)
     turns = [0] + [j * sign for j in range(1, steps + 1) for sign in (1, -1)][:2 * steps - 1]
     return [(x, y, math.remainder(bearing + j * FLOOR_SIDE_STEP, 2 * math.pi)) for j in turns]
 
 
 def _stack_top(leaf: Leaf, place):
-    """(x, y, theta, on a crate) of what the next crate goes on: the top crate's estimate (its
-    pallet heading), or the floor place (its heading, True only for a crate); None when the
-    stack's crates have no estimate."""
+    """(x, y, theta, on_crate) of what the next crate goes on: the top crate's estimate with its
+    pallet heading (on_crate True), or the floor place with its own heading (False); None when
+    the stack's crates have no estimate."""
     stack = stacked_ids(leaf, place)
     crates = leaf.read("crates") or {}
     known = [crates[k] for k in stack if k in crates]
