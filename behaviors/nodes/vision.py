@@ -41,7 +41,7 @@ from .params import CRATE_SIZE, DETECTOR_CHOICE, DETECTOR_PARAM, PLANNER_CHOICE,
     writes={"crates": "/crates", "views": "/camera_views"},
     doc="Service: AprilTags in the camera frames -> crate estimates (map pose, covariance, last seen) "
         "on /crates, and where the camera looked from on /camera_views (not while a crate is carried: it "
-        "fills the image). RUNNING for ever.")
+        "fills the image). The carried crate's estimate moves with the robot. RUNNING for ever.")
 class TrackCrates(Leaf):
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
@@ -55,6 +55,12 @@ class TrackCrates(Leaf):
 
     def update(self) -> Status:
         frame, pose = self.read("camera"), self.read("pose")
+        carried = self.read("carried")
+        if carried and pose is not None:
+            # the crate on the tines goes where the robot takes it (its tag faces the robot,
+            # out of the camera's sight): once set down, its estimate is where it was let go
+            self.tracker.carry(int(carried["id"]), tuple(carried["offset"]), pose, self.ctx.now())
+            self.write("crates", dict(self.tracker.crates))
         if frame is None or pose is None or frame is self._last:
             return Status.RUNNING
         self._last = frame
@@ -65,7 +71,7 @@ class TrackCrates(Leaf):
                                               extrinsics=self.extrinsics)
             self.views = ViewLog(half_fov=math.atan2(frame.image.shape[1] / 2.0, float(frame.K[0][0])))
         assert self.views is not None
-        if not self.read("carried"):
+        if not carried:
             # A crate on the tines stands a centimetre in front of the lens and fills the image
             # (sim2d's camera draws it so too): a frame taken then shows nothing of the arena,
             # so it credits no obstacle's faces to the search.

@@ -95,6 +95,23 @@ class CrateTracker:
         dt = max(t - est.last_seen, 0.0)
         return est.covariance + np.diag((np.asarray(self.drift_std) ** 2) * dt)
 
+    def carry(self, tag_id: int, offset: tuple[float, float, float], robot_pose, t: float) -> CrateEstimate:
+        """The crate is on the robot's tines at `offset` (x forward, y left [m], heading [rad] in
+        the robot frame): its estimate goes where the robot's pose `robot_pose` puts it, as of
+        `t` [s], with the spread of a sighting from nearby. A crate set down stays where it was
+        let go, not where it was picked up, until the camera shows it again (a crate put on the
+        stack's second level stands above the camera's view from close by)."""
+        rx, ry, rt = (robot_pose.x, robot_pose.y, robot_pose.theta) if isinstance(robot_pose, Pose2D) else robot_pose
+        c, s = math.cos(rt), math.sin(rt)
+        x, y, th = offset
+        z = np.array([rx + c * x - s * y, ry + s * x + c * y, math.remainder(rt + th, 2 * math.pi)])
+        r = np.diag((np.asarray(self.sighting_std) * 0.2) ** 2)
+        est = self.crates.get(tag_id)
+        if est is None:
+            est = self.crates[tag_id] = CrateEstimate(tag_id, z, r, t, sightings=0)
+        est.pose, est.covariance, est.last_seen = z, r, t
+        return est
+
     def get(self, tag_id: int) -> CrateEstimate | None:
         return self.crates.get(tag_id)
 

@@ -332,6 +332,25 @@ def test_frames_taken_with_a_crate_on_the_tines_are_no_views():
         assert len(ctx.blackboard.get("/camera_views")) == 2
 
 
+def test_the_carried_crates_estimate_moves_with_the_robot_and_stays_where_it_is_set_down():
+    # every tick, frame or not: the crate is let go between two frames
+    from botlab.behaviors.nodes.vision import TrackCrates
+    from botlab.hal.messages import Pose2D
+    from botlab.plugins.vision.tracking import CrateTracker
+    leaf, ctx = _stack_leaf(TrackCrates, {}, {}, {})
+    leaf.tracker = CrateTracker()
+    leaf.tracker.observe(4, (0.4, 0.0, math.pi), (0.0, 0.0, 0.0), t=0.0)
+    ctx.blackboard.set("/carried", {"id": 4, "offset": [0.165, 0.0, math.pi]})
+    for x in (0.2, 0.5, 0.8):
+        ctx.blackboard.set("/pose", Pose2D(0, x, 1.0, math.pi / 2))
+        leaf.update()
+    ctx.blackboard.set("/carried", None)                  # set down at (0.8, 1.165)
+    ctx.blackboard.set("/pose", Pose2D(0, 0.8, 0.7, math.pi / 2))
+    leaf.update()
+    crate = ctx.blackboard.get("/crates")[4]
+    assert math.hypot(crate.x - 0.8, crate.y - 1.165) < 1e-9
+
+
 def test_the_courses_set_up_stacks_the_first_crate_on_the_one_already_at_the_stack_place(tmp_path):
     from botlab.behaviors.mission import load_mission
     from botlab.behaviors.runner import run_mission

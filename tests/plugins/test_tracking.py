@@ -33,3 +33,21 @@ def test_an_occluded_crate_is_kept_with_a_growing_covariance():
     assert tracker.get(3) is est and later > p0
     tracker.forget(3)
     assert tracker.get(3) is None
+
+
+def test_a_carried_crate_is_where_it_was_set_down_not_where_it_was_picked_up():
+    # Seed 248 of the obstacle arenas: a crate set on the stack's second level stands above the
+    # camera's view from close by; its estimate stayed where it was picked up, and the next crate
+    # was carried back there three times ("place missed").
+    tracker = CrateTracker()
+    tracker.observe(1, (0.4, 0.0, math.pi), (0.5, 2.0, 0.0), t=1.0)          # seen at (0.9, 2.0)
+    for k in range(20):                                                     # carried off, 0.165 ahead
+        tracker.carry(1, (0.165, 0.0, math.pi), (0.7 - 0.02 * k, 2.0 - 0.03 * k, -0.98), t=2.0 + 0.1 * k)
+    est = tracker.get(1)
+    robot = (0.7 - 0.02 * 19, 2.0 - 0.03 * 19, -0.98)
+    assert math.hypot(est.x - (robot[0] + 0.165 * math.cos(-0.98)), est.y - (robot[1] + 0.165 * math.sin(-0.98))) < 1e-9
+    assert abs(math.remainder(est.theta - (-0.98 + math.pi), 2 * math.pi)) < 1e-9
+    assert math.isclose(est.last_seen, 3.9) and est.covariance[0, 0] < 0.01 ** 2
+    # seen again where it now stands, a few mm off: fused, not restarted
+    seen = tracker.observe(1, (0.5, 0.0, math.pi), (est.x - 0.503, est.y, 0.0), t=5.0)
+    assert seen is est and seen.sightings == 2
