@@ -315,24 +315,22 @@ class StackComplete(Leaf):
         return Status.SUCCESS
 
 
-def stack_target(leaf: Leaf, place, side: float | None = None):
+def stack_target(leaf: Leaf, place):
     """Where the next crate goes: (x, y, theta) of the stack's top crate estimate — the crate in
     the stack seen last — or, with an empty stack, the `place`. None when unknown. theta is the
-    heading of the face the robot sets the crate on from (it faces -theta): with an empty stack
-    the direction `side` [rad, world]; on a crate (square: any of its four faces takes the next
-    one) the face nearest `side`. `side` defaults to the direction from the stack to the robot,
-    so the robot need not drive around it."""
+    heading of the face the robot sets the crate on from (it faces -theta). On a crate that is
+    its pallet face: the robot's chassis reaches over the bottom crate's footprint as the crate
+    on the tines comes over the stack, which only its pallet lets it do (from another face it
+    pushes the stack). On the floor place any heading does: the direction from the place to the
+    robot, so the robot need not drive around it."""
     top = _stack_top(leaf, place)
     if top is None:
         return None
     x, y, theta, on_crate = top
-    if side is None:
-        pose = leaf.read("pose")
-        side = math.atan2(pose.y - y, pose.x - x) if pose is not None else theta
-    if not on_crate:
-        return (x, y, side)
-    quarter = round(math.remainder(side - theta, 2 * math.pi) / (math.pi / 2))
-    return (x, y, math.remainder(theta + quarter * math.pi / 2, 2 * math.pi))
+    if on_crate:
+        return (x, y, theta)
+    pose = leaf.read("pose")
+    return (x, y, math.atan2(pose.y - y, pose.x - x) if pose is not None else theta)
 
 
 #: With an empty stack, the headings crate_approach tries around the floor place [rad]: the
@@ -341,20 +339,18 @@ FLOOR_SIDE_STEP = math.pi / 8
 
 
 def stack_sides(leaf: Leaf, place) -> list[tuple[float, float, float]]:
-    """The `stack_target`s to approach the stack from, the first choice first: on a crate its
-    pallet face (where its tag shows), then its other faces, nearest the robot's side first;
-    on the floor place the robot's side, then every FLOOR_SIDE_STEP round either way. Empty
-    when the stack's crates have no estimate."""
+    """The `stack_target`s to approach the stack from, the first choice first. On a crate, one:
+    its pallet face (see `stack_target`). On the floor place, the robot's side, then every
+    FLOOR_SIDE_STEP round either way: the first crate's heading there decides the stack's
+    pallet face for good. Empty when the stack's crates have no estimate."""
     top = _stack_top(leaf, place)
     if top is None:
         return []
     x, y, theta, on_crate = top
+    if on_crate:
+        return [(x, y, theta)]
     pose = leaf.read("pose")
     bearing = math.atan2(pose.y - y, pose.x - x) if pose is not None else theta
-    if on_crate:
-        faces = [math.remainder(theta + k * math.pi / 2, 2 * math.pi) for k in range(4)]
-        rest = sorted(faces[1:], key=lambda f: abs(math.remainder(f - bearing, 2 * math.pi)))
-        return [(x, y, f) for f in [faces[0]] + rest]
     steps = round(math.pi / FLOOR_SIDE_STEP)
     turns = [0] + [j * sign for j in range(1, steps + 1) for sign in (1, -1)][:2 * steps - 1]
     return [(x, y, math.remainder(bearing + j * FLOOR_SIDE_STEP, 2 * math.pi)) for j in turns]
@@ -415,7 +411,6 @@ class PlaceOn(DrivingLeaf):
         self._error = None
         self._goal = None
         self._fixed_target = None
-        self._side: float | None = None   # heading of the stack face the crate goes on from [rad]
         p = self.params
         self._controller = GoToPoseController(None, GoToPoseParams(
             d_end_crit=p["tolerance"], angle_end_crit=p["angle_tolerance"],
@@ -435,16 +430,7 @@ class PlaceOn(DrivingLeaf):
     def _target(self):
         if self._fixed_target is None and not stacked_ids(self, self.place):
             self._fixed_target = stack_target(self, self.place)   # the floor place: decide once
-        if self._fixed_target is not None:
-            return self._fixed_target
-        if self._side is None:
-            # the face to set the crate on: the one the robot stands at now (crate_approach
-            # chose it), kept while the robot drives in
-            top = stack_target(self, self.place)
-            if top is None:
-                return None
-            self._side = top[2]
-        return stack_target(self, self.place, side=self._side)
+        return self._fixed_target or stack_target(self, self.place)
 
     def update(self) -> Status:
         from .motion import MissionSetupError

@@ -246,12 +246,12 @@ class CrateApproach(Leaf):
     With a crate on the tines (`of: stack`) the robot turns at that pose with the crate sticking
     out ahead: the pose keeps the circle the crate sweeps (its far corner's distance from the
     robot's centre, plus the clearance margin) clear when some point of the line does, the
-    robot's own clearance otherwise. The stack can be approached from more than one side
-    (`forklift.stack_sides`): a crate on it from any of its four faces, its pallet face first;
-    the floor place from any heading, the robot's side first. The first side with a line clear
-    for the crate to turn is taken, else the first clear for the robot (seen: a crate standing
-    0.6 m from the place, right on the line from the place to the robot, put every pose of that
-    line inside the clearance, and the mission tried the same line 30 times)."""
+    robot's own clearance otherwise. The empty stack's floor place can be approached from any
+    heading (`forklift.stack_sides`: the robot's side first): the first line clear for the crate
+    to turn is taken, else the first clear for the robot (seen: a crate standing 0.6 m from the
+    place, right on the line from the place to the robot, put every pose of that line inside
+    the clearance, and the mission tried the same line 30 times). A stack on a crate has one
+    line, its pallet face's: from another face the chassis pushes the stack."""
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)

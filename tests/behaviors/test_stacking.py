@@ -290,25 +290,25 @@ def test_a_crate_on_the_line_to_the_floor_place_sends_the_approach_round_to_anot
     assert _on_the_line_of(stack_target(leaf, leaf.place), goal)
 
 
-def test_a_stack_whose_pallet_face_is_blocked_takes_the_crate_from_another_face():
-    # a square crate takes the next one from any of its four faces; place_on then keeps the face
-    # the robot stands at
+def test_a_stack_on_a_crate_is_approached_on_its_pallet_face_only():
+    # The chassis reaches over the bottom crate's footprint as the carried crate comes over the
+    # stack; only the pallet lets it. A first version let the approach take another face when
+    # the pallet face's line was crowded: from there the robot pushed the stack 0.13 m off the
+    # place (3 crates seed 103). A box beside the line leaves no pose where the carried crate
+    # can turn, so the pose keeps the robot's own clearance, on the same line.
     from py_trees.common import Status
 
     from botlab.behaviors.nodes.forklift import stack_target
     from botlab.hal.messages import Pose2D
-    robot = Pose2D(0, 1.9, 1.5, 3.0)
-    leaf, ctx, grid = _approach_with_a_crate_on_the_line({1: (1.2, 1.2)}, (1.72, 1.2), robot)
+    robot = Pose2D(0, 1.2, 1.9, -1.5)                                   # on the stack's +y side
+    leaf, ctx, grid = _approach_with_a_crate_on_the_line({1: (1.2, 1.2)}, (1.72, 1.42), robot)
     assert leaf.update() == Status.SUCCESS
     goal = ctx.blackboard.get("/approach")
-    assert _clear_for_the_crate(grid, goal), goal
-    assert abs(goal.x - 1.2) < 1e-6 and goal.y > 1.6                    # from the +y face: the robot's side
+    assert abs(goal.y - 1.2) < 1e-6 and goal.x > 1.6                    # the pallet (+x) face's line
+    assert "side" not in leaf.feedback_message
     ctx.blackboard.set("/pose", Pose2D(0, goal.x, goal.y, goal.theta))
     assert _on_the_line_of(stack_target(leaf, leaf.place), goal)
-    # nothing in the way: the pallet face, as before
-    clear, cctx, _ = _approach_with_a_crate_on_the_line({1: (1.2, 1.2)}, (0.3, 0.3), robot)
-    assert clear.update() == Status.SUCCESS
-    assert cctx.blackboard.get("/approach").x > 1.6 and "side" not in clear.feedback_message
+    assert stack_target(leaf, leaf.place)[2] == 0.0                      # whatever side the robot is on
 
 
 def test_frames_taken_with_a_crate_on_the_tines_are_no_views():
