@@ -357,19 +357,37 @@ def stack_sides(leaf: Leaf, place) -> list[tuple[float, float, float]]:
 
 
 def _stack_top(leaf: Leaf, place):
-    """(x, y, theta, on_crate) of what the next crate goes on: the top crate's estimate with its
-    pallet heading (on_crate True), or the floor place with its own heading (False); None when
-    the stack's crates have no estimate."""
+    """(x, y, theta, on_crate) of what the next crate goes on: the estimate of the stack's crate
+    known best now (they share one footprint and, placed from its pallet side, one pallet
+    heading) with its pallet heading (on_crate True), or the floor place with its own heading
+    (False); None when the stack's crates have no estimate. Not the one seen last: a single
+    sighting from afar, a tag's pose flipped, once sent the robot to the stack's far side."""
     stack = stacked_ids(leaf, place)
     crates = leaf.read("crates") or {}
     known = [crates[k] for k in stack if k in crates]
     if stack:
         if not known:
             return None
-        top = max(known, key=lambda c: c.last_seen)
-        return (top.x, top.y, top.theta, True)
+        now = leaf.ctx.now() if leaf.ctx.clock is not None else max(c.last_seen for c in known)
+        best = min(known, key=lambda c: _spread(c, now))
+        return (best.x, best.y, best.theta, True)
     place = place.get() if isinstance(place, _LazyPlace) else place
     return (place[0], place[1], place[2] if len(place) > 2 else 0.0, False)
+
+
+#: How fast [m/s] a crate estimate's position spread grows while it is not seen (the tracker's
+#: own drift, plugins.vision.tracking.CrateTracker.drift_std).
+_DRIFT_M_S = 0.01
+
+
+def _spread(crate, now: float) -> float:
+    """The variance [m^2] of a crate estimate's position at `now` [s]: its covariance grown by
+    the drift since it was last seen; without a covariance, the time since (freshest first)."""
+    cov = getattr(crate, "covariance", None)
+    age = max(now - crate.last_seen, 0.0)
+    if cov is None:
+        return age
+    return float(cov[0][0] + cov[1][1]) + 2.0 * _DRIFT_M_S ** 2 * age
 
 
 def place_pose(target, offset, back: float = 0.0):

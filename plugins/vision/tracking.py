@@ -98,14 +98,14 @@ class CrateTracker:
     def carry(self, tag_id: int, offset: tuple[float, float, float], robot_pose, t: float) -> CrateEstimate:
         """The crate is on the robot's tines at `offset` (x forward, y left [m], heading [rad] in
         the robot frame): its estimate goes where the robot's pose `robot_pose` puts it, as of
-        `t` [s], with the spread of a sighting from nearby. A crate set down stays where it was
+        `t` [s], as sure as a sighting at 1 m (the pose estimate and the set-down add their own error). A crate set down stays where it was
         let go, not where it was picked up, until the camera shows it again (a crate put on the
         stack's second level stands above the camera's view from close by)."""
         rx, ry, rt = (robot_pose.x, robot_pose.y, robot_pose.theta) if isinstance(robot_pose, Pose2D) else robot_pose
         c, s = math.cos(rt), math.sin(rt)
         x, y, th = offset
         z = np.array([rx + c * x - s * y, ry + s * x + c * y, math.remainder(rt + th, 2 * math.pi)])
-        r = np.diag((np.asarray(self.sighting_std) * 0.2) ** 2)
+        r = np.diag(np.asarray(self.sighting_std) ** 2)     # as sure as a sighting at 1 m
         est = self.crates.get(tag_id)
         if est is None:
             est = self.crates[tag_id] = CrateEstimate(tag_id, z, r, t, sightings=0)

@@ -311,6 +311,22 @@ def test_a_stack_on_a_crate_is_approached_on_its_pallet_face_only():
     assert stack_target(leaf, leaf.place)[2] == 0.0                      # whatever side the robot is on
 
 
+def test_the_stack_is_where_its_best_known_crate_says_not_its_last_sighting():
+    # 3 crates seed 103: one sighting of the top crate from afar, its tag's pose flipped, came
+    # last; the next crate went to the stack's far side and the chassis pushed the stack off
+    # the place. The base, seen 167 times, knew better.
+    import numpy as np
+
+    from botlab.behaviors.nodes.forklift import StackComplete, stack_target
+    from botlab.plugins.vision.tracking import CrateEstimate
+    leaf, ctx = _stack_leaf(StackComplete, {"count": None, "place": "stack"}, {"stack": (1.2, 1.2, 0.0)}, {},
+                            stack=[2, 1])
+    base = CrateEstimate(2, np.array([1.19, 1.19, 2.68]), np.diag([1e-5, 1e-5, 1e-4]), 127.0, sightings=167)
+    flipped = CrateEstimate(1, np.array([1.07, 1.26, -0.75]), np.diag([4e-4, 4e-4, 2.5e-3]), 127.4)
+    ctx.blackboard.set("/crates", {2: base, 1: flipped})
+    assert stack_target(leaf, leaf.place) == (1.19, 1.19, 2.68)
+
+
 def test_frames_taken_with_a_crate_on_the_tines_are_no_views():
     # The carried crate stands a centimetre before the lens and fills the image: such a frame
     # shows no face of any obstacle, and must not count as having shown one to the search.

@@ -47,7 +47,7 @@ def test_a_carried_crate_is_where_it_was_set_down_not_where_it_was_picked_up():
     robot = (0.7 - 0.02 * 19, 2.0 - 0.03 * 19, -0.98)
     assert math.hypot(est.x - (robot[0] + 0.165 * math.cos(-0.98)), est.y - (robot[1] + 0.165 * math.sin(-0.98))) < 1e-9
     assert abs(math.remainder(est.theta - (-0.98 + math.pi), 2 * math.pi)) < 1e-9
-    assert math.isclose(est.last_seen, 3.9) and est.covariance[0, 0] < 0.01 ** 2
+    assert math.isclose(est.last_seen, 3.9) and est.covariance[0, 0] <= 0.02 ** 2
     # seen again where it now stands, a few mm off: fused, not restarted
     seen = tracker.observe(1, (0.5, 0.0, math.pi), (est.x - 0.503, est.y, 0.0), t=5.0)
     assert seen is est and seen.sightings == 2
