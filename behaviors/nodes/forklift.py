@@ -316,8 +316,8 @@ class StackComplete(Leaf):
 
 
 def stack_target(leaf: Leaf, place):
-    """Where the next crate goes: (x, y, theta) of the stack's top crate estimate — the crate in
-    the stack seen last — or, with an empty stack, the `place`. None when unknown. theta is the
+    """Where the next crate goes: (x, y, theta) of the stack's best-known crate estimate (see
+    `_stack_top`) or, with an empty stack, the `place`. None when unknown. theta is the
     heading of the face the robot sets the crate on from (it faces -theta). On a crate that is
     its pallet face: the robot's chassis reaches over the bottom crate's footprint as the crate
     on the tines comes over the stack, which only its pallet lets it do (from another face it
@@ -375,19 +375,15 @@ def _stack_top(leaf: Leaf, place):
     return (place[0], place[1], place[2] if len(place) > 2 else 0.0, False)
 
 
-#: How fast [m/s] a crate estimate's position spread grows while it is not seen (the tracker's
-#: own drift, plugins.vision.tracking.CrateTracker.drift_std).
-_DRIFT_M_S = 0.01
-
-
 def _spread(crate, now: float) -> float:
     """The variance [m^2] of a crate estimate's position at `now` [s]: its covariance grown by
-    the drift since it was last seen; without a covariance, the time since (freshest first)."""
-    cov = getattr(crate, "covariance", None)
-    age = max(now - crate.last_seen, 0.0)
-    if cov is None:
-        return age
-    return float(cov[0][0] + cov[1][1]) + 2.0 * _DRIFT_M_S ** 2 * age
+    the tracker's drift since it was last seen (`CrateTracker.predicted_covariance`, default
+    noise); without a covariance, the time since (freshest first)."""
+    if getattr(crate, "covariance", None) is None:
+        return max(now - crate.last_seen, 0.0)
+    from botlab.plugins.vision.tracking import CrateTracker
+    p = CrateTracker().predicted_covariance(crate, now)
+    return float(p[0, 0] + p[1, 1])
 
 
 def place_pose(target, offset, back: float = 0.0):

@@ -62,11 +62,8 @@ class CrateTracker:
     def observe(self, tag_id: int, relative: tuple[float, float, float], robot_pose, t: float) -> CrateEstimate:
         """Fuse one sighting: `relative` (x forward, y left [m], heading [rad]) of the crate in
         the robot frame, `robot_pose` (Pose2D or (x, y, theta)) in the map, `t` [s]."""
-        rx, ry, rt = (robot_pose.x, robot_pose.y, robot_pose.theta) if isinstance(robot_pose, Pose2D) else robot_pose
-        c, s = math.cos(rt), math.sin(rt)
-        x, y, th = relative
-        z = np.array([rx + c * x - s * y, ry + s * x + c * y, math.remainder(rt + th, 2 * math.pi)])
-        scale = max(math.hypot(x, y), 0.2)
+        z = _to_map(relative, robot_pose)
+        scale = max(math.hypot(relative[0], relative[1]), 0.2)
         r = np.diag((np.asarray(self.sighting_std) * scale) ** 2)
         est = self.crates.get(tag_id)
         if est is None:
@@ -98,13 +95,11 @@ class CrateTracker:
     def carry(self, tag_id: int, offset: tuple[float, float, float], robot_pose, t: float) -> CrateEstimate:
         """The crate is on the robot's tines at `offset` (x forward, y left [m], heading [rad] in
         the robot frame): its estimate goes where the robot's pose `robot_pose` puts it, as of
-        `t` [s], as sure as a sighting at 1 m (the pose estimate and the set-down add their own error). A crate set down stays where it was
-        let go, not where it was picked up, until the camera shows it again (a crate put on the
-        stack's second level stands above the camera's view from close by)."""
-        rx, ry, rt = (robot_pose.x, robot_pose.y, robot_pose.theta) if isinstance(robot_pose, Pose2D) else robot_pose
-        c, s = math.cos(rt), math.sin(rt)
-        x, y, th = offset
-        z = np.array([rx + c * x - s * y, ry + s * x + c * y, math.remainder(rt + th, 2 * math.pi)])
+        `t` [s], as sure as a sighting at 1 m (the pose estimate and the set-down add their own
+        error). A crate set down stays where it was let go, not where it was picked up, until the
+        camera shows it again (a crate put on the stack's second level stands above the camera's
+        view from close by)."""
+        z = _to_map(offset, robot_pose)
         r = np.diag(np.asarray(self.sighting_std) ** 2)     # as sure as a sighting at 1 m
         est = self.crates.get(tag_id)
         if est is None:
@@ -118,3 +113,12 @@ class CrateTracker:
     def forget(self, tag_id: int) -> None:
         """Drop a crate (for example once it is carried: it moves with the robot)."""
         self.crates.pop(tag_id, None)
+
+
+def _to_map(relative, robot_pose) -> np.ndarray:
+    """A pose relative to the robot (x forward, y left [m], heading [rad]) in the map frame, the
+    robot at `robot_pose` (Pose2D or (x, y, theta))."""
+    rx, ry, rt = (robot_pose.x, robot_pose.y, robot_pose.theta) if isinstance(robot_pose, Pose2D) else robot_pose
+    c, s = math.cos(rt), math.sin(rt)
+    x, y, th = relative
+    return np.array([rx + c * x - s * y, ry + s * x + c * y, math.remainder(rt + th, 2 * math.pi)])
