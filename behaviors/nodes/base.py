@@ -183,11 +183,22 @@ class DrivingLeaf(Leaf):
                 body_radius=info.body_radius, margin=self.params.get("guard_margin", ScanGuardParams.margin),
                 decel=self.params.get("max_accel", ScanGuardParams.decel),
                 latency=info.response_lag if info.response_lag is not None else ScanGuardParams.latency))
+        guard.carry(self._carried_load())
         twist = self.robot.velocity()
         self._guard_motion = None if twist is None else (twist.vx, twist.wz)
         speed = twist.vx if twist is not None else self.robot.last_command[0]
         guard.observe_scan(self.robot.scan(), self.ctx.now(), info.lidar_offset, speed)
         return guard
+
+    def _carried_load(self):
+        """The crate on the tines (role `carried`, where the node reads it) as the guard's
+        `Load`: it is part of the body while carried. None when nothing is carried."""
+        carried = self.read("carried") if "carried" in self.keys else None
+        if not carried or self.robot.forklift().loaded is False:    # a crate let go without place_on
+            return None
+        from botlab.plugins.control import Load
+        from .params import CRATE_SIZE
+        return Load.box(tuple(carried["offset"]), 0.5 * carried.get("size", CRATE_SIZE))
 
     def guarded(self, vx: float, wz: float) -> tuple[float, float]:
         """(vx, wz) as the scan guard lets them through (unchanged when it is off)."""

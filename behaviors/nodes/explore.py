@@ -307,11 +307,13 @@ GUARD_MAX_BACKOFFS = 3
                                             minimum=0.001) for p in MOTION_LIMITS], *PURSUIT_PARAMS,
     *scan_guard_params(True), PLANNER_PARAM), plugins=PLANNER_CHOICE,
     reads={"map": "/map", "pose": "/pose", "path": "/path"}, writes={"path": "/path"},
+    optional_reads={"carried": "/carried"},
     doc="Drive the planned path, re-planning as the map grows; FAILURE when no way is left.")
 class FollowPlan(DrivingLeaf):
     """Drive the path on role `path`, re-planning to its end every `replan_period` seconds of
     robot time on the current map (the `planner` plugin); SUCCESS at the end, FAILURE when no way
-    is left."""
+    is left. With a crate on the tines (role `carried`) its scan guard drops the crate's returns
+    (plugins.control.scan_guard `Load`)."""
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)

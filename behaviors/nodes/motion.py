@@ -155,7 +155,7 @@ class _Driver(DrivingLeaf):
 @node("drive_to", params=(
     Param("goal", "pose", REQUIRED, "m, rad", "[x, y] or [x, y, theta], or a place name"),
     controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE, *scan_guard_params(False)),
-    reads=POSE_IN, optional_reads={"map": "/map"}, doc="Drive to a pose on the pose estimate.")
+    reads=POSE_IN, optional_reads={"map": "/map", "carried": "/carried"}, doc="Drive to a pose on the pose estimate.")
 class DriveTo(_Driver):
     """Drive to `goal` (x, y[, theta] or a place). controller: `turn_drive` (turn, drive
     straight, final turn), `smooth` (the polar go-to-pose law) or `pursuit`."""
@@ -177,7 +177,7 @@ class DriveTo(_Driver):
 @node("follow_path", params=(
     Param("waypoints", "poses", REQUIRED, "m, rad", "points in order: [x, y], [x, y, theta] or place names"),
     controller_param(), *MOTION_LIMITS, *PURSUIT_PARAMS, PURSUIT_CLEARANCE, *scan_guard_params(False)),
-    reads=POSE_IN, optional_reads={"map": "/map"},
+    reads=POSE_IN, optional_reads={"map": "/map", "carried": "/carried"},
     doc="Drive through waypoints in order (controller turn_drive: turn, drive, final turn at each; pursuit: "
         "through them without stopping).")
 class FollowPath(_Driver):

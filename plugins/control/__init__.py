@@ -25,7 +25,7 @@ from .odometry import (
     Gyrodometry, GyrodometryParams, WheelOdometry, WheelOdometryParams, integrate_pose, wheel_rotations, wheel_speeds,
 )
 from .pursuit import ObstacleMap, PlannedPath, PursuitController, PursuitParams, plan_path
-from .scan_guard import ScanGuard, ScanGuardParams, allowed_speed, room_ahead
+from .scan_guard import Load, ScanGuard, ScanGuardParams, allowed_speed, room_ahead
 from .waypoint import WaypointController, WaypointParams
 from .wheel_speed import LowPass, PidGains, WheelSpeedController
 
@@ -33,7 +33,7 @@ __all__ = [
     "Calibration", "CalibrationProcedure", "CalibrationSample", "GoToPoseController", "GoToPoseParams",
     "GoToPoseSequence", "ObstacleMap", "PlannedPath", "PursuitController", "PursuitParams", "plan_path",
     "Gyrodometry", "GyrodometryParams", "LineFit", "LowPass", "MotionController", "MotionLimits", "MotionParams", "MotorLine",
-    "PidGains", "RateLimiter", "Reached", "ScanGuard", "ScanGuardParams", "WaypointController", "WaypointParams", "Waypoint", "WheelOdometry",
+    "Load", "PidGains", "RateLimiter", "Reached", "ScanGuard", "ScanGuardParams", "WaypointController", "WaypointParams", "Waypoint", "WheelOdometry",
     "WheelOdometryParams",
     "WheelSpeedController", "fit_calibration", "fit_line", "integrate_pose", "allowed_speed", "room_ahead", "wheel_rotations", "wheel_speeds",
 ]

@@ -24,6 +24,13 @@ touches a return in the direction of travel:
   or until a gap of more than `max_gap` in the guard's feed: it then no longer knows how the
   robot moved since, so what it kept is forgotten (seen: a node run again after another node
   drove the robot 0.6 m kept a stack's corner 0.1 m ahead of the body for the rest of the run).
+* a load the robot carries (`carry`, a `Load`: the crate on the fork tines, a rectangle that
+  moves with the body, 0.09-0.24 m ahead of the centre on the MBot) is part of the body: the
+  returns off it are dropped (else they stop the body at once: they are in its sweep). What
+  stands straight ahead of the load the guard cannot see: the crate shadows the lidar over +-40
+  degrees ahead (its near face 0.09 m from a lidar at the centre, 0.075 m to each side), so a
+  path for a robot carrying a load must keep the load clear on the map (missions/stack_crates.yaml:
+  `carry_radius`).
 
 Pure computation on numbers; a node feeds it the scan's points (`hal.messages.scan_to_world`
 with the identity pose gives them in the robot frame).
@@ -83,6 +90,35 @@ def allowed_speed(room: float, decel: float, latency: float) -> float:
     return -at + math.sqrt(at * at + 2.0 * decel * room)
 
 
+#: Around the carried load [m], returns are its own (flat sides, ~1 cm range noise).
+LOAD_MARGIN = 0.03
+
+
+@dataclass(frozen=True)
+class Load:
+    """A load carried with the body, in the robot frame (x forward, y left [m]): the rectangle
+    x_min <= x <= x_max, y_min <= y <= y_max (a box's bounding box in that frame)."""
+
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+
+    @classmethod
+    def box(cls, centre: tuple[float, float, float], half_size: float) -> "Load":
+        """The bounding rectangle of a square box (centre x, y [m] and heading [rad] in the robot
+        frame, half side `half_size` [m])."""
+        cx, cy, th = centre
+        h = half_size * (abs(math.cos(th)) + abs(math.sin(th)))
+        return cls(cx - h, cx + h, cy - h, cy + h)
+
+    def contains(self, points: np.ndarray, grow: float = 0.0) -> np.ndarray:
+        """Which of `points` ((N, 2), robot frame [m]) lie inside the rectangle grown by `grow` [m]."""
+        x, y = points[:, 0], points[:, 1]
+        return ((x >= self.x_min - grow) & (x <= self.x_max + grow)
+                & (y >= self.y_min - grow) & (y <= self.y_max + grow))
+
+
 class ScanGuard:
     """Stateful guard: `observe(points, scan_id)` on each new scan, `limit(vx, wz, period)` on each
     command (module docstring). Between scans its points move with the commanded motion (dead
@@ -100,6 +136,14 @@ class ScanGuard:
         self.blocked = False
         self.cuts = 0
         self._fed_at: float | None = None     # robot time of the last observe_scan [s]
+        self.load: Load | None = None
+
+    def carry(self, load: Load | None) -> None:
+        """The load the robot carries now (None: none): its returns are dropped, from what the
+        guard holds and from every scan it is fed."""
+        self.load = load
+        if load is not None and len(self._points):
+            self._points = self._points[~load.contains(self._points, LOAD_MARGIN)]
 
     def forget(self) -> None:
         """Drop every return held (the next scan starts afresh): the motion since they were
@@ -140,13 +184,15 @@ class ScanGuard:
     def observe(self, points, scan_id=None, ages=0.0, speed: float = 0.0) -> None:
         """A new revolution: its returns in the robot frame ((N, 2) [m]). `ages` [s] (one, or
         one per point) since they were seen and the forward `speed` [m/s] meanwhile shift them
-        toward the robot."""
+        toward the robot; those on the carried load (`carry`) are dropped."""
         if scan_id is not None and scan_id == self._scan_id:
             return
         self._scan_id = scan_id
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2).copy()
         if speed != 0.0:
             pts[:, 0] -= speed * np.minimum(np.asarray(ages, dtype=np.float64), 0.5)
+        if self.load is not None and len(pts):
+            pts = pts[~self.load.contains(pts, LOAD_MARGIN)]     # the load itself, not the world
         old = self._points
         if len(old):
             hidden = old[np.hypot(old[:, 0], old[:, 1]) < self.params.min_range]

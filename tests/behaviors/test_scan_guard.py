@@ -181,3 +181,59 @@ def test_a_map_range_within_the_lidars_minimum_range_is_refused_at_load(tmp_path
     path.write_text("mission: short\nrobot: {world: empty}\ntree:\n  map: {max_range: 0.1}\n")
     with pytest.raises(MissionError, match=r"short.yaml:4:.*max_range"):
         load_mission(path)
+
+
+# --- the crate on the tines is part of the body ------------------------------------------------
+
+CARRY_WORLD = """\
+world: carry_guard
+start: [0.0, 0.0, 0.0]
+walls:
+  - polyline: [[-1, -1], [2, -1], [2, 1], [-1, 1], [-1, -1]]
+{walls}
+crates:
+  - {{id: 5, pose: [0.6, 0.0, 3.14159]}}
+"""
+
+
+def _carry_then(tmp_path, walls: str, drive: str, timeout: float = 25.0):
+    """Lift the crate 0.6 m ahead of the start (fork in, lift), then run `drive` (a leaf)."""
+    from botlab.behaviors.mission import load_mission
+    from botlab.behaviors.runner import run_mission
+    (tmp_path / "w.yaml").write_text(CARRY_WORLD.format(walls=walls))
+    (tmp_path / "m.yaml").write_text(f"""\
+mission: carry_guard
+robot: {{world: {tmp_path / 'w.yaml'}, seed: 1}}
+plugins:
+  odo: {{use: gyrodometry}}
+tree:
+  parallel:
+    policy: success_on_one
+    children:
+      - odometry: {{plugin: odo}}
+      - sequence:
+          memory: true
+          children:
+            - set_blackboard: {{key: /target_crate, value: 5}}
+            - set_blackboard: {{key: /crates, value: {{}}}}    # no estimate: the fork's geometry
+            - lower_fork: {{}}
+            - insert_fork: {{distance: 0.435}}   # the crate 0.165 m ahead: the default offset
+            - lift_crate: {{}}
+            - {drive}
+""")
+    return run_mission(load_mission(tmp_path / "m.yaml"), tmp_path / "run", view=False, timeout=timeout)
+
+
+def _carried(summary) -> dict:
+    return next(c for c in summary["crates"] if c["id"] == 5)
+
+
+def test_a_guarded_drive_carrying_a_crate_is_not_stopped_by_the_crate(tmp_path):
+    # The crate on the tines shows 0.09-0.24 m ahead, in the body's sweep: a guard that took its
+    # returns for the world stopped the robot where it lifted it, for good.
+    s = _carry_then(tmp_path, "", "drive_to: {goal: [1.5, 0.0], scan_guard: true, max_speed: 0.2}")
+    crate = _carried(s)
+    assert s["status"] == "SUCCESS", s["reason"]
+    assert crate["carried"] and s["collisions"] == 0
+    assert s["true_pose"][0] == pytest.approx(1.5, abs=0.1)
+    assert not [e for e in s["events"] if e["kind"] == "scan_guard_stop"]
