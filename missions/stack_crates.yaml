@@ -16,6 +16,7 @@ parameters:
   crates: {default: null, doc: "how many crates the arena holds, when known (null: look until nothing is left to look at)"}
   speed: {default: 0.2, unit: m/s}
   radius: {default: 0.13, unit: m, doc: "clearance of planned paths (robot radius 0.1 m + margin)"}
+  carry_radius: {default: 0.28, unit: m, doc: "clearance of the path with a crate on the tines: the circle its far corner sweeps (0.25 m) + margin; where there is no such path, radius"}
 plugins:
   slam: {use: mcl_slam, mode: full, particles: 600, k1: 0.0005, k2: 0.001}
 subtrees:
@@ -80,10 +81,25 @@ subtrees:
                 memory: true
                 children:
                   - crate_approach: {of: stack, distance: 0.3, robot_radius: $radius}
-                  - plan_path: {robot_radius: $radius, unknown: free, remap: {goal: /approach}}
-                  # scan_guard off: the crate on the tines is in the lidar's view, 0.09 m ahead
-                  - follow_plan: {robot_radius: $radius, unknown: free, max_speed: $speed, tolerance: 0.08,
-                                  scan_guard: false}
+                  # The crate sticks out 0.24 m ahead and hides what is ahead of it from the
+                  # lidar (the scan guard cannot stop it): the path keeps the circle it sweeps
+                  # clear on the map, and only where no such path exists the robot's clearance.
+                  - selector:
+                      name: CarryPath
+                      memory: true
+                      children:
+                        - sequence:
+                            memory: true
+                            children:
+                              - plan_path: {robot_radius: $carry_radius, unknown: free, remap: {goal: /approach}}
+                              - follow_plan: {robot_radius: $carry_radius, unknown: free, max_speed: $speed,
+                                              tolerance: 0.08, scan_guard: false}
+                        - sequence:
+                            memory: true
+                            children:
+                              - plan_path: {robot_radius: $radius, unknown: free, remap: {goal: /approach}}
+                              - follow_plan: {robot_radius: $radius, unknown: free, max_speed: $speed,
+                                              tolerance: 0.08, scan_guard: false}
                   - place_on: {}
             - force_failure:
                 child: {back_off: {distance: 0.25}}
