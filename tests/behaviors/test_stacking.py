@@ -489,3 +489,21 @@ def test_no_lookout_is_sent_where_an_obstacle_standing_against_the_box_hides_it(
         spots = list(leaf._spots(grid, small, bearing, _Looked(small.x, small.y), {}))
         assert not spots, [(round(x, 2), round(y, 2), hidden(x, y, small.x, small.y)) for x, y, _ in spots]
     assert list(leaf._spots(grid, small, 0.0, _Looked(small.x, small.y), {}))
+
+
+def test_the_crate_on_the_tines_keeps_off_the_walls_on_its_way_to_the_stack():
+    # 3 crates, seed 110: the first crate is picked 0.33 m from the east wall, and the path to
+    # the stack, with the robot's clearance (0.13 m), runs toward the wall before it turns: the
+    # crate, 0.24 m ahead of the centre and hiding the wall from the lidar, touched it at t=21.4 s.
+    # The carrying leg's path keeps the circle the crate sweeps (carry_radius) clear.
+    from botlab.behaviors.compete.batch import plan_batch
+    from botlab.behaviors.compete.episode import run_episode
+
+    def first_carry(*sets):
+        plan = plan_batch("stack", None, worlds=["crates:crates=3"], seeds="110", sets=list(sets) or None,
+                          traces="none", time_limit_s=35.0)
+        return run_episode(plan.episodes[0])["metrics"]
+
+    m = first_carry()
+    assert m["crates_carried"] >= 1 and m["collisions"] == 0
+    assert first_carry("carry_radius=0.13")["collisions"] > 0    # the robot's clearance only
