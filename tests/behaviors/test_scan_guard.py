@@ -114,6 +114,19 @@ def test_the_switch_per_node():
 
 
 
+def _odometry_mission(name: str, world_path, steps: list[str], service: str = "") -> str:
+    """A mission on `world_path` whose pose is odometry's (beside `service`, a second leaf that
+    runs throughout): the leaves `steps` in sequence."""
+    lines = [f"mission: {name}", f"robot: {{world: {world_path}, seed: 1}}", "plugins:",
+             "  odo: {use: gyrodometry}", "tree:", "  parallel:", "    policy: success_on_one",
+             "    children:", "      - odometry: {plugin: odo}                          # the pose: odometry, on the world"]
+    if service:
+        lines.append(f"      - {service}")
+    lines += ["      - sequence:", "          memory: true", "          children:"]
+    lines += [f"            - {step}" for step in steps]
+    return "\n".join(lines) + "\n"
+
+
 def _map_without_the_wall(tmp_path) -> str:
     """A .map of the bare arena: what the robot localizes and plans on, while the world it drives
     in has a wall across its way (a box put down after the map was made, or a map off by a few
@@ -134,24 +147,9 @@ def _follow_plan_through_an_unmapped_wall(tmp_path, **follow):
     from botlab.behaviors.runner import run_mission
     grid = _map_without_the_wall(tmp_path)
     args = ", ".join(f"{k}: {v}" for k, v in follow.items())
-    text = f"""\
-mission: guard
-robot: {{world: {world(tmp_path, [[0.6, -1.0], [0.6, 1.0]])}, seed: 1}}
-plugins:
-  odo: {{use: gyrodometry}}
-tree:
-  parallel:
-    policy: success_on_one
-    children:
-      - odometry: {{plugin: odo}}                          # the pose: odometry, on the world
-      - localize: {{map: {grid}, remap: {{pose: /mcl_pose}}}}   # the map: without the wall
-      - sequence:
-          memory: true
-          children:
-            - wait: {{duration: 0.5}}
-            - plan_path: {{goal: [1.2, 0.0]}}
-            - follow_plan: {{{args}}}
-"""
+    text = _odometry_mission("guard", world(tmp_path, [[0.6, -1.0], [0.6, 1.0]]), [
+        "wait: {duration: 0.5}", "plan_path: {goal: [1.2, 0.0]}", f"follow_plan: {{{args}}}"],
+        service=f"localize: {{map: {grid}, remap: {{pose: /mcl_pose}}}}   # the map: without the wall")
     (tmp_path / "guard_mission.yaml").write_text(text)
     return run_mission(load_mission(tmp_path / "guard_mission.yaml"), tmp_path / "run", view=False,
                        timeout=60.0)
@@ -190,49 +188,30 @@ world: carry_guard
 start: [0.0, 0.0, 0.0]
 walls:
   - polyline: [[-1, -1], [2, -1], [2, 1], [-1, 1], [-1, -1]]
-{walls}
 crates:
-  - {{id: 5, pose: [0.6, 0.0, 3.14159]}}
+  - {id: 5, pose: [0.6, 0.0, 3.14159]}
 """
 
 
-def _carry_then(tmp_path, walls: str, drive: str, timeout: float = 25.0):
+def _carry_then(tmp_path, drive: str, timeout: float = 25.0):
     """Lift the crate 0.6 m ahead of the start (fork in, lift), then run `drive` (a leaf)."""
     from botlab.behaviors.mission import load_mission
     from botlab.behaviors.runner import run_mission
-    (tmp_path / "w.yaml").write_text(CARRY_WORLD.format(walls=walls))
-    (tmp_path / "m.yaml").write_text(f"""\
-mission: carry_guard
-robot: {{world: {tmp_path / 'w.yaml'}, seed: 1}}
-plugins:
-  odo: {{use: gyrodometry}}
-tree:
-  parallel:
-    policy: success_on_one
-    children:
-      - odometry: {{plugin: odo}}
-      - sequence:
-          memory: true
-          children:
-            - set_blackboard: {{key: /target_crate, value: 5}}
-            - set_blackboard: {{key: /crates, value: {{}}}}    # no estimate: the fork's geometry
-            - lower_fork: {{}}
-            - insert_fork: {{distance: 0.435}}   # the crate 0.165 m ahead: the default offset
-            - lift_crate: {{}}
-            - {drive}
-""")
+    (tmp_path / "w.yaml").write_text(CARRY_WORLD)
+    (tmp_path / "m.yaml").write_text(_odometry_mission("carry_guard", tmp_path / "w.yaml", [
+        "set_blackboard: {key: /target_crate, value: 5}",
+        "set_blackboard: {key: /crates, value: {}}         # no estimate: the fork's geometry",
+        "lower_fork: {}",
+        "insert_fork: {distance: 0.435}                    # the crate 0.165 m ahead: the default offset",
+        "lift_crate: {}", drive]))
     return run_mission(load_mission(tmp_path / "m.yaml"), tmp_path / "run", view=False, timeout=timeout)
-
-
-def _carried(summary) -> dict:
-    return next(c for c in summary["crates"] if c["id"] == 5)
 
 
 def test_a_guarded_drive_carrying_a_crate_is_not_stopped_by_the_crate(tmp_path):
     # The crate on the tines shows 0.09-0.24 m ahead, in the body's sweep: a guard that took its
     # returns for the world stopped the robot where it lifted it, for good.
-    s = _carry_then(tmp_path, "", "drive_to: {goal: [1.5, 0.0], scan_guard: true, max_speed: 0.2}")
-    crate = _carried(s)
+    s = _carry_then(tmp_path, "drive_to: {goal: [1.5, 0.0], scan_guard: true, max_speed: 0.2}")
+    crate = next(c for c in s["crates"] if c["id"] == 5)
     assert s["status"] == "SUCCESS", s["reason"]
     assert crate["carried"] and s["collisions"] == 0
     assert s["true_pose"][0] == pytest.approx(1.5, abs=0.1)
