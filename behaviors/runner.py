@@ -278,6 +278,7 @@ def _tick_loop(run: RunState, tree: py_trees.trees.BehaviourTree, watchers: list
                 tip = root.tip()
                 collision_leaves += [None if tip is None else getattr(tip, "botlab_path", tip.name)] * len(new)
             _publish(robot, bb, t, has_truth, writes_pose)
+            ctx.feed_near_field()
             if halting is None:
                 tree.tick()
             ticks += 1

@@ -70,6 +70,26 @@ class RunContext:
     log: list = field(default_factory=list)
     events: list = field(default_factory=list)
     seed: int | None = 0
+    #: The near field: a `plugins.control.ScanGuard` the runner feeds every tick (`feed_near_field`),
+    #: so what came nearer than the lidar's minimum range while no guarded node ran is still
+    #: known to the next one. None until the first tick with a robot.
+    near_field: Any = None
+
+    def feed_near_field(self) -> None:
+        """Move the near field by the robot's measured motion over the step just made and feed
+        it the latest scan (once per tick, before the tree ticks)."""
+        robot = self.robot
+        if robot is None:
+            return
+        info = robot.info
+        if self.near_field is None:
+            from botlab.plugins.control import ScanGuard, ScanGuardParams
+            self.near_field = ScanGuard(ScanGuardParams(body_radius=info.body_radius))
+        twist = robot.velocity()
+        if twist is not None:
+            self.near_field.coast(twist.vx, twist.wz, info.period)
+        self.near_field.observe_scan(robot.scan(), self.now(), info.lidar_offset,
+                                     twist.vx if twist is not None else 0.0)
 
     def rng(self, name: str):
         """A random generator of its own for `name`, derived from the run's seed (so adding a
@@ -187,7 +207,7 @@ class DrivingLeaf(Leaf):
         twist = self.robot.velocity()
         self._guard_motion = None if twist is None else (twist.vx, twist.wz)
         speed = twist.vx if twist is not None else self.robot.last_command[0]
-        guard.observe_scan(self.robot.scan(), self.ctx.now(), info.lidar_offset, speed)
+        guard.observe_scan(self.robot.scan(), self.ctx.now(), info.lidar_offset, speed, near=self.ctx.near_field)
         return guard
 
     def _carried_load(self):

@@ -24,6 +24,11 @@ touches a return in the direction of travel:
   or until a gap of more than `max_gap` in the guard's feed: it then no longer knows how the
   robot moved since, so what it kept is forgotten (seen: a node run again after another node
   drove the robot 0.6 m kept a stack's corner 0.1 m ahead of the body for the rest of the run).
+  What the robot drove past while no guarded node ran is not lost, though: the runner keeps a
+  guard of its own fed every tick (the near field, `RunContext.near_field`), and a guard fed for
+  the first time, or again after a gap, starts from the returns it keeps under the minimum range
+  (`observe_scan(near=...)`; seen: a pick's path started 0.02 m from a crate's corner, which
+  the path before it had been stopped by, and drove into it).
 * a load the robot carries (`carry`, a `Load`: the crate on the fork tines, a rectangle that
   moves with the body, 0.09-0.24 m ahead of the centre on the MBot) is part of the body: the
   returns off it are dropped (else they stop the body at once: they are in its sweep). What
@@ -162,14 +167,34 @@ class ScanGuard:
         """The returns the guard holds now, in the robot frame (N, 2) [m]."""
         return self._points
 
-    def observe_scan(self, scan, now: float, lidar_offset=(0.0, 0.0), speed: float = 0.0) -> None:
+    def hidden(self) -> np.ndarray:
+        """The returns held nearer than the lidar's minimum range (N, 2) [m], robot frame: the
+        scan cannot show them."""
+        pts = self._points
+        return pts[np.hypot(pts[:, 0], pts[:, 1]) < self.params.min_range] if len(pts) else pts
+
+    def coast(self, vx: float, wz: float, period: float) -> None:
+        """Move what the guard holds by the robot's motion (vx [m/s], wz [rad/s]) over
+        `period` [s], without a command to limit."""
+        self._move(vx, wz, period)
+
+    def observe_scan(self, scan, now: float, lidar_offset=(0.0, 0.0), speed: float = 0.0,
+                     near: "ScanGuard | None" = None) -> None:
         """A new `LidarScan` (the same object again is ignored): its returns in the robot frame
         (`hal.messages.scan_to_world` from the identity pose), each moved back by the `speed`
         [m/s] the robot drove at since its own ray time (`scan.times` [us]; `now` [s] on the
         scan's clock): a revolution lasts ~0.15 s, 4 cm at 0.25 m/s. Fed again after more than
-        `max_gap` [s] (robot time), the guard first forgets what it held."""
-        if self._fed_at is not None and now - self._fed_at > self.params.max_gap:
+        `max_gap` [s] (robot time), the guard first forgets what it held. Fed for the first
+        time or after such a gap, it starts from the `near` guard's `hidden` returns (one fed
+        every tick, which followed the robot meanwhile)."""
+        fresh = self._fed_at is None or now - self._fed_at > self.params.max_gap
+        if self._fed_at is not None and fresh:
             self.forget()
+        if fresh and near is not None:
+            seed = near.hidden()
+            if self.load is not None and len(seed):
+                seed = seed[~self.load.contains(seed, LOAD_MARGIN)]
+            self._points = seed.copy()
         self._fed_at = now
         if scan is None or id(scan) == self._scan_id:
             return

@@ -216,3 +216,23 @@ def test_a_guarded_drive_carrying_a_crate_is_not_stopped_by_the_crate(tmp_path):
     assert crate["carried"] and s["collisions"] == 0
     assert s["true_pose"][0] == pytest.approx(1.5, abs=0.1)
     assert not [e for e in s["events"] if e["kind"] == "scan_guard_stop"]
+
+
+def test_a_guarded_node_started_by_a_wall_nearer_than_the_lidar_sees_knows_it_is_there(tmp_path):
+    # The first drive stops 2-5 cm short of the wall: its face is nearer than the lidar's 0.15 m
+    # minimum range, and no scan shows it any more. The second guarded drive, started after a
+    # pause, used to start from an empty guard and drive into it (2 crates seed 123: a pick's
+    # path started by the crate corner the path before it had been stopped by). The runner's
+    # near field followed the robot meanwhile and hands the new guard what it cannot see.
+    from botlab.behaviors.mission import load_mission
+    from botlab.behaviors.runner import run_mission
+    drive = "drive_to: {goal: [1.5, 0.0], scan_guard: true, max_speed: 0.2}"
+    steps = [f"force_success: {{child: {{timeout: {{duration: {d}, child: {{{drive}}}}}}}}}" for d in (6.0, 3.0)]
+    text = _odometry_mission("near_field", world(tmp_path, [[0.6, -1.0], [0.6, 1.0]]),
+                             [steps[0], "wait: {duration: 1.0}", steps[1]])
+    (tmp_path / "m.yaml").write_text(text)
+    s = run_mission(load_mission(tmp_path / "m.yaml"), tmp_path / "run", view=False, timeout=15.0)
+    assert s["status"] == "SUCCESS", s["reason"]
+    assert s["collisions"] == 0, s["collision_events"]
+    stops = [e for e in s["events"] if e["kind"] == "scan_guard_stop"]
+    assert len({e["node"] for e in stops}) == 2                 # both drives were stopped
