@@ -72,14 +72,17 @@ class RunContext:
     seed: int | None = 0
     #: The near field: a `plugins.control.ScanGuard` the runner feeds every tick (`feed_near_field`),
     #: so what came nearer than the lidar's minimum range while no guarded node ran is still
-    #: known to the next one. None until the first tick with a robot.
+    #: known to the next one. None until the first tick with a robot, and in a tree where no
+    #: node has its scan guard on (`guarded`: set by such a node at setup).
     near_field: Any = None
+    guarded: bool = False
 
     def feed_near_field(self) -> None:
         """Move the near field by the robot's measured motion over the step just made and feed
-        it the latest scan (once per tick, before the tree ticks)."""
+        it the latest scan (once per tick, before the tree ticks; ~60 us, so only in a tree
+        with a guarded node)."""
         robot = self.robot
-        if robot is None:
+        if robot is None or not self.guarded:
             return
         info = robot.info
         if self.near_field is None:
@@ -188,6 +191,11 @@ class Leaf(py_trees.behaviour.Behaviour):
 class DrivingLeaf(Leaf):
     """A leaf that commands the wheels: the robot's drive command, sent each tick, and the stop
     when it finishes or is interrupted (a latched command would keep the wheels turning)."""
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        if self.ctx is not None and self.params.get("scan_guard", False):
+            self.ctx.guarded = True                 # the runner keeps the near field for it
 
     def scan_guard(self):
         """The node's `ScanGuard` (plugins.control.scan_guard) when its `scan_guard` parameter is

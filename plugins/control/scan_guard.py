@@ -95,7 +95,8 @@ def allowed_speed(room: float, decel: float, latency: float) -> float:
     return -at + math.sqrt(at * at + 2.0 * decel * room)
 
 
-#: Around the carried load [m], returns are its own (flat sides, ~1 cm range noise).
+#: Around the carried load [m], returns are its own (flat sides, ~1 cm range noise; the margin
+#: plugins.slam.carried.BOX_MARGIN keeps out of the scan SLAM matches, for the same reason).
 LOAD_MARGIN = 0.03
 
 
@@ -147,8 +148,13 @@ class ScanGuard:
         """The load the robot carries now (None: none): its returns are dropped, from what the
         guard holds and from every scan it is fed."""
         self.load = load
-        if load is not None and len(self._points):
-            self._points = self._points[~load.contains(self._points, LOAD_MARGIN)]
+        self._points = self._without_load(self._points)
+
+    def _without_load(self, points: np.ndarray) -> np.ndarray:
+        """`points` less those on the carried load (all of them without one)."""
+        if self.load is None or not len(points):
+            return points
+        return points[~self.load.contains(points, LOAD_MARGIN)]
 
     def forget(self) -> None:
         """Drop every return held (the next scan starts afresh): the motion since they were
@@ -191,10 +197,7 @@ class ScanGuard:
         if self._fed_at is not None and fresh:
             self.forget()
         if fresh and near is not None:
-            seed = near.hidden()
-            if self.load is not None and len(seed):
-                seed = seed[~self.load.contains(seed, LOAD_MARGIN)]
-            self._points = seed.copy()
+            self._points = self._without_load(near.hidden()).copy()
         self._fed_at = now
         if scan is None or id(scan) == self._scan_id:
             return
@@ -216,13 +219,10 @@ class ScanGuard:
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2).copy()
         if speed != 0.0:
             pts[:, 0] -= speed * np.minimum(np.asarray(ages, dtype=np.float64), 0.5)
-        if self.load is not None and len(pts):
-            pts = pts[~self.load.contains(pts, LOAD_MARGIN)]     # the load itself, not the world
-        old = self._points
-        if len(old):
-            hidden = old[np.hypot(old[:, 0], old[:, 1]) < self.params.min_range]
-            if len(hidden):
-                pts = np.vstack([pts, hidden])
+        pts = self._without_load(pts)                # the load itself, not the world
+        hidden = self.hidden()
+        if len(hidden):
+            pts = np.vstack([pts, hidden])
         self._points = pts
 
     def _move(self, vx: float, wz: float, period: float) -> None:
