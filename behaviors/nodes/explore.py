@@ -22,7 +22,7 @@ from typing import Any
 from py_trees.common import Status
 
 from botlab.hal.messages import Pose2D
-from botlab.plugins.control import GoToPoseParams, GoToPoseSequence, MotionController, MotionParams
+from botlab.plugins.control import GoToPoseParams, GoToPoseSequence, MotionController, MotionParams, room_to_turn
 from botlab.plugins.exploration import MIN_FRONTIER_LENGTH, hidden_area, reachable_goals
 from botlab.plugins.protocols import START_IN_CLEARANCE
 
@@ -30,7 +30,7 @@ from ..specs import ROBOT_CLEARANCE, Param, node
 from .base import DrivingLeaf, Leaf
 from .params import (FRONTIER_CHOICE, FRONTIER_PARAM, MOTION_LIMITS, PLANNER_CHOICE, PLANNER_PARAM, PURSUIT_PARAMS,
                      controller_param, scan_guard_params)
-from .motion import limits_from, make_pursuit, resolve_pose
+from .motion import limits_from, make_pursuit, obstacles_from, resolve_pose
 
 BLACKLIST_KEY = "/frontier_blacklist"
 MISSES_KEY = "/frontier_misses"
@@ -296,6 +296,15 @@ GUARD_BACKOFF = 0.05
 GUARD_BACKOFF_SPEED = 0.08
 #: After this many back-offs in one run, follow_plan fails (the re-plans keep the blocked way).
 GUARD_MAX_BACKOFFS = 3
+#: Room to turn with a crate on the tines (plugins.control.turn_room): what the crate's outline,
+#: swung round by a turn on the spot, keeps from the map's obstacle cells [m] (the half cell
+#: from a cell's centre to its face and about a centimetre of pose error; less than the
+#: mission's carry_radius minus the crate's far corner, 0.28 - 0.251 m, so a turn anywhere on
+#: a path planned with the crate's clearance has room), how far follow_plan backs up at most to
+#: find room [m], and how often in one run (then it turns where it is).
+TURN_MARGIN = 0.025
+TURN_ROOM_BACKUP = 0.3
+TURN_ROOM_MAX_BACKOFFS = 3
 
 
 @node("follow_plan", params=(
@@ -313,7 +322,9 @@ class FollowPlan(DrivingLeaf):
     """Drive the path on role `path`, re-planning to its end every `replan_period` seconds of
     robot time on the current map (the `planner` plugin); SUCCESS at the end, FAILURE when no way
     is left. With a crate on the tines (role `carried`) its scan guard drops the crate's returns
-    (plugins.control.scan_guard `Load`)."""
+    (plugins.control.scan_guard `Load`), and before a turn on the spot where the map shows no
+    room for the crate's swing it backs up, straight, to where it does, then re-plans from there
+    (plugins.control.turn_room; the lidar cannot see past the crate)."""
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
@@ -326,8 +337,14 @@ class FollowPlan(DrivingLeaf):
         self._blocked_since: float | None = None      # robot time the scan guard stopped the robot [s]
         self._backing = 0.0             # still to back off after a stop [m]
         self._backoffs = 0              # back-offs in this run of the node
+        self._backing_why = ""          # what the back-off is for (the feedback message)
+        self._plans = 0                 # paths started in this run (a turn's room is checked once per corner)
+        self._room_checked: tuple[int, int] | None = None   # (path, waypoint) whose turn was checked
+        self._room_backoffs = 0         # back-offs for room to turn in this run
+        self._obstacles: tuple[int, Any] | None = None      # (map version, its ObstacleMap or None)
 
     def _start(self, poses, pose=None) -> None:
+        self._plans += 1
         points = [(p.x, p.y) for p in poses[1:]] or [(poses[-1].x, poses[-1].y)]
         kind = self.params.get("controller", "turn_drive")
         if kind == "pursuit":
@@ -361,6 +378,10 @@ class FollowPlan(DrivingLeaf):
             self._start(result.poses, here)
         if self._backing > 0.0:
             return self._back_off(now)
+        backup = self._room_to_turn(here)
+        if backup > 0.0:
+            self._backing, self._backing_why = backup, "backing up to where the crate has room to turn"
+            return self._back_off(now)
         vx, wz = self.controller.command((pose.x, pose.y, pose.theta), self.robot.info.period)
         status = self.send(vx, wz, self.controller)
         guard = getattr(self, "_scan_guard", None)
@@ -379,7 +400,7 @@ class FollowPlan(DrivingLeaf):
                     return self.fail(f"scan guard: stopped {self._backoffs} times short of a return "
                                      f"{guard.room + guard.params.margin:.3f} m ahead of the body that the map "
                                      f"does not show; giving up this path")
-                self._backing = GUARD_BACKOFF
+                self._backing, self._backing_why = GUARD_BACKOFF, "scan guard: backing off before re-planning"
                 self.ctx.event(self.path, "scan_guard_backoff", room_m=round(guard.room, 4))
         else:
             self._blocked_since = None
@@ -393,5 +414,37 @@ class FollowPlan(DrivingLeaf):
         if vx == 0.0 or self._backing <= 0.0:
             self._backing = 0.0
             self._last_plan = -math.inf          # re-plan on the next tick
-        self.feedback_message = "scan guard: backing off before re-planning"
+        self.feedback_message = self._backing_why
         return Status.RUNNING
+
+    def _room_to_turn(self, here) -> float:
+        """How far to back up [m] before the turn on the spot the controller is about to make
+        (0.0: turn here). Only with a crate on the tines and the turn-and-drive controller, once
+        per corner, at most TURN_ROOM_MAX_BACKOFFS times a run."""
+        c = self.controller
+        if getattr(c, "state", None) != "INITIAL_TURN" or self._room_backoffs >= TURN_ROOM_MAX_BACKOFFS:
+            return 0.0
+        corner = (self._plans, c.index)
+        if corner == self._room_checked:
+            return 0.0
+        self._room_checked = corner
+        load = self._carried_load()
+        grid = self.read("map")
+        if load is None or grid is None:
+            return 0.0
+        if self._obstacles is None or self._obstacles[0] != grid.version:
+            self._obstacles = (grid.version, obstacles_from(self))   # a distance transform: once per map
+        obstacles = self._obstacles[1]
+        if obstacles is None:
+            return 0.0
+        w = c.waypoints[c.index]
+        backup = room_to_turn(load, here, (w.x, w.y), obstacles, TURN_MARGIN, self.robot.info.body_radius,
+                              TURN_ROOM_BACKUP)
+        if backup is None:
+            self.ctx.event(self.path, "turn_without_room", at=[round(here[0], 3), round(here[1], 3)])
+            return 0.0
+        if backup > 0.0:
+            self._room_backoffs += 1
+            self.ctx.event(self.path, "turn_room_backoff", distance_m=round(backup, 4),
+                           at=[round(here[0], 3), round(here[1], 3)])
+        return backup

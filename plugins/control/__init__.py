@@ -12,6 +12,8 @@ Pure algorithms (arrays and `hal.messages` in, results out), robot-agnostic:
 * `WaypointController` (waypoint.py): the minimal go-to-point controller.
 * `ScanGuard`, `room_ahead` (scan_guard.py): the speed the raw scan allows in the direction of
   travel, so the body stops short of a return whatever the pose estimate says.
+* `turn_clear`, `room_to_turn` (turn_room.py): whether a load swung round by a turn on the spot
+  keeps off the map's obstacles, and how far to back up first to where it does.
 """
 
 from .motor_calibration import (
@@ -26,6 +28,7 @@ from .odometry import (
 )
 from .pursuit import ObstacleMap, PlannedPath, PursuitController, PursuitParams, plan_path
 from .scan_guard import Load, ScanGuard, ScanGuardParams, allowed_speed, room_ahead
+from .turn_room import room_to_turn, turn_clear
 from .waypoint import WaypointController, WaypointParams
 from .wheel_speed import LowPass, PidGains, WheelSpeedController
 
@@ -35,5 +38,5 @@ __all__ = [
     "Gyrodometry", "GyrodometryParams", "LineFit", "LowPass", "MotionController", "MotionLimits", "MotionParams", "MotorLine",
     "Load", "PidGains", "RateLimiter", "Reached", "ScanGuard", "ScanGuardParams", "WaypointController", "WaypointParams", "Waypoint", "WheelOdometry",
     "WheelOdometryParams",
-    "WheelSpeedController", "fit_calibration", "fit_line", "integrate_pose", "allowed_speed", "room_ahead", "wheel_rotations", "wheel_speeds",
+    "WheelSpeedController", "fit_calibration", "fit_line", "integrate_pose", "allowed_speed", "room_ahead", "room_to_turn", "turn_clear", "wheel_rotations", "wheel_speeds",
 ]
