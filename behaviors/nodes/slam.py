@@ -9,7 +9,7 @@ import numpy as np
 from py_trees.common import Status
 
 from botlab.plugins.mapping import OccupancyGrid
-from botlab.plugins.slam import Slam, SlamParams, scan_end, without_box
+from botlab.plugins.slam import Slam, SlamParams, forget_box, scan_end, without_box
 
 from ..specs import REQUIRED, Param, node
 from .base import Leaf
@@ -32,6 +32,7 @@ class _SlamService(Leaf):
         self._started = False
         self._last_scan = None
         self._pending: tuple | None = None       # (scan, robot time it arrived) waiting for odometry to cover it
+        self._forgotten = None                   # id of the carried crate whose old cells were cleared
 
     def update(self) -> Status:
         odom = self.read("odometry")
@@ -53,7 +54,8 @@ class _SlamService(Leaf):
         if self._pending is not None and self._ready(odom):
             scan, self._pending = self._pending[0], None
             given = self.read("given_pose") if "given_pose" in self.keys else None
-            slam.update(self._without_carried(scan), given_pose=given)
+            end = slam.update(self._without_carried(scan), given_pose=given)
+            self._forget_lifted(end)
             self.write("map", slam.grid)
             if slam.particles is not None:
                 self.write("particles", slam.particles)
@@ -72,6 +74,20 @@ class _SlamService(Leaf):
             return scan
         return without_box(scan, tuple(carried["offset"]), 0.5 * carried.get("size", CRATE_SIZE),
                            tuple(getattr(self.robot.info, "lidar_offset", (0.0, 0.0))))
+
+    def _forget_lifted(self, pose) -> None:
+        """Once per carry, at the first scan after the lift: the map's occupied cells where the
+        carried crate stands are that crate as mapped before it was lifted; with its returns left
+        out, no ray clears them, so they are set to unknown (plugins.slam `forget_box`)."""
+        carried = self.read("carried") if "carried" in self.keys else None
+        if not carried:
+            self._forgotten = None
+            return
+        if self.slam.mapper is None or carried.get("id") == self._forgotten:
+            return
+        self._forgotten = carried.get("id")
+        forget_box(self.slam.grid, (pose.x, pose.y, pose.theta), tuple(carried["offset"]),
+                   0.5 * carried.get("size", CRATE_SIZE))
 
     def _ready(self, odom) -> bool:
         """Whether to process the pending scan now: once the odometry covers its time (its

@@ -129,3 +129,49 @@ tree:
     s = run_mission(load_mission(tmp_path / "loc.yaml"), tmp_path / "run", view=False)
     print(f"\nlocalization on the SLAM map: ATE {s['ate']}")
     assert s["status"] == "SUCCESS" and s["ate"]["rms"] < 0.03 and s["collisions"] == 0
+
+
+# --- the crate lifted off the floor leaves no ghost in the map ----------------------------------
+
+LIFT_WORLD = """\
+world: lift_ghost
+start: [0.0, 0.0, 0.0]
+walls:
+  - polyline: [[-1, -1], [2, -1], [2, 1], [-1, 1], [-1, -1]]
+crates:
+  - {id: 5, pose: [0.6, 0.0, 3.14159]}
+"""
+
+
+def _lift_on_slam(tmp_path):
+    """Map the crate 0.6 m ahead from the start, lift it (fork in, lift) and stand a second."""
+    (tmp_path / "w.yaml").write_text(LIFT_WORLD)
+    steps = ["wait: {duration: 1.0}", "set_blackboard: {key: /target_crate, value: 5}",
+             "set_blackboard: {key: /crates, value: {}}", "lower_fork: {}", "insert_fork: {distance: 0.435}",
+             "lift_crate: {}", "wait: {duration: 1.0}"]
+    (tmp_path / "m.yaml").write_text("\n".join([
+        "mission: lift_ghost", f"robot: {{world: {tmp_path / 'w.yaml'}, seed: 1}}", "plugins:",
+        "  slam: {use: mcl_slam, mode: full, particles: 300}", "tree:", "  parallel:",
+        "    policy: success_on_one", "    children:", "      - slam: {plugin: slam}", "      - sequence:",
+        "          memory: true", "          children:", *[f"            - {s}" for s in steps]]) + "\n")
+    s = run_mission(load_mission(tmp_path / "m.yaml"), tmp_path / "run", view=False, timeout=30.0)
+    assert s["status"] == "SUCCESS", s["reason"]
+    grid = OccupancyGrid.load(s["map"]["file"])
+    xs, ys = grid.cell_to_world(*np.nonzero(grid.cells.T > 0))
+    under = (np.abs(xs - 0.6) < 0.1) & (np.abs(ys) < 0.1)       # where the lifted crate stands
+    return int(under.sum()), int((xs > 1.9).sum())
+
+
+def test_the_lifted_crates_old_cells_are_cleared_from_the_map(tmp_path):
+    # Its returns are left out while carried, so no ray cleared the cells mapped of it before the
+    # lift: the crate's own ghost, in which the carried crate stands (every carry's first turn
+    # backed up out of it, and the path to the stack started inside its clearance).
+    ghost, wall = _lift_on_slam(tmp_path)
+    assert ghost == 0 and wall > 10
+
+
+def test_without_forgetting_them_the_ghost_stays(tmp_path, monkeypatch):
+    from botlab.behaviors.nodes import slam as slam_nodes
+    monkeypatch.setattr(slam_nodes, "forget_box", lambda *a, **k: 0)
+    ghost, _ = _lift_on_slam(tmp_path)
+    assert ghost > 0

@@ -495,18 +495,21 @@ def test_the_crate_on_the_tines_keeps_off_the_walls_on_its_way_to_the_stack(monk
     # 3 crates, seed 110: the first crate is picked 0.33 m from the east wall, and the path to
     # the stack, with the robot's clearance (0.13 m), runs toward the wall before it turns: the
     # crate, 0.24 m ahead of the centre and hiding the wall from the lidar, touched it at t=21.4 s.
-    # The carrying leg's path keeps the circle the crate sweeps (carry_radius) clear. (follow_plan's
-    # room to turn, test_turn_room.py, also spares it here: it is off for the counter-case.)
+    # The carrying leg's path keeps the circle the crate sweeps (carry_radius) clear. The counter-
+    # case runs as the failure did: follow_plan's room to turn (test_turn_room.py) and the map's
+    # forgetting of the lifted crate's cells (test_slam.py) came later and also spare this seed.
     from botlab.behaviors.compete.batch import plan_batch
     from botlab.behaviors.compete.episode import run_episode
 
     def first_carry(*sets):
         plan = plan_batch("stack", None, worlds=["crates:crates=3"], seeds="110", sets=list(sets) or None,
-                          traces="none", time_limit_s=35.0)
+                          traces="none", time_limit_s=30.0)
         return run_episode(plan.episodes[0])["metrics"]
 
     from botlab.behaviors.nodes import explore
     m = first_carry()
     assert m["crates_carried"] >= 1 and m["collisions"] == 0
+    from botlab.behaviors.nodes import slam as slam_nodes
     monkeypatch.setattr(explore, "TURN_ROOM_MAX_BACKOFFS", 0)
+    monkeypatch.setattr(slam_nodes, "forget_box", lambda *a, **k: 0)
     assert first_carry("carry_radius=0.13")["collisions"] > 0    # the robot's clearance only

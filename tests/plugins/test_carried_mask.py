@@ -32,3 +32,24 @@ def test_nothing_inside_returns_the_same_scan_and_the_lidar_offset_counts():
     # a lidar 0.1 m ahead of the centre sees the crate's far face 0.14 m away
     seen = _scan([0.14], [0.0])
     assert without_box(seen, CRATE, HALF, lidar_offset=(0.1, 0.0)).ranges[0] == 0.0
+
+
+def test_forget_box_clears_the_lifted_crates_old_cells_and_nothing_beyond():
+    # A map with the crate's faces as mapped before the lift, 0.165 m ahead of a robot at
+    # (1, 1) facing +y, and a wall 0.1 m beyond the crate: only the crate's cells go.
+    from botlab.plugins.mapping import OccupancyGrid
+    from botlab.plugins.slam import forget_box
+    grid = OccupancyGrid(width=80, height=80, resolution=0.025, origin=(0.0, 0.0))
+    pose = (1.0, 1.0, math.pi / 2)
+    for x in np.arange(0.925, 1.076, 0.025):                      # the crate: x 0.925-1.075, y 1.09-1.24
+        for y in (1.095, 1.235):
+            grid.cells[grid.world_to_cell(x, y)[::-1]] = 60
+    for x in np.arange(0.8, 1.2, 0.025):                           # the wall at y = 1.34
+        grid.cells[grid.world_to_cell(x, 1.34)[::-1]] = 60
+    version = grid.version
+    crate_cells = int((grid.cells > 0).sum()) - 16
+    assert forget_box(grid, pose, CRATE, HALF) == crate_cells
+    assert grid.version > version
+    occupied_y = grid.cell_to_world(*np.nonzero(grid.cells.T > 0))[1]
+    assert len(occupied_y) == 16 and np.allclose(occupied_y, 1.3375)     # the wall's row is all left
+    assert forget_box(grid, pose, CRATE, HALF) == 0 and grid.version == version + 1
