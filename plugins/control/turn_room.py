@@ -18,6 +18,8 @@ import math
 
 import numpy as np
 
+from botlab.hal.messages import wrap_angle
+
 from .pursuit import ObstacleMap
 from .scan_guard import Load
 
@@ -70,7 +72,7 @@ def room_to_turn(load: Load, pose, target, obstacles: ObstacleMap, margin: float
         px, py = x + d * back[0], y + d * back[1]
         if k and distance(px, py) < keep:
             return None
-        turn = math.remainder(math.atan2(target[1] - py, target[0] - px) - th, 2.0 * math.pi)
+        turn = wrap_angle(math.atan2(target[1] - py, target[0] - px) - th)   # as MotionController turns
         if turn_clear(load, (px, py, th), turn, obstacles, margin):
             return d
     return None
